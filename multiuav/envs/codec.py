@@ -1,0 +1,135 @@
+"""Action and observation encoding: the only code that knows the layouts (MODEL §9–§10).
+
+Actions
+    ``smart``: Discrete(12), move = a mod 6, switch = a div 6 (0 keep, 1 switch band).
+    Other policies: Discrete(6), the move only. Moves: 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down.
+
+Observation features (float32, each in the bounds listed; concatenated in this order):
+
+============== ==== ======================================================= ==========
+feature        size meaning                                                 bounds
+============== ==== ======================================================= ==========
+``position``   3    x / x_max, y / y_max, (h − h_min) / (h_max − h_min)     [0, 1]
+``band``       1    current band (0 sub-6, 1 mmWave)                        {0, 1}
+``destination``3    the destination, normalised like ``position``           [0, 1]
+``rate``       1    min(R / R_TH, 4) / 4 of the last step on the current band [0, 1]
+``time``       1    moves left / K                                          [0, 1]
+``neighbours`` 5·n  per nearest other flying UAV: Δx / x_max, Δy / y_max,   [−1, 1] ×3,
+                    Δh / (h_max − h_min), its band, 1 (0 when absent)       {0,1} ×2
+============== ==== ======================================================= ==========
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from multiuav.config import Scenario
+
+__all__ = ["FEATURES", "ActionCodec", "ObservationCodec", "default_features"]
+
+FEATURES: tuple[str, ...] = ("position", "band", "destination", "rate", "time", "neighbours")
+RATE_RATIO_CAP = 4.0
+
+
+def default_features(scenario: Scenario, band_policy: str) -> tuple[str, ...]:
+    """The paper's state: (q, w) for smart, q otherwise; + destination when it varies."""
+    features = ["position"]
+    if band_policy == "smart":
+        features.append("band")
+    if scenario.episode.destination_m is None:
+        features.append("destination")
+    return tuple(features)
+
+
+class ActionCodec:
+    """Discrete action <-> (move, switch)."""
+
+    def __init__(self, band_policy: str) -> None:
+        self.with_switch = band_policy == "smart"
+        self.n = 12 if self.with_switch else 6
+        self.space = spaces.Discrete(self.n)
+
+    def decode(self, actions: NDArray) -> tuple[NDArray, NDArray]:
+        """(N,) ints -> moves (N,), switch requests (N,) bool."""
+        return actions % 6, actions >= 6
+
+    def encode(self, move: int, switch: bool = False) -> int:
+        return int(move) + (6 if (switch and self.with_switch) else 0)
+
+
+class ObservationCodec:
+    """Builds the shared Box once and encodes the simulator state into it."""
+
+    def __init__(self, scenario: Scenario, features: tuple[str, ...], n_neighbours: int) -> None:
+        unknown = [f for f in features if f not in FEATURES]
+        if unknown:
+            raise ValueError(f"unknown observation feature {unknown[0]!r}; known: {FEATURES}")
+        if len(set(features)) != len(features):
+            raise ValueError(f"observation features repeat: {features}")
+        if isinstance(n_neighbours, bool) or not isinstance(n_neighbours, int) or n_neighbours < 0:
+            raise ValueError(f"n_neighbours must be an integer >= 0, got {n_neighbours!r}")
+        self.features = tuple(f for f in FEATURES if f in features)  # canonical order
+        self.n_neighbours = n_neighbours if "neighbours" in features else 0
+        shape = np.array(scenario.area.shape, dtype=float) - 1.0
+        self._scale = 1.0 / np.maximum(shape, 1.0)  # lattice index -> [0, 1]
+        self._max_moves = scenario.episode.max_moves
+        low, high = [], []
+        for f in self.features:
+            size = {"position": 3, "band": 1, "destination": 3, "rate": 1, "time": 1,
+                    "neighbours": 5 * self.n_neighbours}[f]
+            lo = -1.0 if f == "neighbours" else 0.0
+            if f == "neighbours":
+                lo_block = np.tile([-1.0, -1.0, -1.0, 0.0, 0.0], self.n_neighbours)
+                low.append(lo_block)
+            else:
+                low.append(np.full(size, lo))
+            high.append(np.ones(size))
+        self.space = spaces.Box(
+            low=np.concatenate(low).astype(np.float32),
+            high=np.concatenate(high).astype(np.float32),
+            dtype=np.float32,
+        )
+        self.size = self.space.shape[0]
+
+    def encode(self, pos, dest, band, rate_ratio, t, flying) -> NDArray:
+        """(N, size) float32 observations of every slot.
+
+        Args: pos, dest (N, 3) lattice indices; band (N,); rate_ratio (N,) R / R_TH;
+        t moves done; flying (N,) bool (neighbours are flying UAVs only).
+        """
+        n = len(pos)
+        parts = []
+        for f in self.features:
+            if f == "position":
+                parts.append(pos * self._scale)
+            elif f == "band":
+                parts.append(band[:, None])
+            elif f == "destination":
+                parts.append(dest * self._scale)
+            elif f == "rate":
+                parts.append(np.minimum(rate_ratio, RATE_RATIO_CAP)[:, None] / RATE_RATIO_CAP)
+            elif f == "time":
+                parts.append(np.full((n, 1), max(self._max_moves - t, 0) / self._max_moves))
+            else:
+                parts.append(self._neighbours(pos, band, flying))
+        return np.concatenate(parts, axis=1).astype(np.float32)
+
+    def _neighbours(self, pos, band, flying) -> NDArray:
+        n, k = len(pos), self.n_neighbours
+        out = np.zeros((n, k, 5))
+        if k == 0 or n == 1:
+            return out.reshape(n, 5 * k)
+        delta = (pos[None, :, :] - pos[:, None, :]) * self._scale  # (N, N, 3): j relative to i
+        dist = np.linalg.norm(delta, axis=-1)
+        dist[:, ~flying] = np.inf
+        np.fill_diagonal(dist, np.inf)
+        order = np.argsort(dist, axis=1, kind="stable")[:, :k]  # (N, m), m = min(k, N)
+        m = order.shape[1]
+        rows = np.arange(n)[:, None]
+        present = np.isfinite(dist[rows, order])
+        out[:, :m, :3] = delta[rows, order] * present[..., None]
+        out[:, :m, 3] = band[order] * present
+        out[:, :m, 4] = present
+        return out.reshape(n, 5 * k)

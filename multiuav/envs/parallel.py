@@ -1,0 +1,391 @@
+"""``multiuav_v0``: N cellular-connected UAVs flying over one city, sharing dual-band DUs.
+
+Description
+    N UAV-UEs fly from their starts to their destinations over a city served by ground DUs
+    (3 sectors each) transmitting on 2 GHz (sub-6) and 28 GHz (mmWave). Every step each UAV
+    moves 10 m (one lattice step) and, depending on the band policy, may switch band. A step
+    whose rate is below the band's threshold is a *radio failure*. UAVs share the DUs: time
+    sharing on a cell and the bands of the other cells couple them (MODEL.md §8). With
+    ``n_uavs=1`` this is exactly the paper (Fontanesi et al., VTC 2021-Fall).
+
+Agents
+    ``uav_0`` … ``uav_{N-1}``; one shared observation space and one shared action space
+    (parameter sharing needs it).
+
+Action space
+    ``band_policy="smart"``: ``Discrete(12)``, move = a mod 6, switch = a div 6.
+    ``blind`` / ``optimal`` / ``sub6`` / ``mmwave``: ``Discrete(6)``, the move only; the band
+    follows the policy (blind: switch for the next step after a failure; optimal: each step the
+    band with the higher instantaneous rate at the new position, others' bands held fixed;
+    sub6 / mmwave: never switch). Moves: 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down. A move that
+    would leave the area or the height band leaves the UAV in place (``blocked_move`` in info).
+
+Observation space
+    float32 ``Box`` of normalised features (see :mod:`multiuav.envs.codec` for the table and
+    bounds). Default, the paper's state: (x, y, h, band) for smart, (x, y, h) otherwise, all in
+    [0, 1]; the destination (3 more, [0, 1]) is added when destinations vary (``paper-multi``).
+    Optional: ``rate`` (last step's R / R_TH, capped at 4, scaled to [0, 1]), ``time`` (moves
+    left / K), ``neighbours`` (nearest flying UAVs' relative positions and bands).
+
+Rewards
+    r = λ1 F1 + λ2 F2 + λ3 F3 with λ = (0.1, 0.8, 0.1) (``scenario.reward``): F1 = −1 per move,
+    F2 = −min(R_TH / R, 5), F3 = −1 on a band switch (:mod:`multiuav.sim.reward`). The terms
+    are in ``info["reward_terms"]``.
+
+Starting state
+    ``paper``: destination (1500, 1500, 100); start uniform over lattice points at horizontal
+    Manhattan distance 300–1000 m of it, at a uniform height in {60, …, 120} m; band sub-6.
+    ``reset(options={"start": {agent: (x, y, h)}, "destination": {agent: (x, y, h)},
+    "band": {agent: "sub6" | "mmwave"}})`` sets them (lattice points in metres).
+
+Episode end
+    An agent *terminates* when it reaches its destination and *truncates* after K = 200 moves
+    (``scenario.episode.max_moves``). Finished agents leave ``env.agents`` and stop
+    transmitting.
+
+Info (per agent, every step)
+    ``rate_bps``, ``sinr_db``, ``band`` ("sub6"/"mmwave"), ``serving_cell`` (du, sector),
+    ``los`` (to the serving DU), ``failure``, ``switched``, ``blocked_move``, ``reward_terms``
+    ({"time", "rate", "switch"}), ``rates_bps`` ({"sub6", "mmwave"}: the rate on each band
+    with the others' bands held fixed), ``position_m``, ``destination_m``, ``arrived``,
+    ``n_switches``, ``n_failures``. At reset the same keys describe the start position
+    (``failure`` there is informational, never counted).
+
+Arguments
+    ``scenario``: preset name or :class:`~multiuav.config.Scenario` (default ``"paper"``);
+    ``n_uavs`` (1); ``band_policy`` ("smart"); ``threshold``: name of the threshold set
+    (default: the scenario's, ``T3`` for the presets); ``render_mode``: None, "rgb_array",
+    "human"; ``obs_features``: tuple of feature names (default: the paper's state, see above);
+    ``n_neighbours`` (2, used with the ``neighbours`` feature); ``cache_dir``: radio-map cache;
+    ``**overrides``: nested scenario overrides, e.g. ``channel={"fading": False}``.
+
+    >>> import multiuav
+    >>> env = multiuav.parallel_env("tiny", n_uavs=2, band_policy="blind")
+    >>> obs, infos = env.reset(seed=0)
+    >>> sorted(obs), obs["uav_0"].shape, env.action_space("uav_0").n
+    (['uav_0', 'uav_1'], (3,), 6)
+
+Bad input
+    A missing action for a live agent, an action for an agent that is not live or unknown, a
+    non-integer or out-of-range action, a bad reset option → ``ValueError`` naming the agent
+    and the value. An unknown top-level reset-option key is warned about (PettingZoo's own
+    ``parallel_api_test`` passes ``{"options": 1}``).
+
+Version history
+    v0: initial release (MODEL.md of 2026-12).
+"""
+
+from __future__ import annotations
+
+import copy
+import numbers
+import warnings
+
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from multiuav.config import BAND_NAMES, Scenario
+from multiuav.envs.codec import ActionCodec, ObservationCodec, default_features
+from multiuav.envs.render import Renderer
+from multiuav.scenarios import get_scenario
+from multiuav.sim.core import Simulator, SimState, StepResult
+from multiuav.sim.reward import REWARD_TERMS
+
+__all__ = ["MultiUAVParallelEnv", "RESET_OPTIONS"]
+
+RESET_OPTIONS = ("start", "destination", "band")
+
+
+class MultiUAVParallelEnv(ParallelEnv):
+    metadata = {
+        "name": "multiuav_v0",
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "paper",
+        n_uavs: int = 1,
+        band_policy: str = "smart",
+        threshold: str | None = None,
+        render_mode: str | None = None,
+        obs_features: tuple[str, ...] | None = None,
+        n_neighbours: int = 2,
+        cache_dir: str | None = None,
+        **overrides,
+    ) -> None:
+        if threshold is not None:
+            overrides = {**overrides, "threshold": threshold}
+        self.scenario = get_scenario(scenario, overrides)
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.band_policy = band_policy
+        self.sim = Simulator(self.scenario, n_uavs, band_policy, cache_dir=cache_dir,
+                             record_history=render_mode is not None)
+        self.n_uavs = self.sim.n_uavs
+        self.possible_agents = [f"uav_{i}" for i in range(self.n_uavs)]
+        self._slot = {agent: i for i, agent in enumerate(self.possible_agents)}
+        self.agents: list[str] = []
+        features = obs_features if obs_features is not None else default_features(
+            self.scenario, band_policy)
+        self.obs_codec = ObservationCodec(self.scenario, tuple(features), n_neighbours)
+        self.action_codec = ActionCodec(band_policy)
+        self._observation_space = self.obs_codec.space
+        self._action_space = self.action_codec.space
+        self.state: SimState | None = None
+        self._seed_rng: np.random.Generator | None = None
+        self._renderer = Renderer(self.scenario) if render_mode is not None else None
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str):
+        self._check_agent_name(agent)
+        return self._observation_space
+
+    def action_space(self, agent: str):
+        self._check_agent_name(agent)
+        return self._action_space
+
+    def _check_agent_name(self, agent) -> int:
+        slot = self._slot.get(agent)
+        if slot is None:
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+        return slot
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+                raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+            self._seed_rng = np.random.default_rng(int(seed))
+            episode_seed = int(seed)
+        else:
+            if self._seed_rng is None:
+                self._seed_rng = np.random.default_rng()
+            episode_seed = int(self._seed_rng.integers(2**63 - 1))
+        starts, dests, bands = self._parse_options(options)
+        self.state = self.sim.reset(episode_seed, starts, dests, bands)
+        self.agents = list(self.possible_agents)
+        state = self.state
+        obs = self._observations(state, state.link.rate_bps[self.sim._uav, state.band])
+        infos = self._reset_infos(state)
+        if self.render_mode == "human":
+            self.render()
+        return {a: obs[i] for i, a in enumerate(self.agents)}, infos
+
+    def _parse_options(self, options):
+        if options is None:
+            return None, None, None
+        if not isinstance(options, dict):
+            raise ValueError(f"reset options must be a dict, got {options!r}")
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            warnings.warn(f"unknown reset option(s) {unknown} ignored; known: {RESET_OPTIONS}",
+                          stacklevel=3)
+        parsed = []
+        for key in ("start", "destination"):
+            per_agent = options.get(key)
+            if per_agent is None:
+                parsed.append(None)
+                continue
+            if not isinstance(per_agent, dict):
+                raise ValueError(f"reset option {key!r} must map agent -> (x, y, h), "
+                                 f"got {per_agent!r}")
+            out = {}
+            for agent, point in per_agent.items():
+                slot = self._option_slot(key, agent)
+                arr = np.asarray(point, dtype=float) if _is_point(point) else None
+                if arr is None:
+                    raise ValueError(f"reset option {key!r} for {agent}: expected (x, y, h) in "
+                                     f"metres, got {point!r}")
+                try:
+                    out[slot] = self.sim.to_lattice(arr[None])[0]
+                except ValueError:
+                    raise ValueError(
+                        f"reset option {key!r} for {agent}: {tuple(point)} is not a lattice "
+                        f"point of the area (x, y in 0..{self.scenario.area.x_max_m:g}, "
+                        f"{self.scenario.area.y_max_m:g} step {self.scenario.area.step_m:g}; "
+                        f"h in {self.scenario.area.h_min_m:g}..{self.scenario.area.h_max_m:g})"
+                    ) from None
+            parsed.append(out)
+        bands = options.get("band")
+        band_out = None
+        if bands is not None:
+            if not isinstance(bands, dict):
+                raise ValueError(f"reset option 'band' must map agent -> band, got {bands!r}")
+            band_out = {}
+            for agent, name in bands.items():
+                slot = self._option_slot("band", agent)
+                if name not in BAND_NAMES:
+                    raise ValueError(f"reset option 'band' for {agent}: must be one of "
+                                     f"{BAND_NAMES}, got {name!r}")
+                if self.band_policy in BAND_NAMES and name != self.band_policy:
+                    raise ValueError(f"reset option 'band' for {agent}: the {self.band_policy!r} "
+                                     f"policy never leaves its band, got {name!r}")
+                band_out[slot] = BAND_NAMES.index(name)
+        starts, dests = parsed
+        return starts, dests, band_out
+
+    def _option_slot(self, key, agent) -> int:
+        slot = self._slot.get(agent)
+        if slot is None:
+            raise ValueError(f"reset option {key!r}: unknown agent {agent!r}; agents are "
+                             f"{self.possible_agents}")
+        return slot
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: dict):
+        if self.state is None:
+            raise RuntimeError("call reset() before step()")
+        if not self.agents:
+            raise RuntimeError("every agent has finished; call reset()")
+        moves, switch = self._decode(actions)
+        state = self.state
+        live = self.agents
+        result = self.sim.step(state, moves, switch)
+        rate_ratio = result.rate_bps / self.sim.threshold_bps[state.band]
+        obs = self._observations(state, result.rate_bps, rate_ratio)
+        slots = [self._slot[a] for a in live]
+        rewards = result.reward.tolist()
+        term = result.terminated.tolist()
+        trunc = result.truncated.tolist()
+        observations = {a: obs[i] for a, i in zip(live, slots, strict=True)}
+        infos = self._step_infos(result, live, slots)
+        terminations = {a: term[i] for a, i in zip(live, slots, strict=True)}
+        truncations = {a: trunc[i] for a, i in zip(live, slots, strict=True)}
+        reward = {a: rewards[i] for a, i in zip(live, slots, strict=True)}
+        flying = state.flying
+        self.agents = [a for a, i in zip(live, slots, strict=True) if flying[i]]
+        if self.render_mode == "human":
+            self.render()
+        return observations, reward, terminations, truncations, infos
+
+    def _decode(self, actions):
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict agent -> action, got {type(actions)}")
+        live = set(self.agents)
+        for agent in actions:
+            if agent not in live:
+                if agent in self._slot:
+                    raise ValueError(f"action for agent {agent!r}, which is not live "
+                                     f"(finished); live agents: {self.agents}")
+                raise ValueError(f"action for unknown agent {agent!r}; agents are "
+                                 f"{self.possible_agents}")
+        raw = np.zeros(self.n_uavs, dtype=np.int64)
+        n_actions = self.action_codec.n
+        for agent in self.agents:
+            if agent not in actions:
+                raise ValueError(f"missing action for live agent {agent!r}")
+            value = actions[agent]
+            if isinstance(value, np.ndarray) and value.shape == ():
+                value = value[()]
+            if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
+                raise ValueError(f"action for {agent} must be an integer in [0, {n_actions}), "
+                                 f"got {value!r}")
+            if not 0 <= value < n_actions:
+                raise ValueError(f"action for {agent} out of range [0, {n_actions}): {value!r}")
+            raw[self._slot[agent]] = value
+        return self.action_codec.decode(raw)
+
+    # ------------------------------------------------------------------ encoding
+    def _observations(self, state: SimState, rate_bps, rate_ratio=None):
+        if rate_ratio is None:
+            rate_ratio = rate_bps / self.sim.threshold_bps[state.band]
+        return self.obs_codec.encode(state.pos, state.dest, state.band, rate_ratio, state.t,
+                                     state.flying)
+
+    def _positions_m(self, lattice):
+        return (lattice * self.sim.step_m + self.sim.origin_m).tolist()
+
+    def _step_infos(self, r: StepResult, live, slots) -> dict:
+        state = self.state
+        n_sec = self.sim.n_sectors
+        rate, sinr = r.rate_bps.tolist(), r.sinr_db.tolist()
+        rates = r.rates_bps.tolist()
+        band = state.band.tolist()
+        cell = r.serving_cell.tolist()
+        los, fail, sw = r.los.tolist(), r.failure.tolist(), r.switched.tolist()
+        blocked, terms = r.blocked.tolist(), r.terms.tolist()
+        pos, dest = self._positions_m(state.pos), self._positions_m(state.dest)
+        arrived = state.arrived.tolist()
+        n_sw, n_fail = state.n_switches.tolist(), state.n_failures.tolist()
+        infos = {}
+        for a, i in zip(live, slots, strict=True):
+            t = terms[i]
+            infos[a] = {
+                "rate_bps": rate[i], "sinr_db": sinr[i], "band": BAND_NAMES[band[i]],
+                "serving_cell": (cell[i] // n_sec, cell[i] % n_sec), "los": los[i],
+                "failure": fail[i], "switched": sw[i], "blocked_move": blocked[i],
+                "reward_terms": {"time": t[0], "rate": t[1], "switch": t[2]},
+                "rates_bps": {"sub6": rates[i][0], "mmwave": rates[i][1]},
+                "position_m": tuple(pos[i]), "destination_m": tuple(dest[i]),
+                "arrived": arrived[i], "n_switches": n_sw[i], "n_failures": n_fail[i],
+            }
+        return infos
+
+    def _reset_infos(self, state: SimState) -> dict:
+        link = state.link
+        uav = self.sim._uav
+        n = self.n_uavs
+        k = link.serving_cell[uav, state.band]
+        pos = state.pos
+        los = self.sim.radio_map.los[pos[:, 0], pos[:, 1], pos[:, 2], k // self.sim.n_sectors]
+        rate = link.rate_bps[uav, state.band]
+        result = StepResult(
+            acted=np.ones(n, bool), rate_bps=rate, sinr_db=link.sinr_db[uav, state.band],
+            rates_bps=link.rate_bps, serving_cell=k, los=los,
+            failure=rate < self.sim.threshold_bps[state.band], switched=np.zeros(n, bool),
+            blocked=np.zeros(n, bool), terms=np.zeros((n, len(REWARD_TERMS))),
+            reward=np.zeros(n), terminated=np.zeros(n, bool), truncated=np.zeros(n, bool),
+        )
+        return self._step_infos(result, self.possible_agents, list(range(n)))
+
+    # ------------------------------------------------------------------ render, misc
+    def render(self):
+        if self.render_mode is None:
+            warnings.warn("render() called with render_mode=None; pass render_mode="
+                          "'rgb_array' or 'human' to the constructor", stacklevel=2)
+            return None
+        if self.state is None:
+            raise RuntimeError("call reset() before render()")
+        state = self.state
+        title = (f"{self.metadata['name']} {self.scenario.name}: {self.band_policy}, "
+                 f"N={self.n_uavs}, step {state.t}/{self.sim.max_moves}, "
+                 f"failures {int(state.n_failures.sum())}, switches {int(state.n_switches.sum())}")
+        frame = self._renderer.frame(state.history, self.sim.to_metres(state.dest),
+                                     self.sim.step_m, self.sim.origin_m, title)
+        if self.render_mode == "human":
+            self._renderer.show(frame)
+            return None
+        return frame
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+
+    def state_copy(self) -> SimState:
+        """A deep copy of the simulator state (for planners and tests)."""
+        return copy.deepcopy(self.state)
+
+    def __getstate__(self):
+        d = self.__dict__.copy()
+        d["_renderer"] = None  # matplotlib figures do not pickle; rebuilt lazily
+        return d
+
+    def __setstate__(self, d):
+        self.__dict__.update(d)
+        if self.render_mode is not None:
+            self._renderer = Renderer(self.scenario)
+
+
+def _is_point(value) -> bool:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return arr.shape == (3,) and bool(np.all(np.isfinite(arr)))

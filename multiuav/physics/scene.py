@@ -1,0 +1,92 @@
+"""From a :class:`~multiuav.config.Scenario` to the physical scene: DUs, sectors, lattice, city.
+
+The only place that turns configuration into geometry, so every other physics module works on
+plain arrays.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from multiuav.config import CityConfig, Scenario
+from multiuav.physics.city import City, generate_p1410_city
+from multiuav.seeding import named_rng
+
+__all__ = [
+    "build_city",
+    "city_source_digest",
+    "du_positions_m",
+    "lattice_axes_m",
+    "lattice_points_m",
+    "sector_azimuths_deg",
+]
+
+
+def du_positions_m(scenario: Scenario) -> NDArray:
+    """(D, 3) DU antenna positions x, y, height."""
+    net = scenario.network
+    xy = np.asarray(net.du_xy_m, dtype=float).reshape(-1, 2)
+    return np.column_stack([xy, np.asarray(net.du_height_m, dtype=float)])
+
+
+def sector_azimuths_deg(scenario: Scenario) -> NDArray:
+    """(D, S) sector boresight azimuths from +x, counter-clockwise."""
+    net = scenario.network
+    offsets = np.asarray(net.du_azimuth_offset_deg or (0.0,) * net.n_dus, dtype=float)
+    return offsets[:, None] + np.asarray(net.sector_azimuths_deg, dtype=float)[None, :]
+
+
+def lattice_axes_m(scenario: Scenario) -> tuple[NDArray, NDArray, NDArray]:
+    """The lattice axes x (n_x,), y (n_y,), h (n_h,) of MODEL §9."""
+    area = scenario.area
+    nx, ny, nh = area.shape
+    step = area.step_m
+    return (np.arange(nx) * step, np.arange(ny) * step, area.h_min_m + np.arange(nh) * step)
+
+
+def lattice_points_m(scenario: Scenario) -> NDArray:
+    """(n_x, n_y, n_h, 3) positions of every lattice point."""
+    xs, ys, hs = lattice_axes_m(scenario)
+    grid = np.meshgrid(xs, ys, hs, indexing="ij")
+    return np.stack(grid, axis=-1)
+
+
+def build_city(scenario: Scenario) -> City:
+    """The scenario's city (MODEL §2); a P.1410 city is drawn from ``named_rng(seed, "city")``."""
+    cfg = scenario.city
+    if cfg.kind == "none":
+        return City.empty()
+    if cfg.kind == "p1410":
+        return generate_p1410_city(
+            scenario.area.x_max_m,
+            scenario.area.y_max_m,
+            cfg.alpha,
+            cfg.beta_per_km2,
+            cfg.gamma_m,
+            named_rng(scenario.seed, "city"),
+            max_height_m=cfg.max_height_m,
+            keep_clear_xy_m=np.asarray(scenario.network.du_xy_m, dtype=float),
+            clearance_m=cfg.du_clearance_m,
+        )
+    if cfg.kind == "boxes":
+        if cfg.path is not None:
+            return City.from_csv(cfg.path)
+        return City.from_boxes(np.asarray(cfg.boxes, dtype=float))
+    # raster
+    path = Path(cfg.path)  # type: ignore[arg-type]
+    heights = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, delimiter=",", ndmin=2)
+    return City.from_height_raster(heights, cfg.raster_cell_m)
+
+
+def city_source_digest(cfg: CityConfig) -> str | None:
+    """sha256 of a user city file (so the radio-map key changes when the file does)."""
+    if cfg.path is None or cfg.kind not in ("boxes", "raster"):
+        return None
+    path = Path(cfg.path)
+    if not path.is_file():
+        raise FileNotFoundError(f"scenario.city.path: no such file {str(path)!r}")
+    return hashlib.sha256(path.read_bytes()).hexdigest()

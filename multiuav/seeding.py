@@ -1,0 +1,35 @@
+"""Named, independent random streams (never the global ``np.random`` state).
+
+``named_rng(seed, "city")`` and ``named_rng(seed, "fading")`` are independent generators
+derived from one integer seed through :class:`numpy.random.SeedSequence` with a spawn key
+taken from a stable hash of the name, so adding a new stream never shifts an existing one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+
+__all__ = ["named_rng", "named_seed_sequence"]
+
+
+def _name_key(name: str) -> int:
+    return int.from_bytes(hashlib.sha256(name.encode()).digest()[:4], "little")
+
+
+def named_seed_sequence(seed: int | np.random.SeedSequence, *names: str) -> np.random.SeedSequence:
+    """The child SeedSequence of ``seed`` for the stream path ``names``."""
+    if isinstance(seed, np.random.SeedSequence):
+        base_entropy, base_key = seed.entropy, tuple(seed.spawn_key)
+    else:
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        base_entropy, base_key = int(seed), ()
+    key = base_key + tuple(_name_key(n) for n in names)
+    return np.random.SeedSequence(entropy=base_entropy, spawn_key=key)
+
+
+def named_rng(seed: int | np.random.SeedSequence, *names: str) -> np.random.Generator:
+    """An independent ``np.random.Generator`` for the stream path ``names`` of ``seed``."""
+    return np.random.default_rng(named_seed_sequence(seed, *names))

@@ -1,0 +1,337 @@
+"""The simulator: all episode state in one :class:`SimState`, all randomness handed in.
+
+One core for every view (the PettingZoo env, the Gymnasium single-UAV view, the scripted
+baselines). It knows nothing about agents' names or spaces; it works on arrays indexed by UAV.
+
+Step order (MODEL §10): apply the switch (``smart``) or the pending switch (``blind``); move;
+evaluate the link at the new position on the resulting band (``optimal`` chooses the band here);
+count failure and switch; reward; arrivals terminate, the K-th move truncates.
+
+Random streams per episode (``multiuav.seeding.named_rng(episode_seed, name)``): ``"starts"``
+(destinations when they vary, then starts) and ``"fading"`` (every link of both bands, every
+step, drawn for all N UAV slots at reset so a UAV's draws do not depend on the others': common
+random numbers across policies).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from multiuav.config import BAND_NAMES, Scenario
+from multiuav.physics.antenna import array_gain_dbi, sector_angles
+from multiuav.physics.channel import noise_power_dbm
+from multiuav.physics.linkbudget import db_to_linear, interference_mask
+from multiuav.physics.radiomap import RadioMap, get_radio_map
+from multiuav.physics.scene import du_positions_m, sector_azimuths_deg
+from multiuav.seeding import named_rng
+from multiuav.sim.coupling import LinkEvaluation, evaluate
+from multiuav.sim.reward import reward_terms
+
+__all__ = ["BAND_POLICIES", "MOVES", "SimState", "Simulator", "StepResult"]
+
+#: Lattice steps of the six moves (MODEL §9): 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down.
+MOVES = np.array(
+    [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
+)
+BAND_POLICIES: tuple[str, ...] = ("smart", "blind", "optimal", "sub6", "mmwave")
+SUB6, MMWAVE = 0, 1
+
+
+@dataclass
+class SimState:
+    """Everything that changes during an episode (arrays indexed by UAV slot)."""
+
+    episode_seed: int
+    t: int  # moves done
+    pos: NDArray  # (N, 3) lattice indices
+    dest: NDArray  # (N, 3)
+    band: NDArray  # (N,) 0 = sub6, 1 = mmwave
+    flying: NDArray  # (N,) bool: in U (not arrived, not truncated)
+    arrived: NDArray  # (N,) bool
+    pending_switch: NDArray  # (N,) bool (blind: failure last step)
+    n_switches: NDArray  # (N,) int
+    n_failures: NDArray  # (N,) int
+    fading: NDArray | None  # (K+1, [M,] 2, N, C) LoS (or all) links
+    fading_nlos: NDArray | None  # same, NLoS links, when m differs by LoS
+    link: LinkEvaluation | None = None  # at the current positions and bands
+    history: list = field(default_factory=list)  # (pos, band, failure) per step, for render
+
+    def copy(self) -> SimState:
+        return copy.deepcopy(self)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Outputs of one step for all N slots (zeros / False for UAVs that did not act)."""
+
+    acted: NDArray  # (N,) bool: flying at the start of the step
+    rate_bps: NDArray  # (N,) on the UAV's band
+    sinr_db: NDArray  # (N,)
+    rates_bps: NDArray  # (N, 2) on each band, others' bands held fixed
+    serving_cell: NDArray  # (N,) on the UAV's band
+    los: NDArray  # (N,) LoS to the serving DU
+    failure: NDArray  # (N,) bool
+    switched: NDArray  # (N,) bool
+    blocked: NDArray  # (N,) bool: the move would have left the area or height band
+    terms: NDArray  # (N, 3) reward terms (time, rate, switch)
+    reward: NDArray  # (N,)
+    terminated: NDArray  # (N,) bool: arrived this step
+    truncated: NDArray  # (N,) bool: K-th move without arriving
+
+
+class Simulator:
+    """N UAVs over one scenario with one band policy (MODEL §7–§10).
+
+    Args:
+        scenario: the scenario (physics, episode, reward).
+        n_uavs: number of UAVs N ≥ 1.
+        band_policy: ``smart`` | ``blind`` | ``optimal`` | ``sub6`` | ``mmwave``.
+        radio_map: a prebuilt map (default: :func:`~multiuav.physics.radiomap.get_radio_map`).
+        record_history: keep (positions, bands, failures) of every step in ``state.history``
+            (for rendering).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        n_uavs: int = 1,
+        band_policy: str = "smart",
+        radio_map: RadioMap | None = None,
+        cache_dir: str | None = None,
+        record_history: bool = False,
+    ) -> None:
+        if isinstance(n_uavs, bool) or not isinstance(n_uavs, int | np.integer) or n_uavs < 1:
+            raise ValueError(f"n_uavs must be an integer >= 1, got {n_uavs!r}")
+        if band_policy not in BAND_POLICIES:
+            raise ValueError(f"band_policy must be one of {BAND_POLICIES}, got {band_policy!r}")
+        self.scenario = scenario
+        self.record_history = record_history
+        self.n_uavs = int(n_uavs)
+        self.band_policy = band_policy
+        self.radio_map = radio_map if radio_map is not None else get_radio_map(
+            scenario, cache_dir=cache_dir
+        )
+        self.shape = np.array(scenario.area.shape)
+        self.max_moves = scenario.episode.max_moves
+        self.mask = interference_mask(scenario)
+        bands = list(scenario.bands)
+        self.noise_mw = np.array(
+            [db_to_linear(noise_power_dbm(b.bandwidth_hz, b.noise_figure_db)) for b in bands]
+        )
+        self.bandwidth_hz = np.array([b.bandwidth_hz for b in bands])
+        self.threshold_bps = np.array(scenario.threshold_bps)
+        self.m_los = np.array([b.nakagami_m_los for b in bands])
+        self.m_nlos = np.array([b.nakagami_m_nlos for b in bands])
+        self.full_buffer = scenario.network.coupling == "full_buffer"
+        self.steered = [b.beam == "steered" for b in bands]
+        self.n_sectors = scenario.network.n_sectors
+        self.du_xyz = du_positions_m(scenario)
+        self.sector_az = sector_azimuths_deg(scenario)
+        self.origin_m = np.array([0.0, 0.0, scenario.area.h_min_m])
+        self._uav = np.arange(self.n_uavs)
+        self._no_uav = np.zeros(self.n_uavs, dtype=bool)
+        reward = scenario.reward
+        self._weights = np.array([reward.time, reward.rate, reward.switch])
+        self.step_m = scenario.area.step_m
+        dest = scenario.episode.destination_m
+        self.fixed_dest = None if dest is None else self.to_lattice(np.array(dest)[None])[0]
+
+    # ------------------------------------------------------------------ coordinates
+    def to_metres(self, lattice: NDArray) -> NDArray:
+        return lattice * self.step_m + self.origin_m
+
+    def to_lattice(self, points_m: NDArray) -> NDArray:
+        """Lattice indices of positions in metres; ValueError if a point is off the lattice."""
+        ix, iy, ih = self.radio_map.index_of(points_m)
+        return np.stack([ix, iy, ih], axis=-1).astype(np.int64)
+
+    # ------------------------------------------------------------------ reset
+    def reset(
+        self,
+        episode_seed: int,
+        starts: dict[int, NDArray] | None = None,
+        destinations: dict[int, NDArray] | None = None,
+        bands: dict[int, int] | None = None,
+    ) -> SimState:
+        """A new episode; ``starts`` / ``destinations`` (lattice indices) / ``bands`` override
+        the drawn values for the given UAV slots."""
+        n = self.n_uavs
+        rng = named_rng(episode_seed, "starts")
+        if self.fixed_dest is not None:
+            dest = np.repeat(self.fixed_dest[None], n, axis=0)
+        else:
+            dest = np.stack([rng.integers(0, s, size=n) for s in self.shape], axis=-1)
+        for u, d in (destinations or {}).items():
+            dest[u] = d
+        pos = self._draw_starts(rng, dest)
+        for u, p in (starts or {}).items():
+            pos[u] = p
+        same = np.all(pos == dest, axis=1)
+        if np.any(same):
+            u = int(np.flatnonzero(same)[0])
+            raise ValueError(
+                f"uav_{u}: start equals destination {tuple(self.to_metres(dest[u]).tolist())}"
+            )
+        initial = BAND_NAMES.index(self.scenario.episode.initial_band)
+        if self.band_policy in ("sub6", "mmwave"):
+            initial = BAND_NAMES.index(self.band_policy)
+        band = np.full(n, initial, dtype=np.int64)
+        for u, b in (bands or {}).items():
+            band[u] = b
+        fading, fading_nlos = self._draw_fading(named_rng(episode_seed, "fading"))
+        state = SimState(
+            episode_seed=int(episode_seed), t=0, pos=pos, dest=dest, band=band,
+            flying=np.ones(n, dtype=bool), arrived=np.zeros(n, dtype=bool),
+            pending_switch=np.zeros(n, dtype=bool), n_switches=np.zeros(n, dtype=np.int64),
+            n_failures=np.zeros(n, dtype=np.int64), fading=fading, fading_nlos=fading_nlos,
+        )
+        state.link = self._links(state, 0, state.flying)
+        if self.record_history:
+            state.history.append((pos.copy(), band.copy(), np.zeros(n, dtype=bool)))
+        return state
+
+    def _draw_starts(self, rng: np.random.Generator, dest: NDArray) -> NDArray:
+        """Uniform over lattice points at Manhattan distance [min, max] of the destination
+        (horizontal), at a uniform height level (MODEL §9). Rejection sampling, vectorised."""
+        ep = self.scenario.episode
+        lo = int(np.ceil(ep.start_min_manhattan_m / self.step_m - 1e-9))
+        hi = int(np.floor(ep.start_max_manhattan_m / self.step_m + 1e-9))
+        n = len(dest)
+        pos = np.zeros((n, 3), dtype=np.int64)
+        todo = np.arange(n)
+        for _ in range(10_000):
+            if todo.size == 0:
+                break
+            offset = rng.integers(-hi, hi + 1, size=(todo.size, 2))
+            manhattan = np.abs(offset).sum(axis=1)
+            xy = dest[todo, :2] + offset
+            ok = (manhattan >= lo) & (manhattan <= hi) & np.all(
+                (xy >= 0) & (xy < self.shape[:2]), axis=1
+            )
+            pos[todo[ok], :2] = xy[ok]
+            todo = todo[~ok]
+        if todo.size:
+            raise ValueError(
+                f"no start within Manhattan distance [{ep.start_min_manhattan_m}, "
+                f"{ep.start_max_manhattan_m}] m of destination "
+                f"{self.to_metres(dest[todo[0]])} inside the area"
+            )
+        pos[:, 2] = rng.integers(0, self.shape[2], size=n)
+        return pos
+
+    def _draw_fading(self, rng: np.random.Generator):
+        if not self.scenario.channel.fading:
+            return None, None
+        draws = () if self.scenario.channel.rate == "instantaneous" else (
+            self.scenario.channel.ergodic_draws,
+        )
+        shape = (self.max_moves + 1, *draws, self.n_uavs, self.radio_map.n_cells)
+        los = np.stack([rng.gamma(m, 1.0 / m, size=shape) for m in self.m_los], axis=-3)
+        if np.array_equal(self.m_los, self.m_nlos):
+            return los, None
+        nlos = np.stack([rng.gamma(m, 1.0 / m, size=shape) for m in self.m_nlos], axis=-3)
+        return los, nlos
+
+    # ------------------------------------------------------------------ links
+    def _links(self, state: SimState, t: int, flying: NDArray) -> LinkEvaluation:
+        ix, iy, ih = state.pos.T
+        rm = self.radio_map
+        fading = None
+        if state.fading is not None:
+            fading = state.fading[t]
+            if state.fading_nlos is not None:
+                los_cells = np.repeat(rm.los[ix, iy, ih], self.n_sectors, axis=-1)  # (N, C)
+                fading = np.where(los_cells, fading, state.fading_nlos[t])
+        serving_cell = rm.serving_cell[:, ix, iy, ih]
+        ratios = tuple(
+            self._steer_ratio(state.pos, serving_cell[b], b)
+            if self.steered[b] and self.n_uavs > 1 else None
+            for b in range(2)
+        )
+        return evaluate(
+            rm.rsrp_mw[:, ix, iy, ih], rm.serving_rsrp_mw[:, ix, iy, ih], serving_cell,
+            state.band, flying, fading, self.mask, self.noise_mw, self.bandwidth_hz,
+            self.full_buffer, ratios,
+        )
+
+    def _steer_ratio(self, pos: NDArray, serving: NDArray, b: int) -> NDArray:
+        """(N_u, N_v): gain at u of v's serving cell with its beam on v, over its fixed gain."""
+        band = self.scenario.bands[b]
+        points = self.to_metres(pos)
+        theta, phi = sector_angles(self.du_xyz, points, self.sector_az)  # (N, D), (N, D, S)
+        du_v, sec_v = serving // self.n_sectors, serving % self.n_sectors
+        theta_u = theta[:, du_v]  # (N_u, N_v)
+        phi_u = phi[:, du_v, sec_v]
+        v = np.arange(len(pos))
+        tilt = theta[v, du_v] - 90.0
+        scan = np.clip(phi[v, du_v, sec_v], -band.max_scan_deg, band.max_scan_deg)
+        steer = array_gain_dbi(theta_u, phi_u, band.n_rows, band.n_cols, tilt, scan)
+        fixed = array_gain_dbi(theta_u, phi_u, band.n_rows, band.n_cols, band.tilt_deg, 0.0)
+        return db_to_linear(steer - fixed)
+
+    # ------------------------------------------------------------------ step
+    def step(self, state: SimState, moves: NDArray, switch: NDArray | None = None) -> StepResult:
+        """Advance every flying UAV by one move (in place).
+
+        ``moves``: (N,) ints in 0..5 (entries of UAVs not flying are ignored); ``switch``:
+        (N,) bool switch requests, used by the ``smart`` policy only.
+        """
+        acted = state.flying
+        if not acted.any():
+            raise RuntimeError("step() called after every UAV has finished; call reset()")
+        uav = self._uav
+        if self.band_policy == "smart" and switch is not None:
+            switched = acted & switch
+        elif self.band_policy == "blind":
+            switched = acted & state.pending_switch
+        else:
+            switched = self._no_uav
+        band = state.band ^ switched  # 0 <-> 1
+
+        target = state.pos + MOVES[moves]
+        move_ok = acted & ((target >= 0) & (target < self.shape)).all(axis=1)
+        blocked = acted & ~move_ok
+        before = np.abs(state.pos - state.dest).sum(axis=1)
+        pos = np.where(move_ok[:, None], target, state.pos)
+        state.pos, state.band, state.t = pos, band, state.t + 1
+
+        link = self._links(state, state.t, acted)
+        if self.band_policy == "optimal":
+            rates = link.rate_bps
+            better = acted & (rates[uav, 1 - band] > rates[uav, band])
+            if better.any():
+                band = state.band = band ^ better
+                switched = better
+                if self.n_uavs > 1:  # the others' bands changed too: final rates use them all
+                    link = self._links(state, state.t, acted)
+        state.link = link
+
+        rate = link.rate_bps[uav, band]
+        threshold = self.threshold_bps[band]
+        failure = acted & (rate < threshold)
+        if self.band_policy == "blind":
+            state.pending_switch = failure
+        state.n_switches = state.n_switches + switched
+        state.n_failures = state.n_failures + failure
+
+        progress = before - np.abs(pos - state.dest).sum(axis=1)
+        terms = reward_terms(self.scenario.reward, acted, progress, rate, threshold, switched)
+        arrived = acted & (pos == state.dest).all(axis=1)
+        flying = acted & ~arrived
+        truncated = flying if state.t >= self.max_moves else self._no_uav
+        state.arrived = state.arrived | arrived
+        state.flying = flying & ~truncated
+        serving = link.serving_cell[uav, band]
+        los = self.radio_map.los[pos[:, 0], pos[:, 1], pos[:, 2], serving // self.n_sectors]
+        if self.record_history:
+            state.history.append((pos.copy(), band.copy(), failure))
+        return StepResult(
+            acted=acted, rate_bps=rate * acted, sinr_db=link.sinr_db[uav, band],
+            rates_bps=link.rate_bps * acted[:, None], serving_cell=serving, los=los,
+            failure=failure, switched=switched, blocked=blocked, terms=terms,
+            reward=terms @ self._weights, terminated=arrived, truncated=truncated,
+        )

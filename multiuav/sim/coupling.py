@@ -1,0 +1,154 @@
+"""N UAVs sharing the DUs: time sharing, band activity and the SINR of every UAV (MODEL §8).
+
+One step, U = the UAVs still flying, b_u / k_u = band and serving cell of UAV u:
+
+* a cell k serving n_k ≥ 1 UAVs gives each 1/n_k of the time (τ_u = 1/n_{k_u}) and in each
+  UAV's slot transmits on that UAV's band: a_k^b = |{u : k_u = k, b_u = b}| / n_k;
+* a cell serving nobody follows the CU's network band mix: a_k^b = |{u ∈ U : b_u = b}| / |U|;
+* ``coupling = "full_buffer"``: every cell transmits on both bands all the time (a = 1);
+  UAVs couple only through time sharing.
+
+SINR_u = g_{k_u} P̄_{k_u} / (N_b + Σ_{j ≠ k_u} a_j^b g_j P̄_j) and R_u = τ_u B_b log2(1 + SINR_u).
+
+:func:`evaluate` computes, for every UAV u and *both* bands o, the rate u would get on band o at
+its position with every other UAV's band held fixed — the "optimal" oracle's choice and the
+``rates_bps`` info — in one vectorised pass (no Python loop over UAVs, cells or links). The
+actual rate of u is the entry o = b_u. For N = 1 every interferer has a = 1 and τ = 1: the paper.
+
+Steered mmWave beams (MODEL §5): a busy cell's beam points at the UAV(s) it serves, so the
+interference it causes at u is the fixed-beam RSRP times the gain ratio G(beam at v) / G(fixed)
+averaged over its served UAVs v (time-weighted); idle cells keep the fixed beam.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["LinkEvaluation", "evaluate"]
+
+
+@dataclass(frozen=True)
+class LinkEvaluation:
+    """Per UAV u and band option o (shapes (N, 2))."""
+
+    rate_bps: NDArray
+    sinr_db: NDArray
+    serving_cell: NDArray  # (N, 2) int: the cell that would serve u on band o
+    share: NDArray  # (N, 2) time share τ
+
+
+def evaluate(
+    rsrp_mw: NDArray,
+    serving_rsrp_mw: NDArray,
+    serving_cell: NDArray,
+    band: NDArray,
+    flying: NDArray,
+    fading: NDArray | None,
+    mask: NDArray,
+    noise_mw: NDArray,
+    bandwidth_hz: NDArray,
+    full_buffer: bool,
+    steer_ratio: tuple[NDArray | None, NDArray | None] = (None, None),
+) -> LinkEvaluation:
+    """Rates of every UAV on both bands (MODEL §7–§8).
+
+    Args:
+        rsrp_mw: (2, N, C) mean RSRP of every cell at each UAV, fixed beams, mW.
+        serving_rsrp_mw: (2, N, C) RSRP a cell gives the UAV it serves (steered if steered).
+        serving_cell: (2, N) int, the cell each UAV associates with on each band.
+        band: (N,) int current band of each UAV (0 = sub6, 1 = mmwave).
+        flying: (N,) bool, UAVs in U (still flying; others neither transmit nor count).
+        fading: (..., 2, N, C) power gains of every link (leading axes = ergodic draws, whose
+            rates are averaged), or None for no fading.
+        mask: (C, C) bool, [k, j] = cell j interferes with a UAV served by k.
+        noise_mw: (2,) noise power per band.  bandwidth_hz: (2,).
+        full_buffer: the ``full_buffer`` coupling (a = 1 everywhere).
+        steer_ratio: per band, None (fixed beam) or (N_u, N_v) gain ratio at u of the cell
+            serving v when that cell's beam points at v, over its fixed-beam gain.
+    """
+    k_opt = serving_cell.astype(np.intp, copy=False)  # (2, N)
+    if np.count_nonzero(flying) <= 1:
+        # |U| ≤ 1: nobody to share a cell with, every interferer active (a = 1, τ = 1) in both
+        # coupling modes — exactly the paper's single-UAV case.
+        activity, share = None, np.ones(k_opt.shape)
+    else:
+        activity, share = coupled_activity(k_opt, band, flying, full_buffer, steer_ratio,
+                                           rsrp_mw.shape[2])
+    two, n_uavs = k_opt.shape
+    b_idx = _BAND_INDEX[:, None]
+    u_idx = np.arange(n_uavs)[None, :]
+    weight = rsrp_mw * mask[k_opt]  # (2, N, C) interferers' mean power
+    if activity is not None:
+        weight = weight * activity
+    p_serv = serving_rsrp_mw[b_idx, u_idx, k_opt]  # (2, N)
+    if fading is None:
+        sinr = p_serv / (noise_mw[:, None] + weight.sum(axis=-1))
+        spectral = np.log2(1.0 + sinr)
+    else:
+        signal = fading[..., b_idx, u_idx, k_opt] * p_serv
+        interference = (fading * weight).sum(axis=-1)
+        sinr = signal / (noise_mw[:, None] + interference)
+        spectral = np.log2(1.0 + sinr)
+        if spectral.ndim > 2:  # ergodic: average the spectral efficiency over the draws
+            spectral = spectral.reshape(-1, two, n_uavs).mean(axis=0)
+            sinr = np.exp2(spectral) - 1.0  # SINR equivalent of the averaged rate (info only)
+    rate = (share * bandwidth_hz[:, None]) * spectral
+    return LinkEvaluation(rate_bps=rate.T, sinr_db=10.0 * np.log10(sinr).T, serving_cell=k_opt.T,
+                          share=share.T)
+
+
+_BAND_INDEX = np.arange(2)
+
+
+def coupled_activity(
+    k_opt: NDArray,
+    band: NDArray,
+    flying: NDArray,
+    full_buffer: bool,
+    steer_ratio: tuple[NDArray | None, NDArray | None],
+    n_cells: int,
+) -> tuple[NDArray, NDArray]:
+    """Activity a_j (2, N, C) of every cell j on band o as seen by u choosing band o, and
+    u's time share τ (2, N) on option o, every other UAV's band held fixed (MODEL §8)."""
+    n_uavs = k_opt.shape[1]
+    uav = np.arange(n_uavs)
+    k_cur = k_opt[band, uav]  # (N,)
+    flying_f = flying.astype(float)
+    # cnt[b, j]: UAVs in U served by cell j on band b.
+    cnt = np.bincount(band * n_cells + k_cur, weights=flying_f, minlength=2 * n_cells).reshape(
+        2, n_cells
+    )
+    own = np.zeros((n_uavs, n_cells))
+    own[uav, k_cur] = flying_f  # u's own membership, removed for its counterfactuals
+    n_others = cnt.sum(axis=0)[None, :] - own  # (N, C)
+    joins = k_opt[:, :, None] == np.arange(n_cells)  # (2, N, C): u joins k_opt[o, u]
+    n_served = n_others[None] + joins  # (2, N, C)
+    share = 1.0 / n_served[_BAND_INDEX[:, None], uav[None, :], k_opt]  # (2, N)
+    on_band = (band[None, :] == _BAND_INDEX[:, None]).astype(float)  # (2, N)
+    if full_buffer:
+        busy = np.ones((2, n_uavs, n_cells))
+    else:
+        # Busy part: UAVs other than u that cell j serves on band o.
+        busy = cnt[:, None, :] - own[None] * on_band[:, :, None]  # (2, N, C)
+    for o, ratio in enumerate(steer_ratio):
+        if ratio is None:
+            continue
+        # Σ_{v ≠ u, v ∈ U, b_v = o (any band if full buffer), k_v = j} ratio[u, v]
+        serves = np.zeros((n_uavs, n_cells))
+        serves[uav, k_cur] = flying_f if full_buffer else flying_f * on_band[o]
+        busy_o = (ratio * (1.0 - np.eye(n_uavs))) @ serves  # (N, C)
+        if full_buffer:  # busy cells: beam time-averaged over their UAVs; idle: fixed beam
+            busy[o] = np.where(n_others > 0, busy_o / np.maximum(n_others, 1.0), 1.0)
+        else:
+            busy[o] = busy_o
+    if full_buffer:
+        return busy, share
+    # Network band mix seen by u when u is on band o: u counted once, on band o.
+    others_on = cnt.sum(axis=1)[:, None] - flying_f[None, :] * on_band  # (2, N)
+    u_size = cnt.sum() - flying_f + 1.0  # (N,)
+    idle = (others_on + 1.0) / u_size[None, :]  # (2, N)
+    activity = np.where(n_served > 0, busy / np.maximum(n_served, 1.0), idle[:, :, None])
+    return activity, share

@@ -1,0 +1,89 @@
+"""Path loss, LoS probability, noise, shadowing and fading against test_vectors.json."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from multiuav.physics.channel import (
+    mmwave_pathloss_db,
+    nakagami_power_gain,
+    noise_power_dbm,
+    shadowing_sigma_db,
+    uma_av_los_probability,
+    uma_av_pathloss_db,
+)
+
+TOL_DB = 1e-3
+
+
+def test_noise_per_band(vectors):
+    assert noise_power_dbm(180e3) == pytest.approx(vectors["noise_dbm"]["sub6"], abs=TOL_DB)
+    assert noise_power_dbm(1.8e6) == pytest.approx(vectors["noise_dbm"]["mmw"], abs=TOL_DB)
+    assert noise_power_dbm(180e3, 7.0) == pytest.approx(vectors["noise_dbm"]["sub6"] + 7.0)
+
+
+def test_noise_rejects_bad_bandwidth():
+    with pytest.raises(ValueError, match="bandwidth_hz"):
+        noise_power_dbm(-1.0)
+
+
+def test_uma_av_pathloss_vectors(vectors):
+    rows = vectors["pl_uma_av"]
+    d, h, fc = (np.array([r[k] for r in rows]) for k in ("d3d", "h", "fc_ghz"))
+    np.testing.assert_allclose(
+        uma_av_pathloss_db(d, h, fc, True), [r["pl_los"] for r in rows], atol=TOL_DB
+    )
+    np.testing.assert_allclose(
+        uma_av_pathloss_db(d, h, fc, False), [r["pl_nlos"] for r in rows], atol=TOL_DB
+    )
+    np.testing.assert_allclose(
+        shadowing_sigma_db("uma_av", h, True), [r["sigma_sf_los"] for r in rows], atol=TOL_DB
+    )
+
+
+def test_uma_av_nlos_is_clamped_to_los():
+    # Very short links at 120 m: the extrapolated NLoS formula falls below LoS (MODEL A4).
+    d = np.array([30.0, 60.0, 100.0])
+    assert np.all(uma_av_pathloss_db(d, 120.0, 2.0, False) >= uma_av_pathloss_db(d, 120.0, 2.0, True))
+
+
+def test_ns3_uma_cross_check(vectors):
+    # ns-3 ThreeGppUma: BS (0, 0, 25), UT (d, 0, 1.5), 5 GHz, 0 dBm -> rx power = -PL_LoS.
+    for row in vectors["xcheck_ns3_uma_los"]:
+        d3d = np.hypot(row["d2d"], 25.0 - 1.5)
+        assert -uma_av_pathloss_db(d3d, 1.5, 5.0, True) == pytest.approx(row["ns3"], abs=TOL_DB)
+
+
+def test_uma_av_los_probability_vectors(vectors):
+    for row in vectors["plos_uma_av"]:
+        assert uma_av_los_probability(row["d2d"], row["h"]) == pytest.approx(row["plos"], abs=1e-9)
+
+
+def test_mmwave_pathloss_vectors(vectors):
+    rows = vectors["pl_mmw"]
+    d = np.array([r["d3d"] for r in rows])
+    for model, prefix in (("akdeniz28", "akdeniz"), ("ci28", "ci")):
+        for los, suffix in ((True, "los"), (False, "nlos")):
+            np.testing.assert_allclose(
+                mmwave_pathloss_db(d, los, model), [r[f"{prefix}_{suffix}"] for r in rows],
+                atol=TOL_DB,
+            )
+
+
+def test_mmwave_unknown_model():
+    with pytest.raises(ValueError, match="unknown mmWave path-loss model 'x'"):
+        mmwave_pathloss_db(100.0, True, "x")
+
+
+def test_mmwave_shadowing_sigma():
+    np.testing.assert_allclose(shadowing_sigma_db("akdeniz28", 100.0, [True, False]), [5.8, 8.7])
+
+
+@pytest.mark.parametrize("m", [1.0, 3.0])
+def test_nakagami_power_has_unit_mean_and_gamma_variance(m):
+    rng = np.random.default_rng(1)
+    g = nakagami_power_gain(rng, m, size=200_000)
+    assert g.mean() == pytest.approx(1.0, rel=0.01)
+    assert g.var() == pytest.approx(1.0 / m, rel=0.03)  # Gamma(m, 1/m): variance 1/m
+    assert np.all(g >= 0)
