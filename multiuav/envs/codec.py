@@ -71,6 +71,7 @@ class ObservationCodec:
         if isinstance(n_neighbours, bool) or not isinstance(n_neighbours, int) or n_neighbours < 0:
             raise ValueError(f"n_neighbours must be an integer >= 0, got {n_neighbours!r}")
         self.features = tuple(f for f in FEATURES if f in features)  # canonical order
+        self.uses_rate = "rate" in self.features
         self.n_neighbours = n_neighbours if "neighbours" in features else 0
         shape = np.array(scenario.area.shape, dtype=float) - 1.0
         self._scale = 1.0 / np.maximum(shape, 1.0)  # lattice index -> [0, 1]
@@ -96,10 +97,16 @@ class ObservationCodec:
     def encode(self, pos, dest, band, rate_ratio, t, flying) -> NDArray:
         """(N, size) float32 observations of every slot.
 
-        Args: pos, dest (N, 3) lattice indices; band (N,); rate_ratio (N,) R / R_TH;
-        t moves done; flying (N,) bool (neighbours are flying UAVs only).
+        Args: pos, dest (N, 3) lattice indices; band (N,); rate_ratio (N,) R / R_TH (only
+        read with the ``rate`` feature); t moves done; flying (N,) bool (neighbours are flying
+        UAVs only).
         """
         n = len(pos)
+        if self.features == ("position", "band"):  # the paper's smart state: the hot path
+            out = np.empty((n, 4), dtype=np.float32)
+            out[:, :3] = pos * self._scale
+            out[:, 3] = band
+            return out
         parts = []
         for f in self.features:
             if f == "position":

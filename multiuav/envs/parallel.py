@@ -170,6 +170,7 @@ class MultiUAVParallelEnv(ParallelEnv):
             episode_seed = int(self._seed_rng.integers(2**63 - 1))
         starts, dests, bands = self._parse_options(options)
         self.state = self.sim.reset(episode_seed, starts, dests, bands)
+        self._dest_m = self._positions_m(self.state.dest)
         self.agents = list(self.possible_agents)
         state = self.state
         obs = self._observations(state, state.link.rate_bps[self.sim._uav, state.band])
@@ -248,17 +249,17 @@ class MultiUAVParallelEnv(ParallelEnv):
         state = self.state
         live = self.agents
         result = self.sim.step(state, moves, switch)
-        rate_ratio = result.rate_bps / self.sim.threshold_bps[state.band]
-        obs = self._observations(state, result.rate_bps, rate_ratio)
+        obs = self._observations(state, result.rate_bps)
         slots = [self._slot[a] for a in live]
-        rewards = result.reward.tolist()
-        term = result.terminated.tolist()
-        trunc = result.truncated.tolist()
-        observations = {a: obs[i] for a, i in zip(live, slots, strict=True)}
         infos = self._step_infos(result, live, slots)
-        terminations = {a: term[i] for a, i in zip(live, slots, strict=True)}
-        truncations = {a: trunc[i] for a, i in zip(live, slots, strict=True)}
-        reward = {a: rewards[i] for a, i in zip(live, slots, strict=True)}
+        rewards, term, trunc = (result.reward.tolist(), result.terminated.tolist(),
+                                result.truncated.tolist())
+        observations, reward, terminations, truncations = {}, {}, {}, {}
+        for a, i in zip(live, slots, strict=True):
+            observations[a] = obs[i]
+            reward[a] = rewards[i]
+            terminations[a] = term[i]
+            truncations[a] = trunc[i]
         flying = state.flying
         self.agents = [a for a, i in zip(live, slots, strict=True) if flying[i]]
         if self.render_mode == "human":
@@ -282,25 +283,28 @@ class MultiUAVParallelEnv(ParallelEnv):
             if agent not in actions:
                 raise ValueError(f"missing action for live agent {agent!r}")
             value = actions[agent]
-            if isinstance(value, np.ndarray) and value.shape == ():
-                value = value[()]
-            if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
-                raise ValueError(f"action for {agent} must be an integer in [0, {n_actions}), "
-                                 f"got {value!r}")
+            if type(value) is not int:  # fast path for plain ints; else validate the type
+                if isinstance(value, np.ndarray) and value.shape == ():
+                    value = value[()]
+                if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral):
+                    raise ValueError(f"action for {agent} must be an integer in "
+                                     f"[0, {n_actions}), got {value!r}")
             if not 0 <= value < n_actions:
                 raise ValueError(f"action for {agent} out of range [0, {n_actions}): {value!r}")
             raw[self._slot[agent]] = value
         return self.action_codec.decode(raw)
 
     # ------------------------------------------------------------------ encoding
-    def _observations(self, state: SimState, rate_bps, rate_ratio=None):
-        if rate_ratio is None:
+    def _observations(self, state: SimState, rate_bps):
+        rate_ratio = None
+        if self.obs_codec.uses_rate:
             rate_ratio = rate_bps / self.sim.threshold_bps[state.band]
         return self.obs_codec.encode(state.pos, state.dest, state.band, rate_ratio, state.t,
                                      state.flying)
 
-    def _positions_m(self, lattice):
-        return (lattice * self.sim.step_m + self.sim.origin_m).tolist()
+    def _positions_m(self, lattice) -> list[tuple[float, float, float]]:
+        step, h0 = self.sim.step_m, self.sim.origin_m[2]
+        return [(x * step, y * step, h0 + h * step) for x, y, h in lattice.tolist()]
 
     def _step_infos(self, r: StepResult, live, slots) -> dict:
         state = self.state
@@ -311,7 +315,7 @@ class MultiUAVParallelEnv(ParallelEnv):
         cell = r.serving_cell.tolist()
         los, fail, sw = r.los.tolist(), r.failure.tolist(), r.switched.tolist()
         blocked, terms = r.blocked.tolist(), r.terms.tolist()
-        pos, dest = self._positions_m(state.pos), self._positions_m(state.dest)
+        pos, dest = self._positions_m(state.pos), self._dest_m
         arrived = state.arrived.tolist()
         n_sw, n_fail = state.n_switches.tolist(), state.n_failures.tolist()
         infos = {}
@@ -323,7 +327,7 @@ class MultiUAVParallelEnv(ParallelEnv):
                 "failure": fail[i], "switched": sw[i], "blocked_move": blocked[i],
                 "reward_terms": {"time": t[0], "rate": t[1], "switch": t[2]},
                 "rates_bps": {"sub6": rates[i][0], "mmwave": rates[i][1]},
-                "position_m": tuple(pos[i]), "destination_m": tuple(dest[i]),
+                "position_m": pos[i], "destination_m": dest[i],
                 "arrived": arrived[i], "n_switches": n_sw[i], "n_failures": n_fail[i],
             }
         return infos

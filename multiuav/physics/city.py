@@ -360,8 +360,9 @@ class City:
             min(z(t_in), z(t_out)) < height. Touching a wall, an edge or a roof over a zero
             length (grazing) does not block.
 
-        Each segment is tested only against the boxes in the index cells it visits below the
-        tallest roof; work is done in fixed-size chunks, so memory stays bounded.
+        Each segment is tested only against the boxes of the index cells it crosses below the
+        tallest roof, and only in cells it does not pass entirely above; work is done in
+        fixed-size chunks, so memory stays bounded whatever the number of segments.
         """
         starts = np.asarray(starts_m, dtype=np.float64)
         ends = np.asarray(ends_m, dtype=np.float64)
@@ -569,8 +570,8 @@ class _CellWalk:
             t_per_row = np.where(dv != 0, 1.0 / np.abs(dv), 0.0)
         # The m-th vertical crossing (m = 1..n_u) enters column col0 + su·m through the line
         # u = col0 + su·m + (su < 0) at t = t_at_u + m·t_per_col; horizontal ones alike.
-        t_at_u = (self.col0 + (su < 0) - us) * np.where(du != 0, su * t_per_col, 0.0)
-        t_at_v = (self.row0 + (sv < 0) - vs) * np.where(dv != 0, sv * t_per_row, 0.0)
+        t_at_u = (self.col0 + (su < 0) - us) * su * t_per_col
+        t_at_v = (self.row0 + (sv < 0) - vs) * sv * t_per_row
         # The coordinate across the line there, nudged along the travel direction to name the
         # cell entered.
         self.v_at_u = vs + t_at_u * dv + _WALK_EPS * sv
@@ -655,8 +656,8 @@ def _slab_blocks(sx, sy, sz, dx, dy, dz, x0, y0, x1, y1, height) -> np.ndarray:
     t ∈ [0, 1]?
 
     Axis-parallel segments rely on IEEE arithmetic: with dx = 0 the x slab is (-inf, inf) when
-    x0 < sx < x1, empty (both bounds ±inf on one side) when sx is outside, and NaN when sx lies
-    on a wall, which makes every comparison below False — grazing a wall does not block.
+    x0 < sx < x1, empty (both bounds +inf, or both -inf) when sx is outside, and NaN when sx
+    lies on a wall, which makes every comparison below False: grazing a wall does not block.
     """
     with np.errstate(divide="ignore", invalid="ignore"):
         tx0 = (x0 - sx) / dx
@@ -742,11 +743,11 @@ def generate_p1410_city(
         )
     keep_clear = np.zeros((0, 2))
     if keep_clear_xy_m is not None:
-        keep_clear = np.array(keep_clear_xy_m, dtype=np.float64).reshape(-1, 2)
-        if np.ndim(keep_clear_xy_m) != 2 or np.shape(keep_clear_xy_m)[1] != 2:
-            raise ValueError(
-                f"keep_clear_xy_m must have shape (K, 2), got {np.shape(keep_clear_xy_m)}"
-            )
+        keep_clear = np.array(keep_clear_xy_m, dtype=np.float64)
+        if keep_clear.size == 0:
+            keep_clear = keep_clear.reshape(0, 2)
+        if keep_clear.ndim != 2 or keep_clear.shape[1] != 2:
+            raise ValueError(f"keep_clear_xy_m must have shape (K, 2), got {keep_clear.shape}")
         if not np.all(np.isfinite(keep_clear)):
             raise ValueError(f"keep_clear_xy_m must be finite, got {keep_clear.tolist()}")
 

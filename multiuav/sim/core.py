@@ -49,6 +49,8 @@ class SimState:
     t: int  # moves done
     pos: NDArray  # (N, 3) lattice indices
     dest: NDArray  # (N, 3)
+    point: NDArray  # (N,) flat lattice index of pos
+    dest_point: NDArray  # (N,) flat lattice index of dest
     band: NDArray  # (N,) 0 = sub6, 1 = mmwave
     flying: NDArray  # (N,) bool: in U (not arrived, not truncated)
     arrived: NDArray  # (N,) bool
@@ -64,7 +66,7 @@ class SimState:
         return copy.deepcopy(self)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class StepResult:
     """Outputs of one step for all N slots (zeros / False for UAVs that did not act)."""
 
@@ -81,6 +83,54 @@ class StepResult:
     reward: NDArray  # (N,)
     terminated: NDArray  # (N,) bool: arrived this step
     truncated: NDArray  # (N,) bool: K-th move without arriving
+
+
+_POWERS: dict[tuple[str, bytes], tuple[NDArray, NDArray]] = {}
+
+
+def _per_point_powers(radio_map: RadioMap, mask: NDArray) -> tuple[NDArray, NDArray]:
+    """Per lattice point and band: every cell's mean RSRP masked to the interferers of the
+    serving cell (2, P, C), and the serving cell's RSRP (2, P). Shared by every simulator of
+    one radio map and interference scope in the process (read-only)."""
+    key = (radio_map.key, mask.tobytes())
+    if key not in _POWERS:
+        n_points = int(np.prod(radio_map.shape))
+        serving = radio_map.serving_cell.reshape(2, n_points).astype(np.intp)
+        rsrp = radio_map.rsrp_mw.reshape(2, n_points, -1)
+        interferer = rsrp * mask[serving]
+        signal = np.take_along_axis(radio_map.serving_rsrp_mw.reshape(2, n_points, -1),
+                                    serving[..., None], -1)[..., 0]
+        interferer.setflags(write=False)
+        signal.setflags(write=False)
+        _POWERS.clear()  # keep one scenario's arrays at a time (they are ~70 MB for paper)
+        _POWERS[key] = (interferer, signal)
+    return _POWERS[key]
+
+
+_MOVE_TABLES: dict[tuple[int, int, int], tuple[NDArray, NDArray]] = {}
+
+
+def _move_table(shape: tuple[int, int, int]) -> tuple[NDArray, NDArray]:
+    """Lattice coordinates (P, 3) of every flat index and the flat index after each of the six
+    moves (P, 6), equal to the start where the move would leave the lattice (MODEL §9)."""
+    shape = tuple(int(n) for n in shape)
+    if shape not in _MOVE_TABLES:
+        _MOVE_TABLES[shape] = _build_move_table(shape)
+    return _MOVE_TABLES[shape]
+
+
+def _build_move_table(shape: tuple[int, int, int]) -> tuple[NDArray, NDArray]:
+    coords = np.stack(np.meshgrid(*(np.arange(n) for n in shape), indexing="ij"), axis=-1)
+    coords = coords.reshape(-1, 3)
+    strides = np.array([shape[1] * shape[2], shape[2], 1])
+    target = coords[:, None, :] + MOVES[None, :, :]  # (P, 6, 3)
+    inside = np.all((target >= 0) & (target < np.array(shape)), axis=-1)
+    flat = target @ strides
+    own = np.arange(len(coords))[:, None]
+    table = np.where(inside, flat, own).astype(np.intp)
+    coords.setflags(write=False)
+    table.setflags(write=False)
+    return coords, table
 
 
 class Simulator:
@@ -134,11 +184,28 @@ class Simulator:
         self.origin_m = np.array([0.0, 0.0, scenario.area.h_min_m])
         self._uav = np.arange(self.n_uavs)
         self._no_uav = np.zeros(self.n_uavs, dtype=bool)
+        # Flat views of the radio map: one gather per quantity and step.
+        rm = self.radio_map
+        n_points = int(np.prod(rm.shape))
+        nx, ny, nh = rm.shape
+        self._lattice_strides = np.array([ny * nh, nh, 1])
+        self._serving_flat = rm.serving_cell.reshape(2, n_points).astype(np.intp)
+        self._interferer_flat, self._signal_flat = _per_point_powers(rm, self.mask)
+        self._los_flat = rm.los.reshape(n_points, -1)
+        self._any_steered = any(b.beam == "steered" for b in scenario.bands)
+        self._coords, self._next_point = _move_table(rm.shape)
+        self._no_steering = (None, None)
         reward = scenario.reward
         self._weights = np.array([reward.time, reward.rate, reward.switch])
         self.step_m = scenario.area.step_m
         dest = scenario.episode.destination_m
         self.fixed_dest = None if dest is None else self.to_lattice(np.array(dest)[None])[0]
+
+    def __reduce__(self):
+        # Derived arrays (radio-map views, move table) are rebuilt, not pickled; the radio map
+        # itself pickles as its scenario (and is fetched from the cache when unpickled).
+        return (Simulator, (self.scenario, self.n_uavs, self.band_policy, self.radio_map, None,
+                            self.record_history))
 
     # ------------------------------------------------------------------ coordinates
     def to_metres(self, lattice: NDArray) -> NDArray:
@@ -184,7 +251,8 @@ class Simulator:
             band[u] = b
         fading, fading_nlos = self._draw_fading(named_rng(episode_seed, "fading"))
         state = SimState(
-            episode_seed=int(episode_seed), t=0, pos=pos, dest=dest, band=band,
+            episode_seed=int(episode_seed), t=0, pos=pos, dest=dest,
+            point=pos @ self._lattice_strides, dest_point=dest @ self._lattice_strides, band=band,
             flying=np.ones(n, dtype=bool), arrived=np.zeros(n, dtype=bool),
             pending_switch=np.zeros(n, dtype=bool), n_switches=np.zeros(n, dtype=np.int64),
             n_failures=np.zeros(n, dtype=np.int64), fading=fading, fading_nlos=fading_nlos,
@@ -238,24 +306,24 @@ class Simulator:
 
     # ------------------------------------------------------------------ links
     def _links(self, state: SimState, t: int, flying: NDArray) -> LinkEvaluation:
-        ix, iy, ih = state.pos.T
-        rm = self.radio_map
+        point = state.point
         fading = None
         if state.fading is not None:
             fading = state.fading[t]
             if state.fading_nlos is not None:
-                los_cells = np.repeat(rm.los[ix, iy, ih], self.n_sectors, axis=-1)  # (N, C)
+                los_cells = np.repeat(self._los_flat[point], self.n_sectors, axis=-1)  # (N, C)
                 fading = np.where(los_cells, fading, state.fading_nlos[t])
-        serving_cell = rm.serving_cell[:, ix, iy, ih]
-        ratios = tuple(
-            self._steer_ratio(state.pos, serving_cell[b], b)
-            if self.steered[b] and self.n_uavs > 1 else None
-            for b in range(2)
-        )
+        serving_cell = self._serving_flat[:, point]
+        ratios = self._no_steering
+        if self._any_steered and self.n_uavs > 1:
+            ratios = tuple(
+                self._steer_ratio(state.pos, serving_cell[b], b) if self.steered[b] else None
+                for b in range(2)
+            )
         return evaluate(
-            rm.rsrp_mw[:, ix, iy, ih], rm.serving_rsrp_mw[:, ix, iy, ih], serving_cell,
-            state.band, flying, fading, self.mask, self.noise_mw, self.bandwidth_hz,
-            self.full_buffer, ratios,
+            self._interferer_flat[:, point], self._signal_flat[:, point], serving_cell,
+            state.band, flying, fading, self.noise_mw, self.bandwidth_hz, self.full_buffer,
+            ratios,
         )
 
     def _steer_ratio(self, pos: NDArray, serving: NDArray, b: int) -> NDArray:
@@ -292,12 +360,15 @@ class Simulator:
             switched = self._no_uav
         band = state.band ^ switched  # 0 <-> 1
 
-        target = state.pos + MOVES[moves]
-        move_ok = acted & ((target >= 0) & (target < self.shape)).all(axis=1)
-        blocked = acted & ~move_ok
-        before = np.abs(state.pos - state.dest).sum(axis=1)
-        pos = np.where(move_ok[:, None], target, state.pos)
-        state.pos, state.band, state.t = pos, band, state.t + 1
+        point = state.point
+        target = self._next_point[point, moves]  # == point where the move is blocked
+        blocked = acted & (target == point)
+        shaping = self.scenario.reward.progress
+        if shaping:
+            before = np.abs(state.pos - state.dest).sum(axis=1)
+        point = np.where(acted, target, point)
+        pos = self._coords[point]
+        state.point, state.pos, state.band, state.t = point, pos, band, state.t + 1
 
         link = self._links(state, state.t, acted)
         if self.band_policy == "optimal":
@@ -312,26 +383,25 @@ class Simulator:
 
         rate = link.rate_bps[uav, band]
         threshold = self.threshold_bps[band]
-        failure = acted & (rate < threshold)
+        failure = (rate < threshold) & acted
         if self.band_policy == "blind":
             state.pending_switch = failure
         state.n_switches = state.n_switches + switched
         state.n_failures = state.n_failures + failure
 
-        progress = before - np.abs(pos - state.dest).sum(axis=1)
+        progress = before - np.abs(pos - state.dest).sum(axis=1) if shaping else 0.0
         terms = reward_terms(self.scenario.reward, acted, progress, rate, threshold, switched)
-        arrived = acted & (pos == state.dest).all(axis=1)
+        arrived = (point == state.dest_point) & acted
         flying = acted & ~arrived
         truncated = flying if state.t >= self.max_moves else self._no_uav
         state.arrived = state.arrived | arrived
         state.flying = flying & ~truncated
         serving = link.serving_cell[uav, band]
-        los = self.radio_map.los[pos[:, 0], pos[:, 1], pos[:, 2], serving // self.n_sectors]
+        los = self._los_flat[point, serving // self.n_sectors]
         if self.record_history:
             state.history.append((pos.copy(), band.copy(), failure))
         return StepResult(
-            acted=acted, rate_bps=rate * acted, sinr_db=link.sinr_db[uav, band],
-            rates_bps=link.rate_bps * acted[:, None], serving_cell=serving, los=los,
-            failure=failure, switched=switched, blocked=blocked, terms=terms,
-            reward=terms @ self._weights, terminated=arrived, truncated=truncated,
+            acted, rate * acted, link.sinr_db[uav, band], link.rate_bps * acted[:, None],
+            serving, los, failure, switched, blocked, terms, terms @ self._weights, arrived,
+            truncated,
         )

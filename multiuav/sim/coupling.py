@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 __all__ = ["LinkEvaluation", "evaluate"]
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class LinkEvaluation:
     """Per UAV u and band option o (shapes (N, 2))."""
 
@@ -41,13 +41,12 @@ class LinkEvaluation:
 
 
 def evaluate(
-    rsrp_mw: NDArray,
-    serving_rsrp_mw: NDArray,
+    interferer_mw: NDArray,
+    signal_mw: NDArray,
     serving_cell: NDArray,
     band: NDArray,
     flying: NDArray,
     fading: NDArray | None,
-    mask: NDArray,
     noise_mw: NDArray,
     bandwidth_hz: NDArray,
     full_buffer: bool,
@@ -56,51 +55,70 @@ def evaluate(
     """Rates of every UAV on both bands (MODEL §7–§8).
 
     Args:
-        rsrp_mw: (2, N, C) mean RSRP of every cell at each UAV, fixed beams, mW.
-        serving_rsrp_mw: (2, N, C) RSRP a cell gives the UAV it serves (steered if steered).
+        interferer_mw: (2, N, C) mean RSRP (fixed beams, mW) of every cell at each UAV, zero
+            for the cells that do not interfere with the UAV's serving cell on that band (the
+            serving cell itself, and its co-sited sectors with ``other_dus`` scope).
+        signal_mw: (2, N) mean RSRP of the serving cell on each band (steered if steered).
         serving_cell: (2, N) int, the cell each UAV associates with on each band.
         band: (N,) int current band of each UAV (0 = sub6, 1 = mmwave).
         flying: (N,) bool, UAVs in U (still flying; others neither transmit nor count).
         fading: (..., 2, N, C) power gains of every link (leading axes = ergodic draws, whose
             rates are averaged), or None for no fading.
-        mask: (C, C) bool, [k, j] = cell j interferes with a UAV served by k.
         noise_mw: (2,) noise power per band.  bandwidth_hz: (2,).
         full_buffer: the ``full_buffer`` coupling (a = 1 everywhere).
         steer_ratio: per band, None (fixed beam) or (N_u, N_v) gain ratio at u of the cell
             serving v when that cell's beam points at v, over its fixed-beam gain.
     """
-    k_opt = serving_cell.astype(np.intp, copy=False)  # (2, N)
+    k_opt = serving_cell  # (2, N)
+    two, n_uavs = k_opt.shape
     if np.count_nonzero(flying) <= 1:
         # |U| ≤ 1: nobody to share a cell with, every interferer active (a = 1, τ = 1) in both
         # coupling modes — exactly the paper's single-UAV case.
-        activity, share = None, np.ones(k_opt.shape)
+        weight = interferer_mw
+        bandwidth = bandwidth_hz[:, None]
+        share = None
     else:
         activity, share = coupled_activity(k_opt, band, flying, full_buffer, steer_ratio,
-                                           rsrp_mw.shape[2])
-    two, n_uavs = k_opt.shape
-    b_idx = _BAND_INDEX[:, None]
-    u_idx = np.arange(n_uavs)[None, :]
-    weight = rsrp_mw * mask[k_opt]  # (2, N, C) interferers' mean power
-    if activity is not None:
-        weight = weight * activity
-    p_serv = serving_rsrp_mw[b_idx, u_idx, k_opt]  # (2, N)
+                                           interferer_mw.shape[2])
+        weight = interferer_mw * activity
+        bandwidth = share * bandwidth_hz[:, None]
     if fading is None:
-        sinr = p_serv / (noise_mw[:, None] + weight.sum(axis=-1))
+        sinr = signal_mw / (noise_mw[:, None] + weight.sum(axis=-1))
         spectral = np.log2(1.0 + sinr)
     else:
-        signal = fading[..., b_idx, u_idx, k_opt] * p_serv
+        signal = fading[..., _BAND_INDEX[:, None], _uav_index(n_uavs), k_opt] * signal_mw
         interference = (fading * weight).sum(axis=-1)
         sinr = signal / (noise_mw[:, None] + interference)
         spectral = np.log2(1.0 + sinr)
         if spectral.ndim > 2:  # ergodic: average the spectral efficiency over the draws
             spectral = spectral.reshape(-1, two, n_uavs).mean(axis=0)
             sinr = np.exp2(spectral) - 1.0  # SINR equivalent of the averaged rate (info only)
-    rate = (share * bandwidth_hz[:, None]) * spectral
-    return LinkEvaluation(rate_bps=rate.T, sinr_db=10.0 * np.log10(sinr).T, serving_cell=k_opt.T,
-                          share=share.T)
+    rate = bandwidth * spectral
+    if share is None:
+        share = _full_share(n_uavs)
+    return LinkEvaluation(rate.T, 10.0 * np.log10(sinr).T, k_opt.T, share.T)
 
 
 _BAND_INDEX = np.arange(2)
+_UAV_INDEX: dict[int, NDArray] = {}
+_FULL_SHARE: dict[int, NDArray] = {}
+
+
+def _full_share(n: int) -> NDArray:
+    """Cached read-only (2, n) ones: τ = 1 for a lone UAV."""
+    share = _FULL_SHARE.get(n)
+    if share is None:
+        share = _FULL_SHARE[n] = np.ones((2, n))
+        share.setflags(write=False)
+    return share
+
+
+def _uav_index(n: int) -> NDArray:
+    """Cached (1, n) arange (the hot path calls this every step)."""
+    idx = _UAV_INDEX.get(n)
+    if idx is None:
+        idx = _UAV_INDEX[n] = np.arange(n)[None, :]
+    return idx
 
 
 def coupled_activity(

@@ -40,10 +40,11 @@ def reward_terms(
     """
     terms = np.empty((len(acted), 3))
     terms[:, 0] = -1.0 + cfg.progress * progress_steps if cfg.progress else -1.0
-    # R_TH / R capped at c_max; R = 0 (or tiny) gives the cap without a division by zero.
-    terms[:, 1] = -np.minimum(threshold_bps, cfg.rate_cost_cap * rate_bps) / np.maximum(
-        rate_bps, 1e-300)
-    terms[:, 2] = np.negative(switched, dtype=float)
+    # −R_TH / R capped at −c_max; R = 0 (or tiny) gives the cap without a division by zero.
+    np.divide(np.minimum(threshold_bps, cfg.rate_cost_cap * rate_bps),
+              -np.maximum(rate_bps, 1e-300), out=terms[:, 1])
+    terms[:, 2] = switched
+    terms[:, 2] *= -1.0
     terms *= acted[:, None]
     return terms
 

@@ -188,6 +188,7 @@ LOS_CASES = {
     "grazing along the face y = y1": ((0, 20, 10), (30, 20, 10), True),
     "grazing the corner (20, 20)": ((10, 30, 10), (30, 10, 10), True),
     "grazing the roof": ((0, 15, 30), (30, 15, 30), True),
+    "ray a hair under the roof": ((0, 15, 30 - 1e-9), (30, 15, 30 - 1e-9), False),
     "ending on the wall": ((0, 15, 10), (10, 15, 10), True),
     "starting inside the box": ((15, 15, 10), (50, 50, 100), False),
 }
@@ -271,16 +272,57 @@ def test_los_equals_brute_force_on_grid_aligned_geometry(index_cell_m):
         np.testing.assert_array_equal(city.los(starts, ends), expected)
 
 
+@pytest.mark.parametrize("index_cell_m", [0.1, 0.3, 1 / 3, 3.7])
+def test_los_equals_brute_force_through_grid_vertices(index_cell_m):
+    # Boxes on index-grid lines and segments between grid vertices, many diagonal, with a cell
+    # size that binary floating point cannot represent: crossings land within rounding of grid
+    # lines and vertices, on either side.
+    rng = np.random.default_rng(8)
+    cell = index_cell_m
+    for _ in range(40):
+        n = int(rng.integers(1, 30))
+        corner = rng.integers(0, 30, (n, 2))
+        far = corner + rng.integers(1, 5, (n, 2))
+        height = rng.integers(1, 10, n)
+        boxes = np.column_stack([corner * cell, far * cell, height])
+        city = City(boxes, index_cell_m=cell, index_origin_xy_m=(0.0, 0.0))
+        start_xy = rng.integers(-2, 34, (300, 2))
+        step = rng.integers(-10, 11, (300, 2))
+        diagonal = rng.random(300) < 0.4
+        step[diagonal, 1] = step[diagonal, 0] * rng.choice([-1, 1], diagonal.sum())
+        starts = np.column_stack([start_xy * cell, rng.uniform(0, 10, 300)])
+        ends = np.column_stack([(start_xy + step) * cell, rng.uniform(0, 10, 300)])
+        expected = reference_los(city.boxes, starts, ends)
+        np.testing.assert_array_equal(city.los(starts, ends), expected)
+
+
+@pytest.mark.parametrize("index_cell_m", [0.1, 0.7, 3.7])
+def test_diagonals_through_grid_vertices_see_every_cell(index_cell_m):
+    # One box in the middle of every index cell; 45° segments from vertex to vertex pass from
+    # cell to diagonal cell exactly through the vertices. Rounding must not skip the cell
+    # entered there, in any of the four directions.
+    cell, n = index_cell_m, 20
+    j, i = np.mgrid[0:n, 0:n].reshape(2, -1)
+    boxes = np.column_stack([(i + 0.25) * cell, (j + 0.25) * cell, (i + 0.75) * cell,
+                             (j + 0.75) * cell, np.full(n * n, 10.0)])  # fmt: skip
+    city = City(boxes, index_cell_m=cell, index_origin_xy_m=(0.0, 0.0))
+    vertex = np.column_stack([i, j])
+    for direction in ([1, 1], [1, -1], [-1, 1], [-1, -1]):
+        starts = np.column_stack([vertex * cell, np.ones(n * n)])
+        ends = np.column_stack([(vertex + 5 * np.array(direction)) * cell, np.ones(n * n)])
+        expected = reference_los(city.boxes, starts, ends)
+        np.testing.assert_array_equal(city.los(starts, ends), expected)
+
+
 def test_los_equals_brute_force_on_generated_city_and_paper_like_segments():
     rng = np.random.default_rng(3)
-    city = generate_p1410_city(600.0, 600.0, *URBAN, rng, keep_clear_xy_m=[[300.0, 300.0]])
-    ends = np.column_stack([rng.uniform(-50, 650, (500, 2)), rng.uniform(60, 120, 500)])
-    starts = np.array([300.0, 300.0, DU_HEIGHT_M])
+    du = [500.0, 500.0]
+    city = generate_p1410_city(1000.0, 1000.0, *URBAN, rng, keep_clear_xy_m=[du])
+    ends = np.column_stack([rng.uniform(-50, 1050, (500, 2)), rng.uniform(60, 120, 500)])
+    starts = np.broadcast_to([*du, DU_HEIGHT_M], ends.shape)
     los = city.los(starts, ends)
-    np.testing.assert_array_equal(
-        los, reference_los(city.boxes, np.broadcast_to(starts, (500, 3)), ends)
-    )
-    assert 0.2 < los.mean() < 0.95
+    np.testing.assert_array_equal(los, reference_los(city.boxes, starts, ends))
+    assert 0.5 < los.mean() < 0.95
 
 
 def test_los_does_not_depend_on_chunk_sizes(monkeypatch):
@@ -344,8 +386,8 @@ def test_generated_urban_geometry(urban_city):
     full = generate_p1410_city(AREA_M, AREA_M, *URBAN, np.random.default_rng(0))
     assert full.n_buildings == 44 * 44
     fx0, fy0, fx1, fy1, _ = full.boxes.T
-    gap_x = np.maximum.reduce([fx0 - DU_XY_M[:, :1], DU_XY_M[:, :1] - fx1, np.zeros_like(fx0)])
-    gap_y = np.maximum.reduce([fy0 - DU_XY_M[:, 1:], DU_XY_M[:, 1:] - fy1, np.zeros_like(fy0)])
+    gap_x = np.maximum(np.maximum(fx0 - DU_XY_M[:, :1], DU_XY_M[:, :1] - fx1), 0.0)
+    gap_y = np.maximum(np.maximum(fy0 - DU_XY_M[:, 1:], DU_XY_M[:, 1:] - fy1), 0.0)
     near = np.any(np.hypot(gap_x, gap_y) < 5.0, axis=0)
     assert 0 < near.sum() <= 5
     assert urban_city.n_buildings == 44 * 44 - near.sum()
@@ -372,8 +414,11 @@ def test_generated_heights_have_no_spike_at_the_cap():
         10_000.0, 10_000.0, *URBAN, np.random.default_rng(5), max_height_m=30.0
     ).boxes[:, 4]
     assert heights.max() <= 30.0
-    # A truncated Rayleigh puts this share in (29, 30]; clipping would pile up 2 % more there.
-    cdf = lambda x: -math.expm1(-(x**2) / (2 * gamma**2))  # noqa: E731
+
+    def cdf(height_m: float) -> float:
+        return -math.expm1(-(height_m**2) / (2 * gamma**2))
+
+    # A truncated Rayleigh puts 2.2 % in (29, 30]; clipping would add the 13.5 % above 30 m.
     share = (cdf(30.0) - cdf(29.0)) / cdf(30.0)
     assert np.mean(heights > 29.0) == pytest.approx(share, rel=0.2)
 
@@ -382,7 +427,7 @@ def test_generated_city_keeps_clear_of_the_dus(urban_city):
     x0, y0, x1, y1, _ = urban_city.boxes.T
     for x, y in DU_XY_M:
         distance = np.hypot(
-            np.maximum.reduce([x0 - x, x - x1, 0 * x0]), np.maximum.reduce([y0 - y, y - y1, 0 * y0])
+            np.maximum(np.maximum(x0 - x, x - x1), 0.0), np.maximum(np.maximum(y0 - y, y - y1), 0.0)
         )
         assert distance.min() >= 5.0
     assert np.all(urban_city.height_at(DU_XY_M[:, 0], DU_XY_M[:, 1]) == 0.0)
@@ -435,7 +480,7 @@ def test_generated_city_los_is_below_the_p1410_closed_form_at_60_m():
     azimuth = np.deg2rad(np.arange(0.0, 360.0, 0.5))
     for radius_m in (500.0, 1000.0):
         fractions = []
-        for seed in range(4):
+        for seed in range(8):
             city = generate_p1410_city(
                 AREA_M, AREA_M, *URBAN, np.random.default_rng(seed), keep_clear_xy_m=DU_XY_M
             )
@@ -534,14 +579,16 @@ def test_csv_errors_name_file_and_line(tmp_path, text, match):
 def test_height_raster_loader():
     heights = np.array([[0.0, 10.0, 10.0, 0.0], [5.0, 5.0, 0.0, 20.0]])
     city = City.from_height_raster(heights, cell_m=2.0, origin_xy_m=(100.0, 200.0))
-    # Runs of equal height along x are merged: 3 boxes for 5 built cells. Sides facing a
-    # built cell reach 1e-6 cell into it.
-    seam = 2e-6
+    # Runs of equal height along x are merged, unless their built neighbours above or below
+    # change; sides facing a built cell reach 1e-6 cell (2e-6 m) into it.
+    s = 2e-6
     np.testing.assert_allclose(
         city.boxes,
         [
-            [102.0, 200.0, 106.0, 202.0 + seam, 10.0],
-            [100.0, 202.0, 104.0, 204.0, 5.0],
+            [102.0, 200.0, 104.0 + s, 202.0 + s, 10.0],
+            [104.0 - s, 200.0, 106.0, 202.0, 10.0],
+            [100.0, 202.0, 102.0 + s, 204.0, 5.0],
+            [102.0 - s, 202.0 - s, 104.0, 204.0, 5.0],
             [106.0, 202.0, 108.0, 204.0, 20.0],
         ],
         rtol=0,
@@ -576,7 +623,8 @@ def test_height_raster_los_equals_one_box_per_cell():
     starts, ends = np.round(starts), np.round(ends)
     merged_los = merged.los(starts, ends)
     np.testing.assert_array_equal(merged_los, reference_los(merged.boxes, starts, ends))
-    assert np.all(merged_los <= per_cell.los(starts, ends))
+    per_cell_los = per_cell.los(starts, ends)
+    assert np.all(merged_los <= per_cell_los) and np.any(merged_los < per_cell_los)
 
 
 @pytest.mark.parametrize(

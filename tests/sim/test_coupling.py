@@ -113,23 +113,24 @@ def test_general_kernel_equals_the_lone_uav_shortcut():
     rng = np.random.default_rng(0)
     n, c = 3, 15
     rsrp = rng.uniform(1e-12, 1e-8, (2, n, c))
-    serving_rsrp = rsrp * rng.uniform(1, 2, (2, n, c))
     serving = rng.integers(0, c, (2, n))
-    band = np.array([0, 1, 1])
     mask = ~np.eye(c, dtype=bool)
+    interferer = rsrp * mask[serving]
+    signal = rng.uniform(1e-9, 1e-8, (2, n))
+    band = np.array([0, 1, 1])
     noise = np.array([NOISE_MW["sub6"], NOISE_MW["mmwave"]])
     bw = np.array([B["sub6"], B["mmwave"]])
     flying = np.array([False, True, False])
     fading = rng.gamma(2.0, 0.5, (2, n, c))
     for full_buffer in (False, True):
-        fast = evaluate(rsrp, serving_rsrp, serving, band, flying, fading, mask, noise, bw,
+        fast = evaluate(interferer, signal, serving, band, flying, fading, noise, bw,
                         full_buffer)
         activity, share = coupled_activity(serving, band, flying, full_buffer, (None, None), c)
         assert np.allclose(share[:, 1], 1.0)
         # for the flying UAV, every interferer is active on either option
         assert np.allclose(activity[:, 1][mask[serving[:, 1]]], 1.0)
-        weight = rsrp * mask[serving] * activity
-        sig = fading[[0, 1], 1, serving[:, 1]] * serving_rsrp[[0, 1], 1, serving[:, 1]]
+        weight = interferer * activity
+        sig = fading[[0, 1], 1, serving[:, 1]] * signal[:, 1]
         sinr = sig / (noise + (fading[:, 1] * weight[:, 1]).sum(-1))
         np.testing.assert_allclose(fast.rate_bps[1], bw * np.log2(1 + sinr), rtol=1e-12)
 

@@ -1,0 +1,249 @@
+"""Dynamics of MODEL §9–§10: band rules, moves, arrival, truncation, reward, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import multiuav
+
+TINY_DEST = (320.0, 320.0, 70.0)
+
+
+def _env(policy="smart", n_uavs=1, **kw):
+    return multiuav.parallel_env("tiny", n_uavs=n_uavs, band_policy=policy, **kw)
+
+
+def _run(env, actions_fn, seed=0, options=None):
+    obs, infos = env.reset(seed=seed, options=options)
+    steps = []
+    while env.agents:
+        actions = {a: actions_fn(a, infos[a]) for a in env.agents}
+        obs, rew, term, trunc, infos = env.step(actions)
+        steps.append((obs, rew, term, trunc, infos))
+    return steps
+
+
+def _back_and_forth(agent, info):
+    return 0 if info["position_m"][0] < 200 else 1
+
+
+def test_smart_switches_exactly_when_asked():
+    env = _env("smart")
+    env.reset(seed=1)
+    band = "sub6"
+    for t in range(20):
+        ask = t % 3 == 0
+        _, _, _, _, infos = env.step({"uav_0": (6 if ask else 0) + (t % 2)})
+        info = infos["uav_0"]
+        assert info["switched"] == ask
+        band = {"sub6": "mmwave", "mmwave": "sub6"}[band] if ask else band
+        assert info["band"] == band
+        assert info["reward_terms"]["switch"] == (-1.0 if ask else 0.0)
+
+
+def test_blind_switches_the_step_after_a_failure():
+    env = _env("blind")
+    steps = _run(env, lambda a, i: 0 if i["position_m"][0] < 390 else 1, seed=2)
+    infos = [s[4]["uav_0"] for s in steps]
+    assert any(i["failure"] for i in infos) and any(i["switched"] for i in infos)
+    assert not infos[0]["switched"]
+    for prev, cur in zip(infos, infos[1:], strict=False):
+        assert cur["switched"] == prev["failure"]
+        assert (cur["band"] != prev["band"]) == cur["switched"]
+
+
+def test_optimal_takes_the_better_band_every_step():
+    env = _env("optimal")
+    steps = _run(env, _back_and_forth, seed=3)
+    for _, _, _, _, infos in steps:
+        info = infos["uav_0"]
+        rates = info["rates_bps"]
+        assert info["rate_bps"] == pytest.approx(max(rates.values()))
+        if rates["sub6"] != rates["mmwave"]:
+            assert info["band"] == max(rates, key=rates.get)
+
+
+@pytest.mark.parametrize("policy", ["sub6", "mmwave"])
+def test_single_band_policies_never_switch(policy):
+    env = _env(policy)
+    obs, infos = env.reset(seed=4)
+    assert infos["uav_0"]["band"] == policy
+    for _, _, _, _, infos in _run(env, _back_and_forth, seed=4):
+        assert infos["uav_0"]["band"] == policy and not infos["uav_0"]["switched"]
+
+
+def test_blocked_moves_leave_the_uav_in_place():
+    env = _env("sub6")
+    env.reset(seed=0, options={"start": {"uav_0": (0.0, 400.0, 80.0)}})
+    for move, blocked in ((1, True), (2, True), (4, True), (0, False), (5, False)):
+        before = env.state.pos.copy()
+        _, _, _, _, infos = env.step({"uav_0": move})
+        assert infos["uav_0"]["blocked_move"] == blocked
+        assert np.array_equal(env.state.pos, before) == blocked
+    assert env.state.t == 5  # blocked moves still count
+
+
+def test_arrival_terminates_and_removes_the_agent():
+    env = _env("sub6", n_uavs=2)
+    env.reset(seed=0, options={"start": {"uav_0": (310.0, 320.0, 70.0),
+                                         "uav_1": (100.0, 100.0, 60.0)}})
+    obs, rew, term, trunc, infos = env.step({"uav_0": 0, "uav_1": 0})
+    assert term == {"uav_0": True, "uav_1": False}
+    assert trunc == {"uav_0": False, "uav_1": False}
+    assert infos["uav_0"]["arrived"] and infos["uav_0"]["position_m"] == TINY_DEST
+    assert env.agents == ["uav_1"]
+
+
+def test_truncation_after_k_moves():
+    env = _env("sub6")
+    steps = _run(env, lambda a, i: 0 if i["position_m"][0] < 60 else 1, seed=0,
+                 options={"start": {"uav_0": (0.0, 0.0, 60.0)}})
+    assert len(steps) == env.scenario.episode.max_moves == 60
+    assert steps[-1][3] == {"uav_0": True} and steps[-1][2] == {"uav_0": False}
+    assert not any(s[3]["uav_0"] for s in steps[:-1])
+
+
+def test_reward_is_the_weighted_sum_of_its_terms():
+    env = _env("smart", n_uavs=3, reward={"progress": 0.5})
+    w = env.scenario.reward
+    rng = np.random.default_rng(0)
+    obs, infos = env.reset(seed=5)
+    while env.agents:
+        _, rew, _, _, infos = env.step({a: int(rng.integers(12)) for a in env.agents})
+        for a, r in rew.items():
+            t = infos[a]["reward_terms"]
+            assert r == pytest.approx(w.time * t["time"] + w.rate * t["rate"]
+                                      + w.switch * t["switch"])
+            rate, thr = infos[a]["rate_bps"], env.scenario.threshold_bps[
+                0 if infos[a]["band"] == "sub6" else 1]
+            assert t["rate"] == pytest.approx(-min(thr / rate, 5.0) if rate > 0 else -5.0)
+            assert all(v <= 0 for v in t.values()) or t["time"] > -1  # progress may offset F1
+
+
+def test_failure_uses_the_current_bands_threshold():
+    env = _env("smart", threshold="T1")
+    steps = _run(env, lambda a, i: 6 * (i["position_m"][1] > 200) + 2, seed=6)
+    thr = dict(zip(("sub6", "mmwave"), env.scenario.threshold_bps, strict=True))
+    for _, _, _, _, infos in steps:
+        i = infos["uav_0"]
+        assert i["failure"] == (i["rate_bps"] < thr[i["band"]])
+
+
+def test_multi_preset_draws_a_destination_per_uav():
+    env = multiuav.parallel_env("paper-multi", n_uavs=4)
+    obs, infos = env.reset(seed=0)
+    dests = {infos[a]["destination_m"] for a in env.agents}
+    assert len(dests) == 4
+    assert obs["uav_0"].shape == (7,)  # position (3) + band (1, smart) + destination (3)
+    for a in env.agents:
+        d = np.abs(np.subtract(infos[a]["position_m"][:2], infos[a]["destination_m"][:2])).sum()
+        assert 300 <= d <= 1000
+
+
+# ------------------------------------------------------------------ bad input
+
+
+@pytest.mark.parametrize(
+    "actions,match",
+    [
+        ({}, "missing action for live agent 'uav_0'"),
+        ({"uav_0": 0, "uav_7": 1, "uav_1": 0}, "unknown agent 'uav_7'"),
+        ({"uav_0": 12, "uav_1": 0}, r"uav_0 out of range \[0, 12\): 12"),
+        ({"uav_0": -1, "uav_1": 0}, "out of range"),
+        ({"uav_0": 1.0, "uav_1": 0}, "uav_0 must be an integer"),
+        ({"uav_0": "1", "uav_1": 0}, "must be an integer"),
+        ({"uav_0": True, "uav_1": 0}, "must be an integer"),
+        ({"uav_0": np.array([1]), "uav_1": 0}, "must be an integer"),
+    ],
+)
+def test_bad_actions_raise(actions, match):
+    env = _env("smart", n_uavs=2)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(actions)
+
+
+def test_numpy_integer_actions_are_accepted():
+    env = _env("smart", n_uavs=2)
+    env.reset(seed=0)
+    env.step({"uav_0": np.int64(3), "uav_1": np.array(7)})
+
+
+def test_action_for_a_finished_agent_raises():
+    env = _env("sub6", n_uavs=2)
+    env.reset(seed=0, options={"start": {"uav_0": (310.0, 320.0, 70.0)}})
+    env.step({"uav_0": 0, "uav_1": 0})
+    with pytest.raises(ValueError, match="'uav_0', which is not live"):
+        env.step({"uav_0": 0, "uav_1": 0})
+
+
+@pytest.mark.parametrize(
+    "options,match",
+    [
+        ({"start": {"uav_9": (0.0, 0.0, 60.0)}}, "unknown agent 'uav_9'"),
+        ({"start": {"uav_0": (5.0, 0.0, 60.0)}}, r"uav_0: \(5.0, 0.0, 60.0\) is not a lattice"),
+        ({"start": {"uav_0": (0.0, 0.0, 200.0)}}, "not a lattice point"),
+        ({"start": {"uav_0": "home"}}, "expected \\(x, y, h\\)"),
+        ({"destination": {"uav_1": (0.0, 0.0)}}, "expected \\(x, y, h\\)"),
+        ({"band": {"uav_0": "lte"}}, "must be one of"),
+        ({"start": {"uav_0": TINY_DEST}}, "uav_0: start equals destination"),
+        ({"start": [(0.0, 0.0, 60.0)]}, "must map agent"),
+        ("start", "options must be a dict"),
+    ],
+)
+def test_bad_reset_options_raise(options, match):
+    env = _env("smart", n_uavs=2)
+    with pytest.raises(ValueError, match=match):
+        env.reset(seed=0, options=options)
+
+
+def test_single_band_policy_rejects_the_other_band():
+    with pytest.raises(ValueError, match="never leaves its band"):
+        _env("sub6").reset(seed=0, options={"band": {"uav_0": "mmwave"}})
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"n_uavs": 0}, "n_uavs must be an integer >= 1"),
+        ({"band_policy": "clever"}, "band_policy must be one of"),
+        ({"render_mode": "ascii"}, "render_mode must be one of"),
+        ({"obs_features": ("position", "colour")}, "unknown observation feature 'colour'"),
+        ({"threshold": "T7"}, "scenario.threshold must be one of"),
+        ({"channel": {"fadin": False}}, r"unknown field scenario\.channel\.fadin"),
+    ],
+)
+def test_bad_constructor_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        multiuav.parallel_env("tiny", **kwargs)
+
+
+def test_bad_seed_and_unknown_agent_space():
+    env = _env()
+    with pytest.raises(ValueError, match="seed must be a non-negative integer"):
+        env.reset(seed=-3)
+    with pytest.raises(ValueError, match="unknown agent 'pilot'"):
+        env.observation_space("pilot")
+
+
+def test_unknown_reset_option_key_warns():
+    with pytest.warns(UserWarning, match=r"unknown reset option\(s\) \['colour'\]"):
+        _env().reset(seed=0, options={"colour": "red"})
+
+
+def test_observation_features_layout():
+    env = _env("smart", n_uavs=3, obs_features=("position", "band", "destination", "rate",
+                                                "time", "neighbours"), n_neighbours=2)
+    space = env.observation_space("uav_0")
+    assert space.shape == (3 + 1 + 3 + 1 + 1 + 10,)
+    obs, infos = env.reset(seed=0)
+    o = obs["uav_0"]
+    assert o[8] == 1.0  # time left at reset
+    pos = np.array(infos["uav_0"]["position_m"])
+    other = np.array(infos["uav_1"]["position_m"]), np.array(infos["uav_2"]["position_m"])
+    nearest = min(other, key=lambda p: np.linalg.norm((p - pos) / [400, 400, 20]))
+    np.testing.assert_allclose(o[9:12], (nearest - pos) / [400, 400, 20], atol=1e-6)
+    assert o[13] == 1.0 and o[18] == 1.0  # both neighbours present
+    for a in env.agents:
+        assert space.contains(obs[a])

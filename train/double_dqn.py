@@ -1,0 +1,133 @@
+"""Double DQN on top of Stable-Baselines3's DQN, with per-slot ε-greedy exploration.
+
+SB3's :class:`~stable_baselines3.DQN` is vanilla DQN: its TD target is
+``r + γ (1 − done) max_a Q_target(s', a)``, which over-estimates. :class:`DoubleDQN` changes
+only that target (van Hasselt et al., 2016): the online network picks the next action and the
+target network evaluates it,
+
+    y = r + γ (1 − done) Q_target(s', argmax_a Q_online(s', a)).
+
+It also replaces SB3's exploration, which draws *one* coin per ``predict`` call for all envs
+(so with many parameter-shared UAV slots either every slot acts randomly or none does), by an
+independent coin per slot, drawn from a :class:`numpy.random.Generator` owned by the model
+(seeded from ``seed``; the global ``np.random`` state is not used).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch as th
+from stable_baselines3 import DQN
+from torch.nn import functional as F
+
+__all__ = ["DoubleDQN"]
+
+
+class DoubleDQN(DQN):
+    """:class:`stable_baselines3.DQN` with the Double DQN target and per-slot ε-greedy.
+
+    Same constructor, ``learn``, ``save`` / ``load`` as ``DQN``. The exploration generator is
+    saved with the model; :meth:`load` continues its stream, unless a different ``seed`` is
+    passed to ``load`` (then it is re-seeded from that seed).
+    """
+
+    _explore_rng: np.random.Generator
+
+    # ------------------------------------------------------------------ seeding
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """SB3's seeding (python, numpy, torch, action space, env) plus the exploration
+        generator: ``default_rng(seed)`` (fresh OS entropy when ``seed`` is None)."""
+        super().set_random_seed(seed)
+        self._explore_rng = np.random.default_rng(seed)
+        self._explore_seed = seed
+
+    def _setup_model(self) -> None:
+        # ``load()`` puts the saved attributes in ``__dict__`` before calling ``_setup_model``,
+        # which re-seeds through ``set_random_seed``; keep the saved exploration stream when it
+        # was derived from the seed the model is now set up with.
+        saved_rng = self.__dict__.get("_explore_rng")
+        saved_seed = self.__dict__.get("_explore_seed")
+        super()._setup_model()
+        if isinstance(saved_rng, np.random.Generator) and saved_seed == self.seed:
+            self._explore_rng = saved_rng
+
+    # ------------------------------------------------------------------ target
+    def double_q_target(self, replay_data) -> th.Tensor:
+        """The Double DQN TD target, shape ``(batch, 1)``, without gradient.
+
+        ``replay_data``: a ``ReplayBufferSamples`` (``next_observations``, ``rewards`` and
+        ``dones`` of shape ``(batch, 1)``; ``discounts``, when not None (n-step buffers),
+        replaces ``gamma``).
+        """
+        discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
+        with th.no_grad():
+            next_actions = self.q_net(replay_data.next_observations).argmax(dim=1, keepdim=True)
+            next_q_values = th.gather(
+                self.q_net_target(replay_data.next_observations), dim=1, index=next_actions
+            )
+            return replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        # A copy of stable_baselines3 2.9.2 DQN.train (stable_baselines3/dqn/dqn.py); the only
+        # change is the TD target, computed by ``double_q_target`` instead of the max over the
+        # target network.
+        # Switch to train mode (this affects batch norm / dropout)
+        self.policy.set_training_mode(True)
+        # Update learning rate according to schedule
+        self._update_learning_rate(self.policy.optimizer)
+
+        losses = []
+        for _ in range(gradient_steps):
+            # Sample replay buffer
+            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+
+            # Double DQN: online argmax, target evaluation (the changed line)
+            target_q_values = self.double_q_target(replay_data)
+
+            # Get current Q-values estimates
+            current_q_values = self.q_net(replay_data.observations)
+
+            # Retrieve the q-values for the actions from the replay buffer
+            current_q_values = th.gather(current_q_values, dim=1, index=replay_data.actions.long())
+
+            # Compute Huber loss (less sensitive to outliers)
+            loss = F.smooth_l1_loss(current_q_values, target_q_values)
+            losses.append(loss.item())
+
+            # Optimize the policy
+            self.policy.optimizer.zero_grad()
+            loss.backward()
+            # Clip gradient norm
+            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+            self.policy.optimizer.step()
+
+        # Increase update counter
+        self._n_updates += gradient_steps
+
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/loss", np.mean(losses))
+
+    # ------------------------------------------------------------------ acting
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Greedy action per slot; when not ``deterministic``, each slot independently takes
+        a uniform random action with probability ``exploration_rate``.
+
+        Every non-deterministic call draws the same amount from the model's generator (one
+        coin and one random action per slot), whatever the coins show.
+        """
+        action, state = self.policy.predict(observation, state, episode_start, deterministic)
+        if deterministic:
+            return action, state
+        rng = self._explore_rng
+        n_actions = int(self.action_space.n)  # type: ignore[attr-defined]
+        action = np.asarray(action)
+        size = action.shape  # (n_slots,) for a batch, () for a single observation
+        explore = rng.random(size) < self.exploration_rate
+        random_action = rng.integers(n_actions, size=size).astype(action.dtype)
+        return np.where(explore, random_action, action), state
