@@ -16,6 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 venv: $(STAMP)
 
 test: $(STAMP)
+	$(VENV)/bin/ruff check multiuav train eval tests benchmarks
 	$(PY) -m pytest -n 2 tests
 
 lint: $(STAMP)

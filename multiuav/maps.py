@@ -89,7 +89,7 @@ def plot_city(scenario: Scenario, city=None):
     fig.colorbar(im, ax=ax, label="building height (m)")
     _draw_dus(ax, scenario)
     ax.set_title(f"{scenario.name}: {city.n_buildings} buildings "
-                 f"(max {city.max_height_m:.1f} m), DUs and sector boresights")
+                 f"(max {city.max_height_m:.1f} m), DUs and sector boresights", fontsize=10)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(loc="upper right")
@@ -104,7 +104,8 @@ def plot_sinr(scenario: Scenario, sinr_db: NDArray, band: str, height_m: float):
                    vmin=-15, vmax=max(25.0, float(np.nanpercentile(sinr_db, 99))))
     fig.colorbar(im, ax=ax, label="mean SINR of the serving cell (dB)")
     _draw_dus(ax, scenario, color="black")
-    ax.set_title(f"{BAND_LABELS[band]}: best-cell mean SINR at h = {height_m:g} m (no fading)")
+    ax.set_title(f"{BAND_LABELS[band]}: best-cell mean SINR at h = {height_m:g} m (no fading)",
+                 fontsize=10)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(loc="upper right")
@@ -125,7 +126,7 @@ def plot_serving_cell(scenario: Scenario, serving: NDArray, band: str, height_m:
     bar.ax.set_yticklabels([f"DU{k // n_sec}/s{k % n_sec}" for k in range(n_cells)])
     bar.set_label("serving cell (DU / sector)")
     _draw_dus(ax, scenario, color="black")
-    ax.set_title(f"{BAND_LABELS[band]}: serving cell at h = {height_m:g} m")
+    ax.set_title(f"{BAND_LABELS[band]}: serving cell at h = {height_m:g} m", fontsize=10)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(loc="upper right")

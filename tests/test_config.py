@@ -104,7 +104,7 @@ def test_configs_are_frozen_and_direct_construction_validates():
     s = get_scenario("paper")
     with pytest.raises(dataclasses.FrozenInstanceError):
         s.seed = 3  # type: ignore[misc]
-    with pytest.raises(ConfigError, match="band.bandwidth_hz must be > 0"):
+    with pytest.raises(ConfigError, match=r"band\.bandwidth_hz must be > 0"):
         BandConfig(carrier_ghz=2, bandwidth_hz=0, tx_power_dbm=30, pathloss_model="uma_av",
                    n_rows=8, n_cols=1, tilt_deg=10, nakagami_m_los=1, nakagami_m_nlos=1)
 

@@ -80,6 +80,7 @@ from __future__ import annotations
 import copy
 import numbers
 import warnings
+from typing import ClassVar
 
 import numpy as np
 from pettingzoo import ParallelEnv
@@ -88,16 +89,16 @@ from multiuav.config import BAND_NAMES, Scenario
 from multiuav.envs.codec import ActionCodec, ObservationCodec, default_features
 from multiuav.envs.render import Renderer
 from multiuav.scenarios import get_scenario
-from multiuav.sim.core import Simulator, SimState, StepResult
+from multiuav.sim.core import SimState, Simulator, StepResult
 from multiuav.sim.reward import REWARD_TERMS
 
-__all__ = ["MultiUAVParallelEnv", "RESET_OPTIONS"]
+__all__ = ["RESET_OPTIONS", "MultiUAVParallelEnv"]
 
 RESET_OPTIONS = ("start", "destination", "band")
 
 
 class MultiUAVParallelEnv(ParallelEnv):
-    metadata = {
+    metadata: ClassVar[dict] = {
         "name": "multiuav_v0",
         "render_modes": ["rgb_array", "human"],
         "render_fps": 10,

@@ -3,6 +3,7 @@ radio failures, destinations. matplotlib (Agg) only; the city layer is drawn onc
 
 from __future__ import annotations
 
+import contextlib
 import os
 import warnings
 
@@ -65,10 +66,8 @@ class Renderer:
         ax = self._ax
         for artist in list(ax.get_children()):
             if artist not in self._static and hasattr(artist, "remove") and artist.axes is ax:
-                try:
+                with contextlib.suppress(NotImplementedError, ValueError):
                     artist.remove()
-                except (NotImplementedError, ValueError):
-                    pass
         positions = np.stack([h[0] for h in history]) * step_m + origin_m  # (T, N, 3)
         bands = np.stack([h[1] for h in history])  # (T, N)
         failures = np.stack([h[2] for h in history])

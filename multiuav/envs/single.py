@@ -7,6 +7,8 @@ which is the manual). ``step`` returns ``(obs, reward, terminated, truncated, in
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import gymnasium as gym
 
 from multiuav.envs.parallel import MultiUAVParallelEnv
@@ -15,7 +17,7 @@ __all__ = ["SingleUAVEnv"]
 
 
 class SingleUAVEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
 
     def __init__(self, scenario="paper", band_policy: str = "smart", threshold=None,
                  render_mode=None, **kwargs) -> None:

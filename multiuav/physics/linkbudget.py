@@ -32,8 +32,8 @@ __all__ = [
     "band_mean_rsrp_dbm",
     "db_to_linear",
     "interference_mask",
-    "link_budget",
     "linear_to_db",
+    "link_budget",
     "scenario_los",
     "sinr_from_powers",
 ]

@@ -327,7 +327,7 @@ def _load(path: Path, scenario: Scenario, key: str, cache_dir: str | None) -> Ra
         if meta.get("key") != key:
             raise ValueError("the file's key does not match the scenario")
         rsrp = data["rsrp_dbm"]
-        serving_rsrp = data["serving_rsrp_dbm"] if "serving_rsrp_dbm" in data else rsrp
+        serving_rsrp = data.get("serving_rsrp_dbm", rsrp)
         serving_cell = data["serving_cell"]
         los = data["los"]
     axes = lattice_axes_m(scenario)

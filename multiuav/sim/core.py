@@ -187,7 +187,7 @@ class Simulator:
         # Flat views of the radio map: one gather per quantity and step.
         rm = self.radio_map
         n_points = int(np.prod(rm.shape))
-        nx, ny, nh = rm.shape
+        _nx, ny, nh = rm.shape
         self._lattice_strides = np.array([ny * nh, nh, 1])
         self._serving_flat = rm.serving_cell.reshape(2, n_points).astype(np.intp)
         self._interferer_flat, self._signal_flat = _per_point_powers(rm, self.mask)

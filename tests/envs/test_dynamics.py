@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -48,7 +50,7 @@ def test_blind_switches_the_step_after_a_failure():
     infos = [s[4]["uav_0"] for s in steps]
     assert any(i["failure"] for i in infos) and any(i["switched"] for i in infos)
     assert not infos[0]["switched"]
-    for prev, cur in zip(infos, infos[1:], strict=False):
+    for prev, cur in itertools.pairwise(infos):
         assert cur["switched"] == prev["failure"]
         assert (cur["band"] != prev["band"]) == cur["switched"]
 
@@ -67,7 +69,7 @@ def test_optimal_takes_the_better_band_every_step():
 @pytest.mark.parametrize("policy", ["sub6", "mmwave"])
 def test_single_band_policies_never_switch(policy):
     env = _env(policy)
-    obs, infos = env.reset(seed=4)
+    _obs, infos = env.reset(seed=4)
     assert infos["uav_0"]["band"] == policy
     for _, _, _, _, infos in _run(env, _back_and_forth, seed=4):
         assert infos["uav_0"]["band"] == policy and not infos["uav_0"]["switched"]
@@ -88,7 +90,7 @@ def test_arrival_terminates_and_removes_the_agent():
     env = _env("sub6", n_uavs=2)
     env.reset(seed=0, options={"start": {"uav_0": (310.0, 320.0, 70.0),
                                          "uav_1": (100.0, 100.0, 60.0)}})
-    obs, rew, term, trunc, infos = env.step({"uav_0": 0, "uav_1": 0})
+    _obs, _rew, term, trunc, infos = env.step({"uav_0": 0, "uav_1": 0})
     assert term == {"uav_0": True, "uav_1": False}
     assert trunc == {"uav_0": False, "uav_1": False}
     assert infos["uav_0"]["arrived"] and infos["uav_0"]["position_m"] == TINY_DEST
@@ -108,7 +110,7 @@ def test_reward_is_the_weighted_sum_of_its_terms():
     env = _env("smart", n_uavs=3, reward={"progress": 0.5})
     w = env.scenario.reward
     rng = np.random.default_rng(0)
-    obs, infos = env.reset(seed=5)
+    _obs, infos = env.reset(seed=5)
     while env.agents:
         _, rew, _, _, infos = env.step({a: int(rng.integers(12)) for a in env.agents})
         for a, r in rew.items():

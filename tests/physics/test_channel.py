@@ -45,7 +45,8 @@ def test_uma_av_pathloss_vectors(vectors):
 def test_uma_av_nlos_is_clamped_to_los():
     # Very short links at 120 m: the extrapolated NLoS formula falls below LoS (MODEL A4).
     d = np.array([30.0, 60.0, 100.0])
-    assert np.all(uma_av_pathloss_db(d, 120.0, 2.0, False) >= uma_av_pathloss_db(d, 120.0, 2.0, True))
+    nlos, los = uma_av_pathloss_db(d, 120.0, 2.0, False), uma_av_pathloss_db(d, 120.0, 2.0, True)
+    assert np.all(nlos >= los)
 
 
 def test_ns3_uma_cross_check(vectors):

@@ -54,7 +54,8 @@ def test_steered_mmwave_serving(vectors):
     got = link_budget(scenario, np.array(vec["uav"])).mmwave
     want = vec["mmw_steered_serving"]
     assert [int(got.serving_du), int(got.serving_sector)] == want["serving"]
-    assert got.serving_rsrp_dbm[int(got.serving_cell)] == pytest.approx(want["rsrp_dbm"], abs=TOL_DB)
+    serving_rsrp = got.serving_rsrp_dbm[int(got.serving_cell)]
+    assert serving_rsrp == pytest.approx(want["rsrp_dbm"], abs=TOL_DB)
     assert got.sinr_db == pytest.approx(want["sinr_db"], abs=TOL_DB)
     assert got.rate_bps == pytest.approx(want["rate_bps"], rel=1e-3)
 

@@ -186,7 +186,8 @@ def test_arrays_are_read_only(tmp_path):
 
 def test_statistical_los_follows_the_probability(tmp_path):
     scenario = get_scenario("paper", {"channel": {"los_model": "statistical"},
-                                      "area": {"h_max_m": 80.0}, "episode": {"destination_m": None}})
+                                      "area": {"h_max_m": 80.0},
+                                      "episode": {"destination_m": None}})
     radio_map = rm.build_radio_map(scenario)
     from multiuav.physics.channel import uma_av_los_probability
     from multiuav.physics.scene import du_positions_m

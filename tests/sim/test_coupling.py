@@ -99,11 +99,11 @@ def test_arrived_uavs_leave_and_stop_transmitting():
     near = (dest[0] - 10.0, dest[1], dest[2])
     env.reset(seed=0, options={"start": {"uav_0": p, "uav_1": near},
                                "band": {"uav_1": "mmwave"}})
-    obs, rew, term, trunc, infos = env.step({"uav_0": 1, "uav_1": 0})  # uav_1 arrives
+    _, _, term, _, infos = env.step({"uav_0": 1, "uav_1": 0})  # uav_1 arrives
     assert term["uav_1"] and infos["uav_1"]["arrived"]
     assert env.agents == ["uav_0"]
     # Next step uav_0 is alone: the idle cells' mix is all sub-6 again (a = 1 everywhere).
-    obs, rew, term, trunc, infos = env.step({"uav_0": 0})
+    _obs, _rew, term, _trunc, infos = env.step({"uav_0": 0})
     lb = link_budget(env.scenario, np.array(infos["uav_0"]["position_m"]))
     assert infos["uav_0"]["rate_bps"] == pytest.approx(float(lb.sub6.rate_bps), rel=1e-6)
 

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import supersuit
 import torch as th
+from pettingzoo.utils import BaseParallelWrapper
 from stable_baselines3.common.callbacks import BaseCallback
 
 import multiuav
@@ -202,13 +203,20 @@ def test_padding_rows_never_enter_the_replay_buffer():
     assert np.all(buf.observations[4:n, 0] == buf.observations[1, 0])
 
 
+class EarlyStarts(BaseParallelWrapper):
+    """Every episode (auto-resets included) starts uav_0 one step from the destination."""
+
+    def reset(self, seed=None, options=None):
+        return self.env.reset(seed=seed, options=options or EARLY)
+
+
 def test_padding_rows_never_enter_the_replay_buffer_during_learn():
-    venv = make_vec_env(tiny_env, n_copies=2)
-    model = new_model(venv, learning_starts=200)
-    venv.set_options(EARLY)  # used by learn()'s first reset
+    venv = make_vec_env(lambda: EarlyStarts(tiny_env()), n_copies=2)
+    # learning from step 50 on, but acting at random (ε = 1) so that UAVs do arrive
+    model = new_model(venv, learning_starts=200, exploration_final_eps=1.0)
     rec = Recorder()
     model.learn(1200, callback=rec)
-    assert rec.padding > 0  # some slots finished early
+    assert rec.padding > 0  # slots of UAVs that arrived early
     assert model.replay_buffer.size() == rec.real
     assert model.replay_buffer.n_padding_dropped == rec.padding
     assert model.replay_buffer.size() + rec.padding == model.num_timesteps
@@ -278,13 +286,15 @@ def test_vec_env_interface():
     assert venv.num_envs == 4 and venv.n_agents == 2
     assert venv.seed(3) == [copy_seed(3, 0)] * 2 + [copy_seed(3, 1)] * 2
     assert venv.get_attr("n_uavs") == [2, 2, 2, 2]
-    venv.set_attr("band_policy", "blind", indices=[2, 3])
+    venv.set_attr("tag", "copy 1", indices=[2, 3])
+    assert venv.get_attr("tag", indices=[2, 3]) == ["copy 1", "copy 1"]
+    assert not venv.has_attr("tag")  # copy 0 has none
     assert venv.env_method("observation_space", "uav_0", indices=[0, 3])[0].shape == (3,)
     assert venv.env_is_wrapped(SlotPaddingWrapper) == [True] * 4
     from stable_baselines3.common.monitor import Monitor
     assert venv.env_is_wrapped(Monitor) == [False] * 4
     with pytest.raises(ValueError):
-        MultiAgentVecEnv(lambda: (env := tiny_env()) and env, n_copies=0)
+        MultiAgentVecEnv(tiny_env, n_copies=0)
     shared = tiny_env()
     with pytest.raises(ValueError, match="same env"):
         MultiAgentVecEnv(lambda: shared, n_copies=2)
