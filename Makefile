@@ -16,11 +16,11 @@ $(STAMP): pyproject.toml constraints.txt
 venv: $(STAMP)
 
 test: $(STAMP)
-	$(VENV)/bin/ruff check multiuav train eval tests benchmarks
+	$(VENV)/bin/ruff check $(wildcard multiuav train eval tests benchmarks)
 	$(PY) -m pytest -n 2 tests
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check multiuav train eval tests benchmarks
+	$(VENV)/bin/ruff check $(wildcard multiuav train eval tests benchmarks)
 
 run: $(STAMP)
 	$(PY) -m multiuav.maps --scenario paper --height 100 --out results/maps

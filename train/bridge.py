@@ -181,9 +181,9 @@ class MultiAgentVecEnv(VecEnv):
 
     def __init__(self, env_fn: Callable[[], ParallelEnv], n_copies: int = 1,
                  seed: int | None = None):
-        if isinstance(n_copies, bool) or not isinstance(n_copies, int) or n_copies < 1:
+        if isinstance(n_copies, bool) or not isinstance(n_copies, int | np.integer) or n_copies < 1:
             raise ValueError(f"n_copies must be a positive integer, got {n_copies!r}")
-        self.n_copies = n_copies
+        self.n_copies = n_copies = int(n_copies)
         self.wrappers: list[SlotPaddingWrapper] = []
         self.envs: list[ParallelEnv] = []
         for _ in range(n_copies):
