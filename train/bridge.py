@@ -62,13 +62,18 @@ __all__ = [
 ]
 
 
+#: Every episode seed used in training is at least this (evaluation seeds stay below it).
+TRAINING_SEED_MIN = 2**32
+
+
 def copy_seed(seed: int, copy_index: int) -> int:
     """The reset seed of env copy ``copy_index`` for base seed ``seed``.
 
-    The first 63 bits of the ``copy_index``-th child of ``numpy.random.SeedSequence(seed)``
-    (``SeedSequence(seed, spawn_key=(copy_index,))``). Unlike ``seed + copy_index`` the streams
-    of different base seeds do not overlap (seed 0, copy 1 is not seed 1, copy 0). To replay
-    copy ``c`` with a bare env: ``env.reset(seed=copy_seed(seed, c))``.
+    From the first 63 bits of the ``copy_index``-th child of ``numpy.random.SeedSequence(seed)``
+    (``SeedSequence(seed, spawn_key=(copy_index,))``), mapped into [2**32, 2**63). Unlike
+    ``seed + copy_index`` the streams of different base seeds do not overlap (seed 0, copy 1 is
+    not seed 1, copy 0). To replay copy ``c`` with a bare env:
+    ``env.reset(seed=copy_seed(seed, c))``.
     """
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
@@ -76,7 +81,9 @@ def copy_seed(seed: int, copy_index: int) -> int:
             or copy_index < 0:
         raise ValueError(f"copy_index must be a non-negative integer, got {copy_index!r}")
     seq = np.random.SeedSequence(int(seed), spawn_key=(int(copy_index),))
-    return int(seq.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+    value = int(seq.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+    # Training episode seeds are >= 2**32, so evaluation seeds < 2**32 never collide with them.
+    return TRAINING_SEED_MIN + value % (2**63 - TRAINING_SEED_MIN)
 
 
 class SlotPaddingWrapper(BaseParallelWrapper):

@@ -38,6 +38,12 @@ Starting state
     ``reset(options={"start": {agent: (x, y, h)}, "destination": {agent: (x, y, h)},
     "band": {agent: "sub6" | "mmwave"}})`` sets them (lattice points in metres).
 
+Seeding
+    ``reset(seed=s)`` makes the episode a pure function of s (starts, destinations, fading).
+    A reset without a seed draws the next episode seed from a generator seeded by the last
+    explicit seed; drawn seeds are ≥ 2**32, so evaluation seeds below 2**32 stay disjoint from
+    every episode a trainer plays.
+
 Episode end
     An agent *terminates* when it reaches its destination and *truncates* after K = 200 moves
     (``scenario.episode.max_moves``). Finished agents leave ``env.agents`` and stop
@@ -168,7 +174,8 @@ class MultiUAVParallelEnv(ParallelEnv):
         else:
             if self._seed_rng is None:
                 self._seed_rng = np.random.default_rng()
-            episode_seed = int(self._seed_rng.integers(2**63 - 1))
+            # Drawn seeds are >= 2**32: evaluation on seeds < 2**32 never replays training.
+            episode_seed = int(self._seed_rng.integers(2**32, 2**63 - 1))
         starts, dests, bands = self._parse_options(options)
         self.state = self.sim.reset(episode_seed, starts, dests, bands)
         self._dest_m = self._positions_m(self.state.dest)
@@ -304,7 +311,7 @@ class MultiUAVParallelEnv(ParallelEnv):
                                      state.flying)
 
     def _positions_m(self, lattice) -> list[tuple[float, float, float]]:
-        step, h0 = self.sim.step_m, self.sim.origin_m[2]
+        step, h0 = float(self.sim.step_m), float(self.sim.origin_m[2])
         return [(x * step, y * step, h0 + h * step) for x, y, h in lattice.tolist()]
 
     def _step_infos(self, r: StepResult, live, slots) -> dict:

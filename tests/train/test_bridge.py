@@ -5,7 +5,9 @@ Early arrivals are set up with SB3's own ``VecEnv.set_options``: :class:`MultiAg
 passes the options to the next ``reset`` of each copy, i.e. to multiuav's
 ``reset(options={"start": ...})``, so a UAV can start one lattice step (10 m) from the ``tiny``
 destination (320, 320, 70) and arrive with move 0 (+x), while the other starts at the area's
-edge and pushes against it (a blocked move leaves it in place), never arriving.
+edge and pushes against it (a blocked move leaves it in place), never arriving. Options apply
+to the next explicit ``reset`` only; where every episode must start that way (inside
+``learn``, across auto-resets) a small ``BaseParallelWrapper`` supplies them in ``reset``.
 """
 
 from __future__ import annotations
@@ -96,11 +98,11 @@ def test_wrapper_keeps_slots_and_runs_in_markov_vector_env():
 
 
 def test_early_arrival_is_done_at_its_step_with_its_real_final_observation():
-    venv = make_vec_env(tiny_env, n_copies=1, seed=4)
+    venv = make_vec_env(tiny_env, n_copies=1, seed=5)
     venv.set_options(EARLY)
     obs = venv.reset()
     raw = tiny_env()  # the same episode, by hand
-    raw_obs, _ = raw.reset(seed=copy_seed(4, 0), options=EARLY)
+    raw_obs, _ = raw.reset(seed=copy_seed(5, 0), options=EARLY)
     np.testing.assert_array_equal(obs, np.stack([raw_obs["uav_0"], raw_obs["uav_1"]]))
 
     obs, rew, done, infos = venv.step(np.array(EARLY_ACTIONS))
