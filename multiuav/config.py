@@ -523,10 +523,12 @@ class EpisodeConfig(_Config):
 
 @dataclass(frozen=True)
 class RewardConfig(_Config):
-    """Reward r = time·F1 + rate·F2 + switch·F3 (MODEL §10; paper λ = 0.1, 0.8, 0.1).
+    """Reward r = time·F1 + rate·F2 + switch·F3 + progress·F4 (MODEL §10; paper λ = 0.1, 0.8,
+    0.1, progress 0).
 
-    F1 = −1 per move (+ ``progress`` × metres of Manhattan progress / step, 0 = off);
-    F2 = −min(R_TH / R, ``rate_cost_cap``); F3 = −1 on a band switch.
+    F1 = −1 per move; F2 = −min(R_TH / R, ``rate_cost_cap``); F3 = −1 on a band switch;
+    F4 = lattice steps of Manhattan progress towards the destination (potential-based shaping,
+    off by default; see ``multiuav.sim.reward``).
     """
 
     _path: ClassVar[str] = "reward"

@@ -29,7 +29,7 @@ from multiuav.physics.radiomap import RadioMap, get_radio_map
 from multiuav.physics.scene import du_positions_m, sector_azimuths_deg
 from multiuav.seeding import named_rng
 from multiuav.sim.coupling import LinkEvaluation, evaluate
-from multiuav.sim.reward import reward_terms
+from multiuav.sim.reward import reward_terms, reward_weights
 
 __all__ = ["BAND_POLICIES", "MOVES", "SimState", "Simulator", "StepResult"]
 
@@ -79,7 +79,7 @@ class StepResult:
     failure: NDArray  # (N,) bool
     switched: NDArray  # (N,) bool
     blocked: NDArray  # (N,) bool: the move would have left the area or height band
-    terms: NDArray  # (N, 3) reward terms (time, rate, switch)
+    terms: NDArray  # (N, 4) reward terms (time, rate, switch, progress)
     reward: NDArray  # (N,)
     terminated: NDArray  # (N,) bool: arrived this step
     truncated: NDArray  # (N,) bool: K-th move without arriving
@@ -196,7 +196,7 @@ class Simulator:
         self._coords, self._next_point = _move_table(rm.shape)
         self._no_steering = (None, None)
         reward = scenario.reward
-        self._weights = np.array([reward.time, reward.rate, reward.switch])
+        self._weights = reward_weights(reward)
         self.step_m = scenario.area.step_m
         dest = scenario.episode.destination_m
         self.fixed_dest = None if dest is None else self.to_lattice(np.array(dest)[None])[0]

@@ -1,12 +1,18 @@
-"""Reward terms (MODEL §10): unweighted, named, each ≤ 0; weights are RewardConfig fields.
+"""Reward terms (MODEL §10): unweighted and named; weights are RewardConfig fields.
 
-r = time·F1 + rate·F2 + switch·F3 with the paper's λ = (0.1, 0.8, 0.1):
+r = time·F1 + rate·F2 + switch·F3 + progress·F4, with the paper's λ = (0.1, 0.8, 0.1) and
+progress = 0 (off) by default:
 
-* ``time``   F1 = −1 per move, plus ``progress`` × (lattice steps of Manhattan progress towards
-  the destination) when progress shaping is on (``RewardConfig.progress`` > 0; off by default);
-* ``rate``   F2 = −min(R_TH^b / R, c_max): the normalised-rate cost (c_max = ``rate_cost_cap``;
-  R = 0 costs c_max);
-* ``switch`` F3 = −1 in a step with a band switch, so an episode's F3 sum is −N_s.
+* ``time``     F1 = −1 per move (≤ 0);
+* ``rate``     F2 = −min(R_TH^b / R, c_max), the normalised-rate cost (c_max =
+  ``rate_cost_cap``; R = 0 costs c_max) (≤ 0);
+* ``switch``   F3 = −1 in a step with a band switch, so an episode's F3 sum is −N_s (≤ 0);
+* ``progress`` F4 = decrease of the Manhattan lattice distance to the destination this step
+  (+1 towards, −1 away, 0 blocked or vertical mismatch). Potential-based shaping (Ng et al.,
+  ICML 1999) with Φ = −distance: over an episode it sums to d(start) − d(end), the same constant
+  for every trajectory that arrives from a given start, so with γ = 1 it leaves the paper's
+  objective over arriving trajectories unchanged while making arrival learnable (MODEL §10
+  "optionally with progress shaping"; used by the training configs, see ``train/``).
 
 Changing a term here never touches the physics (and never invalidates a radio map).
 """
@@ -18,37 +24,38 @@ from numpy.typing import NDArray
 
 from multiuav.config import RewardConfig
 
-__all__ = ["REWARD_TERMS", "reward_terms", "weighted_reward"]
+__all__ = ["REWARD_TERMS", "reward_terms", "reward_weights"]
 
-REWARD_TERMS: tuple[str, ...] = ("time", "rate", "switch")
+REWARD_TERMS: tuple[str, ...] = ("time", "rate", "switch", "progress")
+
+
+def reward_weights(cfg: RewardConfig) -> NDArray:
+    """(4,) weights in the order of :data:`REWARD_TERMS`."""
+    return np.array([cfg.time, cfg.rate, cfg.switch, cfg.progress])
 
 
 def reward_terms(
     cfg: RewardConfig,
     acted: NDArray,
-    progress_steps: NDArray,
+    progress_steps: NDArray | float,
     rate_bps: NDArray,
     threshold_bps: NDArray,
     switched: NDArray,
 ) -> NDArray:
-    """(N, 3) terms F1, F2, F3 in the order of :data:`REWARD_TERMS` (0 for UAVs that did not act).
+    """(N, 4) terms F1..F4 in the order of :data:`REWARD_TERMS` (0 for UAVs that did not act).
 
     Args:
         acted: (N,) UAVs that moved this step.  progress_steps: (N,) decrease of the Manhattan
-        lattice distance to the destination.  rate_bps, threshold_bps: (N,) on the UAV's band.
-        switched: (N,) band switch this step.
+        lattice distance to the destination (or 0.0 when shaping is off).  rate_bps,
+        threshold_bps: (N,) on the UAV's band.  switched: (N,) band switch this step.
     """
-    terms = np.empty((len(acted), 3))
-    terms[:, 0] = -1.0 + cfg.progress * progress_steps if cfg.progress else -1.0
+    terms = np.empty((len(acted), 4))
+    terms[:, 0] = -1.0
     # −R_TH / R capped at −c_max; R = 0 (or tiny) gives the cap without a division by zero.
     np.divide(np.minimum(threshold_bps, cfg.rate_cost_cap * rate_bps),
               -np.maximum(rate_bps, 1e-300), out=terms[:, 1])
     terms[:, 2] = switched
     terms[:, 2] *= -1.0
+    terms[:, 3] = progress_steps
     terms *= acted[:, None]
     return terms
-
-
-def weighted_reward(cfg: RewardConfig, terms: NDArray) -> NDArray:
-    """(N,) reward from (N, 3) terms."""
-    return terms @ np.array([cfg.time, cfg.rate, cfg.switch])

@@ -116,11 +116,12 @@ def test_reward_is_the_weighted_sum_of_its_terms():
         for a, r in rew.items():
             t = infos[a]["reward_terms"]
             assert r == pytest.approx(w.time * t["time"] + w.rate * t["rate"]
-                                      + w.switch * t["switch"])
+                                      + w.switch * t["switch"] + w.progress * t["progress"])
             rate, thr = infos[a]["rate_bps"], env.scenario.threshold_bps[
                 0 if infos[a]["band"] == "sub6" else 1]
             assert t["rate"] == pytest.approx(-min(thr / rate, 5.0) if rate > 0 else -5.0)
-            assert all(v <= 0 for v in t.values()) or t["time"] > -1  # progress may offset F1
+            assert t["time"] == -1.0 and t["switch"] in (0.0, -1.0) and t["rate"] < 0
+            assert t["progress"] in (-1.0, 0.0, 1.0)
 
 
 def test_failure_uses_the_current_bands_threshold():
@@ -249,3 +250,26 @@ def test_observation_features_layout():
     assert o[13] == 1.0 and o[18] == 1.0  # both neighbours present
     for a in env.agents:
         assert space.contains(obs[a])
+
+
+def test_progress_shaping_sums_to_the_start_distance_on_arrival():
+    # Potential-based: Σ F4 = d(start) − d(end) = d(start) for an arriving episode.
+    env = _env("sub6", reward={"progress": 1.0})
+    start = (200.0, 250.0, 60.0)
+    env.reset(seed=0, options={"start": {"uav_0": start}})
+    dest = TINY_DEST
+    total, path = 0.0, [0, 1] + [0] * 12 + [2] * 7 + [4]  # one detour, then straight
+    for move in path:
+        _, _, term, _, infos = env.step({"uav_0": move})
+        total += infos["uav_0"]["reward_terms"]["progress"]
+    assert term["uav_0"]
+    steps = sum(abs(a - b) for a, b in zip(start, dest, strict=True)) / 10
+    assert total == steps == 20
+
+
+def test_default_reward_has_no_shaping():
+    env = _env("sub6")
+    env.reset(seed=0)
+    _, rew, _, _, infos = env.step({"uav_0": 0})
+    t = infos["uav_0"]["reward_terms"]
+    assert rew["uav_0"] == pytest.approx(0.1 * t["time"] + 0.8 * t["rate"] + 0.1 * t["switch"])

@@ -1,0 +1,116 @@
+"""The training entry point: config validation, run folder, checkpoints, resume, policies."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from train.__main__ import main
+from train.config import TrainConfig
+from train.policy import RandomPolicy, TrainedPolicy
+from train.run import evaluate_greedy, make_env_fn, train
+
+QUICK = {"scenario": "tiny", "total_timesteps": 3_000, "learning_starts": 500,
+         "eval_every": 1_000, "n_eval_episodes": 3, "n_copies": 2, "buffer_size": 5_000}
+
+
+def quick(name="quick", **extra) -> TrainConfig:
+    return TrainConfig(name=name, **{**QUICK, **extra})
+
+
+@pytest.mark.parametrize(
+    "changes,match",
+    [
+        ({"total_timesteps": 0}, "total_timesteps must be an integer >= 1"),
+        ({"gamma": 1.5}, r"gamma must be in \(0, 1\]"),
+        ({"learning_rate": 0}, "learning_rate"),
+        ({"exploration_final_eps": 2}, "exploration_final_eps"),
+        ({"net_arch": []}, "net_arch"),
+        ({"eval_seed_base": 2**32}, "below 2\\*\\*32"),
+        ({"progress_shaping": -1.0}, "progress_shaping"),
+    ],
+)
+def test_bad_config_values(changes, match):
+    with pytest.raises(ValueError, match=match):
+        quick(**changes)
+
+
+def test_unknown_config_field_and_missing_file(tmp_path):
+    with pytest.raises(ValueError, match="unknown train config field 'lr'"):
+        TrainConfig.from_dict({"lr": 1e-3})
+    with pytest.raises(ValueError, match="no train config"):
+        TrainConfig.from_file(tmp_path / "nope.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        TrainConfig.from_file(bad)
+
+
+def test_every_shipped_config_loads():
+    from train.config import CONFIG_DIR
+
+    names = sorted(p.stem for p in CONFIG_DIR.glob("*.json"))
+    paper = [n for n in names if n.startswith("paper_")]
+    assert len(paper) == 9  # smart / blind / optimal × T1 / T2 / T3
+    for name in names:
+        config = TrainConfig.from_file(name)
+        assert config.name == name
+        make_env_fn(config)()  # the scenario and its overrides are valid
+
+
+def test_run_folder_resume_and_policy(tmp_path):
+    config = quick()
+    run_dir = train(config, runs_dir=tmp_path, progress=False)
+    for name in ("config.json", "scenario.json", "meta.json", "model.zip", "best_model.zip",
+                 "replay_buffer.pkl", "eval.csv", "progress.csv"):
+        assert (run_dir / name).is_file(), name
+    assert list(run_dir.glob("events.out.tfevents.*"))
+    meta = json.loads((run_dir / "meta.json").read_text())
+    assert {"multiuav", "git_commit", "torch", "stable_baselines3"} <= set(meta)
+    rows = list(csv.DictReader((run_dir / "eval.csv").open()))
+    assert [int(float(r["timesteps"])) for r in rows] == [1000, 2000, 3000]
+    progress_header = (run_dir / "progress.csv").read_text().splitlines()[0]
+    for column in ("eval/arrival_rate", "eval/failure_pct", "rollout/exploration_rate",
+                   "train/loss"):
+        assert column in progress_header
+    assert not list(run_dir.glob("*.tmp"))
+
+    # an existing run is never overwritten; resuming needs the same config
+    with pytest.raises(ValueError, match="already holds a run"):
+        train(config, runs_dir=tmp_path, progress=False)
+    with pytest.raises(ValueError, match=r"config\.json differs"):
+        train(config.replace(learning_rate=1e-3), runs_dir=tmp_path, resume=True,
+              progress=False)
+    longer = config.replace(total_timesteps=5_000)
+    (run_dir / "config.json").write_text(json.dumps(longer.to_dict()))
+    train(longer, runs_dir=tmp_path, resume=True, progress=False)
+    rows = list(csv.DictReader((run_dir / "eval.csv").open()))
+    assert [int(float(r["timesteps"])) for r in rows] == [1000, 2000, 3000, 4000, 5000]
+
+    policy = TrainedPolicy.load(run_dir)
+    env = make_env_fn(config)()
+    obs, _ = env.reset(seed=0)
+    actions, state = policy.predict(obs["uav_0"][None])
+    assert state is None and actions.shape == (1,)
+    again, _ = policy.model.predict(obs["uav_0"][None], deterministic=True)
+    assert np.array_equal(actions, again)
+
+
+def test_cli(tmp_path, capsys):
+    code = main(["--config", "tiny_smart", "--runs-dir", str(tmp_path), "--name", "cli",
+                 "--no-progress", "--set", "total_timesteps=1200", "--set", "eval_every=600",
+                 "--set", "n_eval_episodes=2", "--set", "learning_starts=200"])
+    assert code == 0 and (tmp_path / "cli" / "model.zip").is_file()
+    assert main(["--config", "nope", "--runs-dir", str(tmp_path)]) == 2
+    assert "no train config" in capsys.readouterr().err
+    assert main(["--list"]) == 0
+
+
+def test_evaluate_greedy_counts_every_agent_episode():
+    env_fn = make_env_fn(quick(n_uavs=2))
+    result = evaluate_greedy(RandomPolicy(12, seed=0), env_fn, range(3))
+    assert result.n_agent_episodes == 6
+    assert 0 <= result.arrival_rate <= 1 and 0 <= result.failure_pct <= 100

@@ -1,0 +1,66 @@
+"""``python -m train``: train parameter-shared Double DQN on a multiuav scenario.
+
+    python -m train --config paper_smart_T3            # a config of train/configs/
+    python -m train --config tiny_smart --set total_timesteps=50000 --name quick
+    python -m train --config paper_smart_T3 --resume   # continue an interrupted run
+    python -m train --list
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from train.config import CONFIG_DIR, TrainConfig
+
+
+def _parse_set(items: list[str]) -> dict:
+    changes = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set expects key=value, got {item!r}")
+        try:
+            changes[key] = json.loads(value)
+        except json.JSONDecodeError:
+            changes[key] = value
+    return changes
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m train", description=__doc__.split("\n")[0])
+    parser.add_argument("--config", default="paper_smart_T3",
+                        help="a JSON file or the name of one in train/configs/")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config field (JSON value), e.g. seed=3")
+    parser.add_argument("--name", help="run name (default: the config's name)")
+    parser.add_argument("--runs-dir", default="runs")
+    parser.add_argument("--resume", action="store_true", help="continue the run in its folder")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--list", action="store_true", help="list the shipped configs")
+    args = parser.parse_args(argv)
+    if args.list:
+        for path in sorted(CONFIG_DIR.glob("*.json")):
+            print(path.stem)
+        return 0
+    try:
+        config = TrainConfig.from_file(args.config)
+        changes = _parse_set(args.set)
+        if args.name:
+            changes["name"] = args.name
+        if changes:
+            config = config.replace(**changes)
+        from train.run import train
+
+        run_dir = train(config, runs_dir=args.runs_dir, resume=args.resume,
+                        progress=not args.no_progress)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"run written to {run_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

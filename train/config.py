@@ -1,0 +1,140 @@
+"""Training configuration: one documented, validated dataclass (JSON in ``train/configs/``).
+
+The paper (MODEL §1) fixes replay 100 000, batch 32, ε = 0.4, γ = 1, four hidden ReLU layers and
+Adam; everything else is our choice, documented field by field.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+__all__ = ["CONFIG_DIR", "TrainConfig"]
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Hyperparameters and the task of one training run."""
+
+    name: str = "paper_smart_T3"
+    """Run name: the run directory is ``<runs_dir>/<name>``."""
+    scenario: str = "paper"
+    """Scenario preset (``multiuav.scenarios``)."""
+    scenario_overrides: dict = field(default_factory=dict)
+    """Nested scenario overrides (e.g. ``{"channel": {"fading": false}}``)."""
+    band_policy: str = "smart"
+    """smart | blind | optimal | sub6 | mmwave (MODEL §10)."""
+    threshold: str = "T3"
+    """Threshold set (T1 / T2 / T3 for the paper presets)."""
+    n_uavs: int = 1
+    """UAVs per env copy; all share one Q-network (parameter sharing at the CU)."""
+    obs_features: list | None = None
+    """Observation features (``multiuav.envs.codec``); None = the paper's state."""
+    progress_shaping: float = 1.0
+    """Weight of the potential-based progress term F4 (0 = the paper's reward exactly). With
+    γ = 1 it leaves the objective over arriving trajectories unchanged (``multiuav.sim.reward``);
+    without it no configuration we tried learned to arrive (see README, "Training")."""
+    total_timesteps: int = 600_000
+    """Environment slot-steps (SB3 counts every slot of every copy)."""
+    n_copies: int = 4
+    """Independent env copies, each seeded from ``seed``; slots = n_copies × n_uavs."""
+    seed: int = 0
+    """Seeds the network, the replay sampling, exploration and every env copy."""
+    learning_rate: float = 5e-4
+    """Adam step size (not given by the paper)."""
+    buffer_size: int = 100_000
+    """Replay capacity in real transitions (paper)."""
+    batch_size: int = 32
+    """Minibatch (paper)."""
+    gamma: float = 1.0
+    """Discount (paper: 1; episodes are bounded by K and truncations bootstrap)."""
+    learning_starts: int = 2_000
+    """Slot-steps of random play before the first update."""
+    train_freq: int = 4
+    """One gradient step every ``train_freq`` vectorised steps."""
+    gradient_steps: int = 1
+    """Gradient steps per update."""
+    target_update_interval: int = 2_000
+    """Slot-steps between hard target-network updates (C, not given by the paper)."""
+    exploration_initial_eps: float = 1.0
+    """ε at the start (paper: constant 0.4; see README "Training" for why we decay)."""
+    exploration_final_eps: float = 0.05
+    """ε after ``exploration_fraction`` of the run."""
+    exploration_fraction: float = 0.3
+    """Share of the run over which ε decays linearly."""
+    net_arch: list = field(default_factory=lambda: [64, 64, 64, 64])
+    """Hidden layers (paper: four ReLU layers; width not given)."""
+    eval_every: int = 25_000
+    """Slot-steps between greedy evaluations (and checkpoints)."""
+    n_eval_episodes: int = 50
+    """Greedy evaluation episodes, on seeds ``eval_seed_base + i``."""
+    eval_seed_base: int = 1_000_000
+    """Evaluation seeds are below 2**32, training episode seeds at or above it: disjoint."""
+    torch_threads: int = 1
+    """CPU threads for torch (1 is fastest for these small networks)."""
+
+    def __post_init__(self) -> None:
+        positive = ("n_uavs", "total_timesteps", "n_copies", "buffer_size", "batch_size",
+                    "train_freq", "gradient_steps", "target_update_interval", "eval_every",
+                    "n_eval_episodes", "torch_threads")
+        for name in positive:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"train config {name} must be an integer >= 1, got {value!r}")
+        for name in ("learning_starts", "seed", "eval_seed_base"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"train config {name} must be an integer >= 0, got {value!r}")
+        if self.eval_seed_base + self.n_eval_episodes > 2**32:
+            raise ValueError("train config eval seeds must stay below 2**32 (training seeds "
+                             f"start there), got eval_seed_base={self.eval_seed_base}")
+        if not 0 < self.learning_rate < 1:
+            raise ValueError(f"train config learning_rate must be in (0, 1), got "
+                             f"{self.learning_rate!r}")
+        if not 0 < self.gamma <= 1:
+            raise ValueError(f"train config gamma must be in (0, 1], got {self.gamma!r}")
+        for name in ("exploration_initial_eps", "exploration_final_eps", "exploration_fraction"):
+            value = getattr(self, name)
+            if not 0 <= value <= 1:
+                raise ValueError(f"train config {name} must be in [0, 1], got {value!r}")
+        if self.progress_shaping < 0:
+            raise ValueError(f"train config progress_shaping must be >= 0, got "
+                             f"{self.progress_shaping!r}")
+        if not self.net_arch or not all(isinstance(w, int) and w > 0 for w in self.net_arch):
+            raise ValueError(f"train config net_arch must list positive widths, got "
+                             f"{self.net_arch!r}")
+
+    # ------------------------------------------------------------------ (de)serialisation
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown train config field {unknown[0]!r}; known: {sorted(known)}")
+        return cls(**data)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> TrainConfig:
+        path = Path(path)
+        if not path.is_file() and (CONFIG_DIR / path).is_file():
+            path = CONFIG_DIR / path
+        if not path.is_file() and (CONFIG_DIR / f"{path}.json").is_file():
+            path = CONFIG_DIR / f"{path}.json"
+        try:
+            data = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise ValueError(f"no train config {str(path)!r} (configs: "
+                             f"{sorted(p.stem for p in CONFIG_DIR.glob('*.json'))})") from None
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"train config {str(path)!r} is not valid JSON: {exc}") from None
+        return cls.from_dict(data)
+
+    def replace(self, **changes) -> TrainConfig:
+        return TrainConfig.from_dict({**self.to_dict(), **changes})

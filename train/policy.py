@@ -1,0 +1,62 @@
+"""Trained models as policies with the same ``predict`` interface as the scripted ones.
+
+``predict(observation, state=None, episode_start=None, deterministic=True)`` →
+``(actions, state)`` (SB3's ``PolicyPredictor`` protocol), so evaluation never branches on the
+kind of policy.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["RandomPolicy", "TrainedPolicy", "load_policy"]
+
+
+class TrainedPolicy:
+    """A saved :class:`~train.double_dqn.DoubleDQN` model, greedy by default."""
+
+    def __init__(self, model, config=None) -> None:
+        self.model = model
+        self.config = config
+
+    @classmethod
+    def load(cls, path: str | Path, best: bool = True) -> TrainedPolicy:
+        """From a run directory (``best_model.zip`` or ``model.zip``) or a ``.zip`` file."""
+        from train.config import TrainConfig
+        from train.double_dqn import DoubleDQN
+
+        path = Path(path)
+        config = None
+        if path.is_dir():
+            if (path / "config.json").is_file():
+                config = TrainConfig.from_dict(json.loads((path / "config.json").read_text()))
+            candidates = ["best_model.zip", "model.zip"] if best else ["model.zip"]
+            found = [path / c for c in candidates if (path / c).is_file()]
+            if not found:
+                raise ValueError(f"no model.zip or best_model.zip in run directory {path}")
+            path = found[0]
+        elif not path.is_file():
+            raise ValueError(f"no such model file or run directory: {str(path)!r}")
+        return cls(DoubleDQN.load(path, device="cpu"), config)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return self.model.predict(observation, state, episode_start, deterministic)
+
+
+class RandomPolicy:
+    """Uniform random actions (a reference for tests and figures)."""
+
+    def __init__(self, n_actions: int, seed: int = 0) -> None:
+        self.n_actions = n_actions
+        self.rng = np.random.default_rng(seed)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        n = np.asarray(observation).reshape(-1, np.asarray(observation).shape[-1]).shape[0]
+        return self.rng.integers(self.n_actions, size=n), state
+
+
+def load_policy(path: str | Path) -> TrainedPolicy:
+    return TrainedPolicy.load(path)
