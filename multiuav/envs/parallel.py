@@ -69,7 +69,7 @@ Arguments
     >>> import multiuav
     >>> env = multiuav.parallel_env("tiny", n_uavs=2, band_policy="blind")
     >>> obs, infos = env.reset(seed=0)
-    >>> sorted(obs), obs["uav_0"].shape, env.action_space("uav_0").n
+    >>> sorted(obs), obs["uav_0"].shape, int(env.action_space("uav_0").n)
     (['uav_0', 'uav_1'], (3,), 6)
 
 Bad input
