@@ -527,8 +527,9 @@ class RewardConfig(_Config):
     0.1, progress 0).
 
     F1 = −1 per move; F2 = −min(R_TH / R, ``rate_cost_cap``); F3 = −1 on a band switch;
-    F4 = lattice steps of Manhattan progress towards the destination (potential-based shaping,
-    off by default; see ``multiuav.sim.reward``).
+    F4 = lattice steps of Manhattan progress towards the destination (potential-based shaping);
+    F5 = +1 on arrival (penalty method for the constraint q_K = q_F). F4 and F5 are off (weight
+    0) by default; see ``multiuav.sim.reward``.
     """
 
     _path: ClassVar[str] = "reward"
@@ -538,9 +539,10 @@ class RewardConfig(_Config):
     switch: float = 0.1
     rate_cost_cap: float = 5.0
     progress: float = 0.0
+    arrival: float = 0.0
 
     def validate(self, path: str) -> None:
-        for name in ("time", "rate", "switch", "progress"):
+        for name in ("time", "rate", "switch", "progress", "arrival"):
             _non_negative(f"{path}.{name}", getattr(self, name))
         _positive(f"{path}.rate_cost_cap", self.rate_cost_cap)
 

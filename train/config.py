@@ -34,10 +34,14 @@ class TrainConfig:
     """UAVs per env copy; all share one Q-network (parameter sharing at the CU)."""
     obs_features: list | None = None
     """Observation features (``multiuav.envs.codec``); None = the paper's state."""
-    progress_shaping: float = 1.0
+    progress_shaping: float = 3.0
     """Weight of the potential-based progress term F4 (0 = the paper's reward exactly). With
     γ = 1 it leaves the objective over arriving trajectories unchanged (``multiuav.sim.reward``);
-    without it no configuration we tried learned to arrive (see README, "Training")."""
+    it speeds up learning where to go (README, "Training")."""
+    arrival_bonus: float = 20.0
+    """Weight of the arrival term F5 (0 = the paper's reward exactly): the penalty method for the
+    paper's constraint q_K = q_F. Every arriving trajectory gets the same constant; without it
+    the learned greedy policies hovered short of the destination (README, "Training")."""
     total_timesteps: int = 600_000
     """Environment slot-steps (SB3 counts every slot of every copy)."""
     n_copies: int = 4
@@ -50,8 +54,9 @@ class TrainConfig:
     """Replay capacity in real transitions (paper)."""
     batch_size: int = 32
     """Minibatch (paper)."""
-    gamma: float = 1.0
-    """Discount (paper: 1; episodes are bounded by K and truncations bootstrap)."""
+    gamma: float = 0.99
+    """Discount. The paper uses 1; with γ = 1 and bootstrapped truncations the loop values have
+    no fixed point and learning oscillated (README "Training"), so we use 0.99."""
     learning_starts: int = 2_000
     """Slot-steps of random play before the first update."""
     train_freq: int = 4
@@ -68,6 +73,9 @@ class TrainConfig:
     """Share of the run over which ε decays linearly."""
     net_arch: list = field(default_factory=lambda: [64, 64, 64, 64])
     """Hidden layers (paper: four ReLU layers; width not given)."""
+    fourier_frequencies: int = 8
+    """Fourier input features per observation entry (``train.features``; 0 = raw inputs).
+    Without them the network could not resolve single lattice cells (README "Training")."""
     eval_every: int = 25_000
     """Slot-steps between greedy evaluations (and checkpoints)."""
     n_eval_episodes: int = 50
@@ -85,7 +93,7 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"train config {name} must be an integer >= 1, got {value!r}")
-        for name in ("learning_starts", "seed", "eval_seed_base"):
+        for name in ("learning_starts", "seed", "eval_seed_base", "fourier_frequencies"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"train config {name} must be an integer >= 0, got {value!r}")
@@ -101,9 +109,10 @@ class TrainConfig:
             value = getattr(self, name)
             if not 0 <= value <= 1:
                 raise ValueError(f"train config {name} must be in [0, 1], got {value!r}")
-        if self.progress_shaping < 0:
-            raise ValueError(f"train config progress_shaping must be >= 0, got "
-                             f"{self.progress_shaping!r}")
+        for name in ("progress_shaping", "arrival_bonus"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"train config {name} must be >= 0, got "
+                                 f"{getattr(self, name)!r}")
         if not self.net_arch or not all(isinstance(w, int) and w > 0 for w in self.net_arch):
             raise ValueError(f"train config net_arch must list positive widths, got "
                              f"{self.net_arch!r}")

@@ -36,6 +36,7 @@ def make_env_fn(config: TrainConfig):
     overrides = json.loads(json.dumps(config.scenario_overrides))  # deep copy
     reward = dict(overrides.pop("reward", {}))
     reward.setdefault("progress", config.progress_shaping)
+    reward.setdefault("arrival", config.arrival_bonus)
     features = tuple(config.obs_features) if config.obs_features is not None else None
 
     def env_fn():
@@ -142,6 +143,16 @@ def _meta() -> dict[str, Any]:
 # --------------------------------------------------------------------------- training
 
 
+def _policy_kwargs(config: TrainConfig) -> dict:
+    kwargs: dict = {"net_arch": list(config.net_arch)}
+    if config.fourier_frequencies:
+        from train.features import FourierFeatures
+
+        kwargs["features_extractor_class"] = FourierFeatures
+        kwargs["features_extractor_kwargs"] = {"n_frequencies": config.fourier_frequencies}
+    return kwargs
+
+
 def _build_model(config: TrainConfig, venv, tensorboard_dir: str | None):
     from train.bridge import SlotReplayBuffer
     from train.double_dqn import DoubleDQN
@@ -156,7 +167,7 @@ def _build_model(config: TrainConfig, venv, tensorboard_dir: str | None):
         exploration_initial_eps=config.exploration_initial_eps,
         exploration_final_eps=config.exploration_final_eps,
         replay_buffer_class=SlotReplayBuffer,
-        policy_kwargs={"net_arch": list(config.net_arch)},
+        policy_kwargs=_policy_kwargs(config),
         tensorboard_log=tensorboard_dir, seed=config.seed, device="cpu", verbose=0,
     )
 

@@ -28,10 +28,12 @@ Observation space
     left / K), ``neighbours`` (nearest flying UAVs' relative positions and bands).
 
 Rewards
-    r = λ1 F1 + λ2 F2 + λ3 F3 (+ λ4 F4) with λ = (0.1, 0.8, 0.1) (``scenario.reward``): F1 = −1
-    per move, F2 = −min(R_TH / R, 5), F3 = −1 on a band switch; F4 = Manhattan progress towards
-    the destination, potential-based shaping, weight ``reward.progress`` (0 = off, the paper's
-    reward; see :mod:`multiuav.sim.reward`). The terms are in ``info["reward_terms"]``.
+    r = λ1 F1 + λ2 F2 + λ3 F3 (+ λ4 F4 + λ5 F5) with λ = (0.1, 0.8, 0.1) (``scenario.reward``):
+    F1 = −1 per move, F2 = −min(R_TH / R, 5), F3 = −1 on a band switch; F4 = Manhattan progress
+    towards the destination (potential-based shaping) and F5 = +1 on arrival (penalty method
+    for the paper's constraint q_K = q_F), weights ``reward.progress`` / ``reward.arrival``
+    (0 = off: the paper's reward; see :mod:`multiuav.sim.reward`). The terms are in
+    ``info["reward_terms"]``.
 
 Starting state
     ``paper``: destination (1500, 1500, 100); start uniform over lattice points at horizontal
@@ -334,7 +336,7 @@ class MultiUAVParallelEnv(ParallelEnv):
                 "rate_bps": rate[i], "sinr_db": sinr[i], "band": BAND_NAMES[band[i]],
                 "serving_cell": (cell[i] // n_sec, cell[i] % n_sec), "los": los[i],
                 "failure": fail[i], "switched": sw[i], "blocked_move": blocked[i],
-                "reward_terms": {"time": t[0], "rate": t[1], "switch": t[2], "progress": t[3]},
+                "reward_terms": dict(zip(REWARD_TERMS, t, strict=True)),
                 "rates_bps": {"sub6": rates[i][0], "mmwave": rates[i][1]},
                 "position_m": pos[i], "destination_m": dest[i],
                 "arrived": arrived[i], "n_switches": n_sw[i], "n_failures": n_fail[i],

@@ -79,7 +79,7 @@ class StepResult:
     failure: NDArray  # (N,) bool
     switched: NDArray  # (N,) bool
     blocked: NDArray  # (N,) bool: the move would have left the area or height band
-    terms: NDArray  # (N, 4) reward terms (time, rate, switch, progress)
+    terms: NDArray  # (N, 5) reward terms (time, rate, switch, progress, arrival)
     reward: NDArray  # (N,)
     terminated: NDArray  # (N,) bool: arrived this step
     truncated: NDArray  # (N,) bool: K-th move without arriving
@@ -390,8 +390,9 @@ class Simulator:
         state.n_failures = state.n_failures + failure
 
         progress = before - np.abs(pos - state.dest).sum(axis=1) if shaping else 0.0
-        terms = reward_terms(self.scenario.reward, acted, progress, rate, threshold, switched)
         arrived = (point == state.dest_point) & acted
+        terms = reward_terms(self.scenario.reward, acted, progress, rate, threshold, switched,
+                             arrived)
         flying = acted & ~arrived
         truncated = flying if state.t >= self.max_moves else self._no_uav
         state.arrived = state.arrived | arrived

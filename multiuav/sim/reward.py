@@ -1,7 +1,7 @@
 """Reward terms (MODEL §10): unweighted and named; weights are RewardConfig fields.
 
-r = time·F1 + rate·F2 + switch·F3 + progress·F4, with the paper's λ = (0.1, 0.8, 0.1) and
-progress = 0 (off) by default:
+r = time·F1 + rate·F2 + switch·F3 + progress·F4 + arrival·F5, with the paper's
+λ = (0.1, 0.8, 0.1) and progress = arrival = 0 (off) by default:
 
 * ``time``     F1 = −1 per move (≤ 0);
 * ``rate``     F2 = −min(R_TH^b / R, c_max), the normalised-rate cost (c_max =
@@ -12,7 +12,11 @@ progress = 0 (off) by default:
   ICML 1999) with Φ = −distance: over an episode it sums to d(start) − d(end), the same constant
   for every trajectory that arrives from a given start, so with γ = 1 it leaves the paper's
   objective over arriving trajectories unchanged while making arrival learnable (MODEL §10
-  "optionally with progress shaping"; used by the training configs, see ``train/``).
+  "optionally with progress shaping"; used by the training configs, see ``train/``);
+* ``arrival``  F5 = +1 in the step that reaches the destination. The paper's problem has the
+  hard constraint q_K = q_F; F5 is its penalty method: every arriving trajectory gets the same
+  constant, so the ranking of feasible (arriving) trajectories is the paper's, while stopping
+  short is made worse (used by the training configs, see ``train/``).
 
 Changing a term here never touches the physics (and never invalidates a radio map).
 """
@@ -26,12 +30,12 @@ from multiuav.config import RewardConfig
 
 __all__ = ["REWARD_TERMS", "reward_terms", "reward_weights"]
 
-REWARD_TERMS: tuple[str, ...] = ("time", "rate", "switch", "progress")
+REWARD_TERMS: tuple[str, ...] = ("time", "rate", "switch", "progress", "arrival")
 
 
 def reward_weights(cfg: RewardConfig) -> NDArray:
-    """(4,) weights in the order of :data:`REWARD_TERMS`."""
-    return np.array([cfg.time, cfg.rate, cfg.switch, cfg.progress])
+    """(5,) weights in the order of :data:`REWARD_TERMS`."""
+    return np.array([cfg.time, cfg.rate, cfg.switch, cfg.progress, cfg.arrival])
 
 
 def reward_terms(
@@ -41,15 +45,17 @@ def reward_terms(
     rate_bps: NDArray,
     threshold_bps: NDArray,
     switched: NDArray,
+    arrived: NDArray,
 ) -> NDArray:
-    """(N, 4) terms F1..F4 in the order of :data:`REWARD_TERMS` (0 for UAVs that did not act).
+    """(N, 5) terms F1..F5 in the order of :data:`REWARD_TERMS` (0 for UAVs that did not act).
 
     Args:
         acted: (N,) UAVs that moved this step.  progress_steps: (N,) decrease of the Manhattan
         lattice distance to the destination (or 0.0 when shaping is off).  rate_bps,
         threshold_bps: (N,) on the UAV's band.  switched: (N,) band switch this step.
+        arrived: (N,) reached the destination this step.
     """
-    terms = np.empty((len(acted), 4))
+    terms = np.empty((len(acted), 5))
     terms[:, 0] = -1.0
     # −R_TH / R capped at −c_max; R = 0 (or tiny) gives the cap without a division by zero.
     np.divide(np.minimum(threshold_bps, cfg.rate_cost_cap * rate_bps),
@@ -57,5 +63,6 @@ def reward_terms(
     terms[:, 2] = switched
     terms[:, 2] *= -1.0
     terms[:, 3] = progress_steps
+    terms[:, 4] = arrived
     terms *= acted[:, None]
     return terms

@@ -107,7 +107,7 @@ def test_truncation_after_k_moves():
 
 
 def test_reward_is_the_weighted_sum_of_its_terms():
-    env = _env("smart", n_uavs=3, reward={"progress": 0.5})
+    env = _env("smart", n_uavs=3, reward={"progress": 0.5, "arrival": 2.0})
     w = env.scenario.reward
     rng = np.random.default_rng(0)
     _obs, infos = env.reset(seed=5)
@@ -116,12 +116,14 @@ def test_reward_is_the_weighted_sum_of_its_terms():
         for a, r in rew.items():
             t = infos[a]["reward_terms"]
             assert r == pytest.approx(w.time * t["time"] + w.rate * t["rate"]
-                                      + w.switch * t["switch"] + w.progress * t["progress"])
+                                      + w.switch * t["switch"] + w.progress * t["progress"]
+                                      + w.arrival * t["arrival"])
             rate, thr = infos[a]["rate_bps"], env.scenario.threshold_bps[
                 0 if infos[a]["band"] == "sub6" else 1]
             assert t["rate"] == pytest.approx(-min(thr / rate, 5.0) if rate > 0 else -5.0)
             assert t["time"] == -1.0 and t["switch"] in (0.0, -1.0) and t["rate"] < 0
             assert t["progress"] in (-1.0, 0.0, 1.0)
+            assert t["arrival"] == (1.0 if infos[a]["arrived"] else 0.0)
 
 
 def test_failure_uses_the_current_bands_threshold():

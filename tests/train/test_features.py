@@ -1,0 +1,36 @@
+"""Fourier input features of the Q-network."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+
+from train.features import FourierFeatures
+
+
+def test_fourier_features_values_and_shape():
+    space = spaces.Box(0.0, 1.0, shape=(3,), dtype=np.float32)
+    ext = FourierFeatures(space, n_frequencies=4)
+    assert ext.features_dim == 3 * (1 + 2 * 4)
+    obs = th.tensor([[0.25, 0.5, 1.0]])
+    out = ext(obs)[0].numpy()
+    np.testing.assert_allclose(out[:3], [0.25, 0.5, 1.0])
+    scales = np.pi * 2.0 ** np.arange(4)
+    np.testing.assert_allclose(out[3:15], np.sin(np.outer([0.25, 0.5, 1.0], scales)).ravel(),
+                               atol=1e-6)
+    np.testing.assert_allclose(out[15:], np.cos(np.outer([0.25, 0.5, 1.0], scales)).ravel(),
+                               atol=1e-6)
+
+
+def test_fourier_features_separate_adjacent_lattice_cells():
+    # Adjacent cells of the paper lattice (1/200 apart) differ by O(1) in the top frequency.
+    ext = FourierFeatures(spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32), n_frequencies=8)
+    a, b = ext(th.tensor([[100 / 200]])), ext(th.tensor([[101 / 200]]))
+    assert float((a - b).abs().max()) > 0.5
+
+
+def test_bad_frequency_count():
+    with pytest.raises(ValueError, match="n_frequencies"):
+        FourierFeatures(spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float32), n_frequencies=-1)

@@ -1,0 +1,34 @@
+"""Fourier (positional-encoding) features of the observation for the Q-network.
+
+The paper's state is the UAV position (and band), normalised to [0, 1]; adjacent lattice points
+differ by 1/200 there, while the rate cost varies at the 10 m scale of the buildings. A plain
+MLP on such inputs fits only slowly varying functions (spectral bias), and in our trials it
+could not tell a cell from its neighbour. Encoding each input as
+[x, sin(2^k π x), cos(2^k π x) for k < n_frequencies] (Tancik et al., NeurIPS 2020; the
+positional encoding of NeRF) gives the network the resolution of the lattice. It changes the
+network's input layer only, not the observation the env returns.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+__all__ = ["FourierFeatures"]
+
+
+class FourierFeatures(BaseFeaturesExtractor):
+    def __init__(self, observation_space: gym.spaces.Box, n_frequencies: int = 8) -> None:
+        if not isinstance(n_frequencies, int) or n_frequencies < 0:
+            raise ValueError(f"n_frequencies must be an integer >= 0, got {n_frequencies!r}")
+        n_inputs = int(np.prod(observation_space.shape))
+        super().__init__(observation_space, features_dim=n_inputs * (1 + 2 * n_frequencies))
+        scales = np.pi * 2.0 ** np.arange(n_frequencies)
+        self.register_buffer("scales", th.as_tensor(scales, dtype=th.float32))
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        x = observations.flatten(1)
+        angles = x[..., None] * self.scales  # (B, D, F)
+        return th.cat([x, th.sin(angles).flatten(1), th.cos(angles).flatten(1)], dim=1)
