@@ -192,6 +192,9 @@ class Simulator:
         self._serving_flat = rm.serving_cell.reshape(2, n_points).astype(np.intp)
         self._interferer_flat, self._signal_flat = _per_point_powers(rm, self.mask)
         self._los_flat = rm.los.reshape(n_points, -1)
+        # LoS of the link to the serving DU, per band and point (one gather per step).
+        self._serving_los_flat = np.take_along_axis(
+            self._los_flat[None], self._serving_flat[..., None] // self.n_sectors, -1)[..., 0]
         self._any_steered = any(b.beam == "steered" for b in scenario.bands)
         self._coords, self._next_point = _move_table(rm.shape)
         self._no_steering = (None, None)
@@ -397,8 +400,8 @@ class Simulator:
         truncated = flying if state.t >= self.max_moves else self._no_uav
         state.arrived = state.arrived | arrived
         state.flying = flying & ~truncated
-        serving = link.serving_cell[uav, band]
-        los = self._los_flat[point, serving // self.n_sectors]
+        serving = self._serving_flat[band, point]
+        los = self._serving_los_flat[band, point]
         if self.record_history:
             state.history.append((pos.copy(), band.copy(), failure))
         return StepResult(

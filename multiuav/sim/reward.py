@@ -60,9 +60,8 @@ def reward_terms(
     # −R_TH / R capped at −c_max; R = 0 (or tiny) gives the cap without a division by zero.
     np.divide(np.minimum(threshold_bps, cfg.rate_cost_cap * rate_bps),
               -np.maximum(rate_bps, 1e-300), out=terms[:, 1])
-    terms[:, 2] = switched
-    terms[:, 2] *= -1.0
+    np.multiply(switched, -1.0, out=terms[:, 2])
     terms[:, 3] = progress_steps
     terms[:, 4] = arrived
-    terms *= acted[:, None]
+    np.multiply(terms, acted[:, None], out=terms)
     return terms
