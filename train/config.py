@@ -73,9 +73,12 @@ class TrainConfig:
     """Share of the run over which ε decays linearly."""
     net_arch: list = field(default_factory=lambda: [64, 64, 64, 64])
     """Hidden layers (paper: four ReLU layers; width not given)."""
+    input_encoding: str = "fourier"
+    """How the Q-network sees the observation (``train.features``): ``fourier``, ``onehot``
+    (lattice coordinates one-hot) or ``raw``. With ``raw`` inputs the network could not resolve
+    single lattice cells (README "Training")."""
     fourier_frequencies: int = 8
-    """Fourier input features per observation entry (``train.features``; 0 = raw inputs).
-    Without them the network could not resolve single lattice cells (README "Training")."""
+    """Octaves of the ``fourier`` encoding (2^k π, k < n)."""
     eval_every: int = 25_000
     """Slot-steps between greedy evaluations (and checkpoints)."""
     n_eval_episodes: int = 50
@@ -109,6 +112,9 @@ class TrainConfig:
             value = getattr(self, name)
             if not 0 <= value <= 1:
                 raise ValueError(f"train config {name} must be in [0, 1], got {value!r}")
+        if self.input_encoding not in ("fourier", "onehot", "raw"):
+            raise ValueError(f"train config input_encoding must be fourier, onehot or raw, got "
+                             f"{self.input_encoding!r}")
         for name in ("progress_shaping", "arrival_bonus"):
             if getattr(self, name) < 0:
                 raise ValueError(f"train config {name} must be >= 0, got "

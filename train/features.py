@@ -16,7 +16,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-__all__ = ["FourierFeatures"]
+__all__ = ["FourierFeatures", "LatticeOneHot"]
 
 
 class FourierFeatures(BaseFeaturesExtractor):
@@ -32,3 +32,29 @@ class FourierFeatures(BaseFeaturesExtractor):
         x = observations.flatten(1)
         angles = x[..., None] * self.scales  # (B, D, F)
         return th.cat([x, th.sin(angles).flatten(1), th.cos(angles).flatten(1)], dim=1)
+
+
+class LatticeOneHot(BaseFeaturesExtractor):
+    """One-hot codes of the UAV's lattice coordinates (the first three observation entries,
+    ``position`` normalised to [0, 1]) followed by the remaining entries as they are.
+
+    The grid-world encoding: every lattice column, row and height level gets its own input, so
+    neighbouring cells are as distinct as far ones.
+    """
+
+    def __init__(self, observation_space: gym.spaces.Box, lattice_shape: tuple[int, int, int]):
+        n_inputs = int(np.prod(observation_space.shape))
+        if n_inputs < 3 or len(lattice_shape) != 3 or min(lattice_shape) < 1:
+            raise ValueError(f"need a position observation and a 3-D lattice shape, got "
+                             f"{n_inputs} inputs and lattice {lattice_shape!r}")
+        self.lattice_shape = tuple(int(n) for n in lattice_shape)
+        super().__init__(observation_space, features_dim=sum(self.lattice_shape) + n_inputs - 3)
+        self.register_buffer("span", th.as_tensor([max(n - 1, 1) for n in self.lattice_shape],
+                                                  dtype=th.float32))
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        x = observations.flatten(1)
+        index = th.round(x[:, :3] * self.span).long()
+        parts = [th.nn.functional.one_hot(index[:, i].clamp(0, n - 1), n).float()
+                 for i, n in enumerate(self.lattice_shape)]
+        return th.cat([*parts, x[:, 3:]], dim=1)

@@ -144,12 +144,16 @@ def _meta() -> dict[str, Any]:
 
 
 def _policy_kwargs(config: TrainConfig) -> dict:
-    kwargs: dict = {"net_arch": list(config.net_arch)}
-    if config.fourier_frequencies:
-        from train.features import FourierFeatures
+    from train.features import FourierFeatures, LatticeOneHot
 
+    kwargs: dict = {"net_arch": list(config.net_arch)}
+    if config.input_encoding == "fourier" and config.fourier_frequencies:
         kwargs["features_extractor_class"] = FourierFeatures
         kwargs["features_extractor_kwargs"] = {"n_frequencies": config.fourier_frequencies}
+    elif config.input_encoding == "onehot":
+        shape = multiuav.get_scenario(config.scenario, config.scenario_overrides).area.shape
+        kwargs["features_extractor_class"] = LatticeOneHot
+        kwargs["features_extractor_kwargs"] = {"lattice_shape": tuple(shape)}
     return kwargs
 
 

@@ -34,3 +34,28 @@ def test_fourier_features_separate_adjacent_lattice_cells():
 def test_bad_frequency_count():
     with pytest.raises(ValueError, match="n_frequencies"):
         FourierFeatures(spaces.Box(0.0, 1.0, shape=(2,), dtype=np.float32), n_frequencies=-1)
+
+
+def test_lattice_one_hot_codes_each_cell():
+    from train.features import LatticeOneHot
+
+    space = spaces.Box(0.0, 1.0, shape=(4,), dtype=np.float32)  # position + band
+    ext = LatticeOneHot(space, lattice_shape=(201, 201, 7))
+    assert ext.features_dim == 201 + 201 + 7 + 1
+    obs = th.tensor([[100 / 200, 101 / 200, 3 / 6, 1.0]], dtype=th.float32)
+    out = ext(obs)[0]
+    assert out[100] == 1 and out[201 + 101] == 1 and out[402 + 3] == 1 and out[-1] == 1.0
+    assert float(out[:-1].sum()) == 3.0
+    with pytest.raises(ValueError, match="lattice shape"):
+        LatticeOneHot(space, lattice_shape=(10, 10))
+
+
+def test_input_encodings_build(tmp_path):
+    from train.config import TrainConfig
+    from train.run import _policy_kwargs
+
+    for encoding in ("fourier", "onehot", "raw"):
+        kwargs = _policy_kwargs(TrainConfig(scenario="tiny", input_encoding=encoding))
+        assert ("features_extractor_class" in kwargs) == (encoding != "raw")
+    with pytest.raises(ValueError, match="input_encoding"):
+        TrainConfig(input_encoding="magic")
