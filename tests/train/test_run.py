@@ -114,3 +114,19 @@ def test_evaluate_greedy_counts_every_agent_episode():
     result = evaluate_greedy(RandomPolicy(12, seed=0), env_fn, range(3))
     assert result.n_agent_episodes == 6
     assert 0 <= result.arrival_rate <= 1 and 0 <= result.failure_pct <= 100
+
+
+def test_learning_curve_plot(tmp_path):
+    from train.plot import main as plot_main
+    from train.plot import plot_learning_curves, read_eval
+
+    run = tmp_path / "r"
+    run.mkdir()
+    (run / "eval.csv").write_text("timesteps,arrival_rate,failure_pct\n1000,0.1,40\n2000,0.5,30\n")
+    fig = plot_learning_curves({"r": read_eval(run)})
+    for ax in fig.axes:
+        assert ax.get_title() and ax.get_xlabel() and ax.get_ylabel()
+        assert ax.get_legend() is not None
+    out = tmp_path / "c.png"
+    assert plot_main([str(run), "--out", str(out)]) == 0 and out.stat().st_size > 1000
+    assert plot_main([str(tmp_path / "missing")]) == 2
