@@ -1,0 +1,1 @@
+"""Evaluation: rollouts with common random numbers, metrics with bootstrap CIs, figures."""

@@ -1,0 +1,140 @@
+"""The paper's figures, each one pure function from records to a matplotlib Figure.
+
+Inputs are the dicts (or dataclasses) of :mod:`eval.rollouts` and estimates of
+:mod:`eval.metrics`; nothing here runs a simulation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import itertools
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from eval.metrics import Estimate
+
+__all__ = ["fig1a_rates_along_trajectory", "fig1b_single_band_failures",
+           "fig2a_failures_by_method", "fig2b_switch_cdf", "fig_trajectories"]
+
+BAND_COLOURS = {"sub6": "tab:blue", "mmwave": "tab:orange"}
+BAND_LABELS = {"sub6": "sub-6 GHz (2 GHz)", "mmwave": "mmWave (28 GHz)"}
+
+
+def _rows(records) -> list[dict]:
+    return [r if isinstance(r, dict) else r.as_dict() for r in records]
+
+
+def fig1a_rates_along_trajectory(steps: Sequence, thresholds_bps: Mapping[str, float],
+                                 title: str = "Fig. 1a: rate of both bands along one trajectory"):
+    """Both bands' instantaneous rate at each step of one agent's trajectory, with thresholds."""
+    rows = _rows(steps)
+    t = [r["t"] for r in rows]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for band in ("sub6", "mmwave"):
+        rate = np.array([r[f"rate_{band}_bps"] for r in rows]) / 1e6
+        ax.semilogy(t, np.maximum(rate, 1e-4), color=BAND_COLOURS[band], label=BAND_LABELS[band])
+        ax.axhline(thresholds_bps[band] / 1e6, color=BAND_COLOURS[band], ls="--", lw=1,
+                   label=f"threshold {BAND_LABELS[band].split()[0]}")
+    ax.set(title=title, xlabel="trajectory step", ylabel="rate (Mbit/s)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def fig1b_single_band_failures(table: Mapping[str, Mapping[str, Estimate]]):
+    """% radio failures with one band only, per threshold; ``table[band][threshold]``."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for band, per_threshold in table.items():
+        names = list(per_threshold)
+        est = [per_threshold[n] for n in names]
+        y = np.array([e.value for e in est])
+        err = np.array([[e.value - e.low for e in est], [e.high - e.value for e in est]])
+        ax.errorbar(names, y, yerr=err, marker="o", capsize=4, color=BAND_COLOURS[band],
+                    label=f"{BAND_LABELS[band]} only")
+    ax.set(title="Fig. 1b: radio failures without band switching", xlabel="rate threshold",
+           ylabel="% of steps in radio failure")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def fig2a_failures_by_method(table: Mapping[str, Mapping[str, Estimate]]):
+    """Grouped bars with 95 % CIs: ``table[method][threshold]`` = % radio failures."""
+    methods = list(table)
+    thresholds = list(next(iter(table.values())))
+    width = 0.8 / max(len(methods), 1)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    x = np.arange(len(thresholds))
+    for i, method in enumerate(methods):
+        est = [table[method][t] for t in thresholds]
+        y = np.array([e.value for e in est])
+        err = np.array([[e.value - e.low for e in est], [e.high - e.value for e in est]])
+        ax.bar(x + (i - (len(methods) - 1) / 2) * width, y, width, yerr=err, capsize=3,
+               label=method)
+    ax.set_xticks(x, thresholds)
+    ax.set(title="Fig. 2a: radio failures by band-switch method", xlabel="rate threshold",
+           ylabel="% of steps in radio failure")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def fig2b_switch_cdf(records: Sequence, group_by: Sequence[str] = ("policy", "threshold")):
+    """Empirical CDF of band switches per episode, one curve per (method, threshold)."""
+    rows = _rows(records)
+    groups: dict[tuple, list[int]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r[g] for g in group_by), []).append(r["switches"])
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for key, values in sorted(groups.items()):
+        v = np.sort(values)
+        ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post", label=" ".join(map(str, key)))
+    ax.set(title="Fig. 2b: CDF of band switches per episode", xlabel="band switches per episode",
+           ylabel="fraction of episodes")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def fig_trajectories(steps: Sequence, city_heights=None, extent=None,
+                     title: str = "trajectories coloured by band"):
+    """Top view and 3-D view of trajectories: colour = band, red x = radio failure."""
+    rows = _rows(steps)
+    fig = plt.figure(figsize=(12, 5))
+    top = fig.add_subplot(1, 2, 1)
+    side = fig.add_subplot(1, 2, 2, projection="3d")
+    if city_heights is not None:
+        top.imshow(city_heights, origin="lower", extent=extent, cmap="Greys", alpha=0.6)
+    episodes: dict[tuple, list[dict]] = {}
+    for r in rows:
+        episodes.setdefault((r["policy"], r["episode_seed"], r["agent"]), []).append(r)
+    for path in episodes.values():
+        for a, b in itertools.pairwise(path):
+            colour = BAND_COLOURS[b["band"]]
+            top.plot([a["x_m"], b["x_m"]], [a["y_m"], b["y_m"]], color=colour, lw=1.5)
+            side.plot([a["x_m"], b["x_m"]], [a["y_m"], b["y_m"]], [a["h_m"], b["h_m"]],
+                      color=colour, lw=1.5)
+        fails = [p for p in path if p["failure"]]
+        top.plot([p["x_m"] for p in fails], [p["y_m"] for p in fails], "x", color="crimson",
+                 ms=4)
+        side.plot([p["x_m"] for p in fails], [p["y_m"] for p in fails],
+                  [p["h_m"] for p in fails], "x", color="crimson", ms=4)
+    for ax in (top, side):
+        for band, colour in BAND_COLOURS.items():
+            ax.plot([], [], color=colour, label=BAND_LABELS[band])
+        ax.plot([], [], "x", color="crimson", label="radio failure")
+        ax.legend(fontsize=8)
+    top.set(title=f"{title} (top view)", xlabel="x (m)", ylabel="y (m)")
+    side.set(title="3-D view", xlabel="x (m)", ylabel="y (m)", zlabel="h (m)")
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,121 @@
+"""Rollouts: any policy on fixed evaluation seeds, with common random numbers, as tidy records.
+
+Every policy sees the same starts, destinations and fading streams on the same episode seed: the
+env draws them from the seed alone (starts from ``named_rng(seed, "starts")``, the fading of every
+link of all N UAV slots and every step from ``named_rng(seed, "fading")`` at reset), so they do
+not depend on the policy's actions.
+
+``rollout`` returns one record per (episode, agent) and, with ``trace=True``, one per
+(episode, agent, step) for trajectory plots.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from multiuav.physics.radiomap import radio_map_key
+
+__all__ = ["EpisodeRecord", "StepRecord", "rollout"]
+
+
+@dataclass(frozen=True)
+class EpisodeRecord:
+    """One agent in one episode."""
+
+    scenario: str
+    scenario_key: str  # radio-map key (physics) + threshold + band policy, shortened
+    policy: str
+    band_policy: str
+    threshold: str
+    training_seed: int | None
+    episode_seed: int
+    agent: str
+    steps: int
+    failures: int
+    switches: int
+    arrived: bool
+    episode_return: float
+    mean_rate_bps: float
+    time_share_sub6: float
+    time_share_mmwave: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    policy: str
+    episode_seed: int
+    agent: str
+    t: int
+    x_m: float
+    y_m: float
+    h_m: float
+    band: str
+    rate_bps: float
+    rate_sub6_bps: float
+    rate_mmwave_bps: float
+    failure: bool
+    switched: bool
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def rollout(
+    policy,
+    env_fn: Callable,
+    seeds: Iterable[int],
+    policy_name: str,
+    training_seed: int | None = None,
+    trace: bool = False,
+    deterministic: bool = True,
+) -> tuple[list[EpisodeRecord], list[StepRecord]]:
+    """Run ``policy`` (``predict(obs_batch) -> (actions, state)``) on each episode seed."""
+    env = env_fn()
+    scenario = env.scenario
+    key = f"{radio_map_key(scenario)[:12]}-{scenario.threshold}-{env.band_policy}"
+    episodes: list[EpisodeRecord] = []
+    steps_out: list[StepRecord] = []
+    for seed in seeds:
+        seed = int(seed)
+        obs, infos = env.reset(seed=seed)
+        agents = list(env.agents)
+        ret = dict.fromkeys(agents, 0.0)
+        rate_sum = dict.fromkeys(agents, 0.0)
+        on_mmwave = dict.fromkeys(agents, 0)
+        n_steps = dict.fromkeys(agents, 0)
+        last = {}
+        while env.agents:
+            live = list(env.agents)
+            actions, _ = policy.predict(np.stack([obs[a] for a in live]),
+                                        deterministic=deterministic)
+            obs, rew, _, _, infos = env.step(dict(zip(live, np.asarray(actions).tolist(),
+                                                      strict=True)))
+            for a in live:
+                info = infos[a]
+                ret[a] += rew[a]
+                rate_sum[a] += info["rate_bps"]
+                on_mmwave[a] += info["band"] == "mmwave"
+                n_steps[a] += 1
+                last[a] = info
+                if trace:
+                    x, y, h = info["position_m"]
+                    steps_out.append(StepRecord(
+                        policy_name, seed, a, n_steps[a], x, y, h, info["band"],
+                        info["rate_bps"], info["rates_bps"]["sub6"],
+                        info["rates_bps"]["mmwave"], info["failure"], info["switched"]))
+        for a in agents:
+            info, n = last[a], n_steps[a]
+            episodes.append(EpisodeRecord(
+                scenario=scenario.name, scenario_key=key, policy=policy_name,
+                band_policy=env.band_policy, threshold=scenario.threshold,
+                training_seed=training_seed, episode_seed=seed, agent=a, steps=n,
+                failures=info["n_failures"], switches=info["n_switches"],
+                arrived=info["arrived"], episode_return=ret[a], mean_rate_bps=rate_sum[a] / n,
+                time_share_sub6=1.0 - on_mmwave[a] / n, time_share_mmwave=on_mmwave[a] / n))
+    return episodes, steps_out

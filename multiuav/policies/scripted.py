@@ -1,0 +1,59 @@
+"""The no-learning reference: fly the shortest lattice path to the destination.
+
+The move is chosen from the observation alone (positions are decoded from the normalised
+``position`` feature; the destination from the ``destination`` feature when the observation has
+it, else the scenario's fixed destination). Horizontal moves first, at the start height (the
+"fixed height" of the issue), along the straight line: each step reduces the axis with the larger
+remaining offset (ties: x), which traces a lattice staircase along the diagonal; the height is
+matched last. Every shortest path has the same length; this one is deterministic. Band decisions
+are the env's ``band_policy`` (blind, optimal, sub6, mmwave); in a ``smart`` env this policy never
+asks for a switch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from multiuav.config import Scenario
+from multiuav.envs.codec import FEATURES
+
+__all__ = ["ShortestPathPolicy"]
+
+
+class ShortestPathPolicy:
+    def __init__(self, scenario: Scenario, obs_features: tuple[str, ...]) -> None:
+        features = tuple(f for f in FEATURES if f in obs_features)
+        if "position" not in features:
+            raise ValueError("ShortestPathPolicy needs the 'position' observation feature")
+        self.span = np.maximum(np.array(scenario.area.shape) - 1, 1)
+        offsets, i = {}, 0
+        sizes = {"position": 3, "band": 1, "destination": 3, "rate": 1, "time": 1}
+        for f in features:
+            offsets[f] = i
+            i += sizes.get(f, 0)
+        self._pos = offsets["position"]
+        self._dest = offsets.get("destination")
+        if self._dest is None:
+            if scenario.episode.destination_m is None:
+                raise ValueError("destinations vary in this scenario: the observation must "
+                                 "include the 'destination' feature")
+            area = scenario.area
+            dest = np.array(scenario.episode.destination_m) - [0.0, 0.0, area.h_min_m]
+            self._fixed_dest = np.rint(dest / area.step_m).astype(int)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.atleast_2d(np.asarray(observation, dtype=float))
+        pos = np.rint(obs[:, self._pos:self._pos + 3] * self.span).astype(int)
+        if self._dest is None:
+            dest = np.broadcast_to(self._fixed_dest, pos.shape)
+        else:
+            dest = np.rint(obs[:, self._dest:self._dest + 3] * self.span).astype(int)
+        delta = dest - pos
+        ax, ay = np.abs(delta[:, 0]), np.abs(delta[:, 1])
+        move_x = np.where(delta[:, 0] > 0, 0, 1)
+        move_y = np.where(delta[:, 1] > 0, 2, 3)
+        move_h = np.where(delta[:, 2] > 0, 4, 5)
+        horizontal = np.where(ax >= ay, move_x, move_y)
+        actions = np.where((ax > 0) | (ay > 0), horizontal, move_h)
+        actions = np.where((delta == 0).all(axis=1), 0, actions)  # already there: any move
+        return actions.astype(np.int64), state

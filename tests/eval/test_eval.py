@@ -1,0 +1,114 @@
+"""Metrics on hand-built records, common random numbers, figure functions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import multiuav
+from eval.figures import (
+    fig1a_rates_along_trajectory,
+    fig1b_single_band_failures,
+    fig2a_failures_by_method,
+    fig2b_switch_cdf,
+    fig_trajectories,
+)
+from eval.metrics import Estimate, bootstrap_ci, summarise
+from eval.rollouts import rollout
+from multiuav.policies import ShortestPathPolicy
+
+
+def _record(failures, steps, switches=0, arrived=True, seed=None, rate=1e6, mm=0.5):
+    return {"failures": failures, "steps": steps, "switches": switches, "arrived": arrived,
+            "training_seed": seed, "mean_rate_bps": rate, "time_share_mmwave": mm}
+
+
+def test_metrics_on_hand_built_records():
+    records = [_record(5, 50, 2), _record(15, 50, 4, arrived=False), _record(0, 100, 0)]
+    s = summarise(records, n_boot=200)
+    assert s["failure_pct"].value == pytest.approx(100 * 20 / 200)  # steps-weighted
+    assert s["switches"].value == pytest.approx(2.0)
+    assert s["arrival_rate"].value == pytest.approx(2 / 3)
+    assert s["mission_steps"].value == pytest.approx(75.0)  # arrived episodes only
+    for est in s.values():
+        assert est.low <= est.value <= est.high or np.isnan(est.value)
+
+
+def test_bootstrap_ci_of_a_known_sample():
+    # Mean arrival of 400 Bernoulli(0.3) draws: CI ~ 0.3 ± 1.96 sqrt(0.21/400) = ± 0.045.
+    rng = np.random.default_rng(1)
+    records = [_record(0, 1, arrived=bool(a)) for a in rng.random(400) < 0.3]
+    est = bootstrap_ci(records, "arrival_rate", n_boot=2000)
+    half = 1.96 * np.sqrt(est.value * (1 - est.value) / 400)
+    assert est.high - est.low == pytest.approx(2 * half, rel=0.15)
+    assert bootstrap_ci(records, "arrival_rate", n_boot=500, seed=3) == bootstrap_ci(
+        records, "arrival_rate", n_boot=500, seed=3)
+
+
+def test_two_level_bootstrap_widens_with_seed_variation():
+    same = [_record(10, 100, seed=s) for s in range(4) for _ in range(25)]
+    spread = [_record(10 * (s + 1) // 2, 100, seed=s) for s in range(4) for _ in range(25)]
+    narrow = bootstrap_ci(same, "failure_pct", n_boot=300)
+    wide = bootstrap_ci(spread, "failure_pct", n_boot=300)
+    assert narrow.high - narrow.low == pytest.approx(0.0)
+    assert wide.high - wide.low > 3.0
+
+
+def test_no_records():
+    with pytest.raises(ValueError, match="no records"):
+        bootstrap_ci([], "failure_pct")
+
+
+def test_common_random_numbers_across_policies():
+    def env_fn(policy):
+        return lambda: multiuav.parallel_env("tiny", n_uavs=2, band_policy=policy)
+
+    starts, fading = {}, {}
+    for band_policy in ("blind", "optimal"):
+        env = env_fn(band_policy)()
+        for seed in (3, 4):
+            _, infos = env.reset(seed=seed)
+            starts[band_policy, seed] = [infos[a]["position_m"] for a in env.agents]
+            fading[band_policy, seed] = env.state.fading.copy()
+    for seed in (3, 4):
+        assert starts["blind", seed] == starts["optimal", seed]
+        np.testing.assert_array_equal(fading["blind", seed], fading["optimal", seed])
+    assert starts["blind", 3] != starts["blind", 4]
+
+
+def test_rollout_records():
+    env_fn = lambda: multiuav.parallel_env("tiny", n_uavs=2, band_policy="blind")  # noqa: E731
+    env = env_fn()
+    policy = ShortestPathPolicy(env.scenario, env.obs_codec.features)
+    episodes, steps = rollout(policy, env_fn, [1, 2], "shortest-blind", trace=True)
+    assert len(episodes) == 4 and {e.agent for e in episodes} == {"uav_0", "uav_1"}
+    assert all(e.arrived for e in episodes)
+    assert sum(e.steps for e in episodes) == len(steps)
+    for e in episodes:
+        mine = [s for s in steps if s.episode_seed == e.episode_seed and s.agent == e.agent]
+        assert e.failures == sum(s.failure for s in mine)
+        assert e.switches == sum(s.switched for s in mine)
+        assert e.time_share_mmwave == pytest.approx(np.mean([s.band == "mmwave" for s in mine]))
+
+
+def _check_figure(fig):
+    for ax in fig.axes:
+        assert ax.get_title(), "untitled axes"
+        assert ax.get_xlabel() and ax.get_ylabel(), "unlabelled axes"
+        assert ax.get_legend() is not None, "no legend"
+    fig.canvas.draw()
+
+
+def test_figures_render_with_titles_labels_legends():
+    env_fn = lambda: multiuav.parallel_env("tiny", band_policy="blind")  # noqa: E731
+    env = env_fn()
+    policy = ShortestPathPolicy(env.scenario, env.obs_codec.features)
+    episodes, steps = rollout(policy, env_fn, [1, 2, 3], "shortest-blind", trace=True)
+    one = [s for s in steps if s.episode_seed == 1]
+    _check_figure(fig1a_rates_along_trajectory(one, {"sub6": 4e5, "mmwave": 4e6}))
+    est = Estimate(10.0, 8.0, 12.0, 30)
+    table = {"sub6": {"T1": est, "T3": est}, "mmwave": {"T1": est, "T3": est}}
+    _check_figure(fig1b_single_band_failures(table))
+    _check_figure(fig2a_failures_by_method({"blind": {"T1": est}, "smart": {"T1": est}}))
+    _check_figure(fig2b_switch_cdf(episodes))
+    _check_figure(fig_trajectories(steps))
