@@ -354,6 +354,13 @@ class SlotReplayBuffer(ReplayBuffer):
     ``info["TimeLimit.truncated"]``; sampled ``dones`` are ``done × (1 − timeout)``).
     ``optimize_memory_usage`` is not supported (it takes row t+1 as the next observation of
     row t, which interleaved slots break). ``n_slots``: the number of env slots per ``add``.
+
+    ``n_steps > 1`` stores n-step transitions, accumulated per slot (SB3's
+    ``NStepReplayBuffer`` cannot be used: it reads consecutive rows of one env column, and the
+    rows here are flat): row (s_t, a_t) holds R = Σ_{k<m} γ^k r_{t+k}, the observation after the
+    m-th step and discount γ^m, with m = n, or fewer when the slot's episode ends first (then
+    done and timeout are those of the last step, so truncations still bootstrap). The target
+    uses the stored discount (``DoubleDQN.double_q_target`` reads ``discounts``).
     """
 
     def __init__(
@@ -365,14 +372,21 @@ class SlotReplayBuffer(ReplayBuffer):
         n_envs: int = 1,
         optimize_memory_usage: bool = False,
         handle_timeout_termination: bool = True,
+        n_steps: int = 1,
+        gamma: float = 0.99,
     ):
         if optimize_memory_usage:
             raise ValueError("SlotReplayBuffer does not support optimize_memory_usage=True")
+        if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
+            raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
         super().__init__(buffer_size, observation_space, action_space, device=device, n_envs=1,
                          optimize_memory_usage=False,
                          handle_timeout_termination=handle_timeout_termination)
         self.n_slots = n_envs
         self.n_padding_dropped = 0
+        self.n_steps, self.gamma = n_steps, gamma
+        self.discounts = np.full((self.buffer_size, 1), gamma, dtype=np.float32)
+        self._pending: list[list] = [[] for _ in range(n_envs)]  # per slot: (obs, act, reward)
 
     def add(
         self,
@@ -391,8 +405,35 @@ class SlotReplayBuffer(ReplayBuffer):
             if info.get("padding", False):
                 self.n_padding_dropped += 1
                 continue
-            super().add(obs[i:i + 1], next_obs[i:i + 1], action[i:i + 1], reward[i:i + 1],
-                        done[i:i + 1], [info])
+            if self.n_steps == 1:
+                self._store(obs[i], next_obs[i], action[i], reward[i], done[i], info, 1)
+                continue
+            pending = self._pending[i]
+            pending.append((obs[i].copy(), action[i].copy(), float(reward[i])))
+            if done[i]:  # the slot's episode ended: flush every pending start
+                while pending:
+                    self._store_n_step(pending, next_obs[i], done[i], info)
+                    pending.pop(0)
+            elif len(pending) == self.n_steps:
+                self._store_n_step(pending, next_obs[i], False, {})
+                pending.pop(0)
+
+    def _store_n_step(self, pending, next_obs, done, info) -> None:
+        rewards = np.array([p[2] for p in pending])
+        ret = float((rewards * self.gamma ** np.arange(len(rewards))).sum())
+        first_obs, first_action, _ = pending[0]
+        self._store(first_obs, next_obs, first_action, ret, done, info, len(pending))
+
+    def _store(self, obs, next_obs, action, reward, done, info, n_used: int) -> None:
+        self.discounts[self.pos] = self.gamma ** n_used
+        super().add(obs[None], next_obs[None], np.reshape(action, (1, self.action_dim)),
+                    np.array([reward]), np.array([done]), [info])
+
+    def _get_samples(self, batch_inds, env=None):
+        samples = super()._get_samples(batch_inds, env)
+        if self.n_steps == 1:
+            return samples
+        return samples._replace(discounts=self.to_torch(self.discounts[batch_inds]))
 
 
 def make_vec_env(env_fn: Callable[[], ParallelEnv], n_copies: int = 1,

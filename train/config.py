@@ -63,6 +63,8 @@ class TrainConfig:
     """One gradient step every ``train_freq`` vectorised steps."""
     gradient_steps: int = 1
     """Gradient steps per update."""
+    n_steps: int = 1
+    """n-step returns (1 = one-step TD), accumulated per slot by ``SlotReplayBuffer``."""
     target_update_interval: int = 2_000
     """Slot-steps between hard target-network updates (C, not given by the paper)."""
     exploration_initial_eps: float = 1.0
@@ -89,7 +91,7 @@ class TrainConfig:
     """CPU threads for torch (1 is fastest for these small networks)."""
 
     def __post_init__(self) -> None:
-        positive = ("n_uavs", "total_timesteps", "n_copies", "buffer_size", "batch_size",
+        positive = ("n_uavs", "total_timesteps", "n_copies", "buffer_size", "batch_size", "n_steps",
                     "train_freq", "gradient_steps", "target_update_interval", "eval_every",
                     "n_eval_episodes", "torch_threads")
         for name in positive:

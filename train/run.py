@@ -171,6 +171,7 @@ def _build_model(config: TrainConfig, venv, tensorboard_dir: str | None):
         exploration_initial_eps=config.exploration_initial_eps,
         exploration_final_eps=config.exploration_final_eps,
         replay_buffer_class=SlotReplayBuffer,
+        replay_buffer_kwargs={"n_steps": config.n_steps, "gamma": config.gamma},
         policy_kwargs=_policy_kwargs(config),
         tensorboard_log=tensorboard_dir, seed=config.seed, device="cpu", verbose=0,
     )

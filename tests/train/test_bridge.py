@@ -301,3 +301,42 @@ def test_vec_env_interface():
     with pytest.raises(ValueError, match="same env"):
         MultiAgentVecEnv(lambda: shared, n_copies=2)
     venv.close()
+
+
+def test_n_step_rows_are_accumulated_per_slot():
+    from gymnasium import spaces as gspaces
+
+    from train.bridge import SlotReplayBuffer
+
+    box = gspaces.Box(-1e9, 1e9, shape=(1,), dtype=np.float32)
+    buf = SlotReplayBuffer(100, box, gspaces.Discrete(6), device="cpu", n_envs=2, n_steps=3,
+                           gamma=0.5)
+    # slot 0: rewards 1, 2, 4, 8 then done (terminated); slot 1: rewards 10, 20, then truncated
+    # at its 2nd step, then padding.
+    plan = [
+        ([1, 10], [False, False], [{}, {}]),
+        ([2, 20], [False, True], [{}, {"TimeLimit.truncated": True}]),
+        ([4, 0], [False, False], [{}, {"padding": True}]),
+        ([8, 0], [True, False], [{}, {"padding": True}]),
+    ]
+    for t, (rewards, dones, infos) in enumerate(plan):
+        obs = np.array([[t], [100 + t]], dtype=np.float32)
+        buf.add(obs, obs + 1, np.array([t, t]), np.array(rewards, float), np.array(dones),
+                infos)
+    rows = {(float(buf.observations[i, 0, 0])): i for i in range(buf.size())}
+    def row(o):
+        i = rows[o]
+        return (float(buf.rewards[i, 0]), float(buf.next_observations[i, 0, 0]),
+                bool(buf.dones[i, 0]), bool(buf.timeouts[i, 0]), float(buf.discounts[i, 0]))
+    assert buf.size() == 6 and buf.n_padding_dropped == 2
+    assert row(0.0) == (1 + 0.5 * 2 + 0.25 * 4, 3.0, False, False, 0.125)  # full 3 steps
+    assert row(1.0) == (2 + 0.5 * 4 + 0.25 * 8, 4.0, True, False, 0.125)
+    assert row(2.0) == (4 + 0.5 * 8, 4.0, True, False, 0.25)  # cut by the episode end
+    assert row(3.0) == (8.0, 4.0, True, False, 0.5)
+    assert row(100.0) == (10 + 0.5 * 20, 102.0, True, True, 0.25)  # truncation: timeout
+    assert row(101.0) == (20.0, 102.0, True, True, 0.5)
+    samples = buf.sample(64)
+    assert samples.discounts is not None
+    # sampled dones are done × (1 − timeout): truncations bootstrap
+    truncated = samples.observations[:, 0] >= 100
+    assert float(samples.dones[truncated].sum()) == 0.0
