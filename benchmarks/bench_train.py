@@ -27,7 +27,7 @@ def _measure(config: TrainConfig, steps: int) -> tuple[float, float]:
 
     torch.set_num_threads(config.torch_threads)
     venv = make_vec_env(make_env_fn(config), n_copies=config.n_copies, seed=config.seed)
-    model = _build_model(config, venv, None)
+    model = _build_model(config, venv)
     model.learn(config.learning_starts + 1_000)  # warm up past learning_starts
     start_steps, start_updates = model.num_timesteps, model._n_updates
     t0 = time.perf_counter()

@@ -26,6 +26,14 @@ BAND_COLOURS = {"sub6": "tab:blue", "mmwave": "tab:orange"}
 BAND_LABELS = {"sub6": "sub-6 GHz (2 GHz)", "mmwave": "mmWave (28 GHz)"}
 
 
+def _values_and_errors(estimates: Sequence[Estimate]) -> tuple[np.ndarray, np.ndarray]:
+    """Point values and the (2, n) asymmetric error bars of their confidence intervals."""
+    y = np.array([e.value for e in estimates])
+    below = [e.value - e.low for e in estimates]
+    above = [e.high - e.value for e in estimates]
+    return y, np.array([below, above])
+
+
 def _rows(records) -> list[dict]:
     return [r if isinstance(r, dict) else r.as_dict() for r in records]
 
@@ -53,9 +61,7 @@ def fig1b_single_band_failures(table: Mapping[str, Mapping[str, Estimate]]):
     fig, ax = plt.subplots(figsize=(6, 4))
     for band, per_threshold in table.items():
         names = list(per_threshold)
-        est = [per_threshold[n] for n in names]
-        y = np.array([e.value for e in est])
-        err = np.array([[e.value - e.low for e in est], [e.high - e.value for e in est]])
+        y, err = _values_and_errors([per_threshold[n] for n in names])
         ax.errorbar(names, y, yerr=err, marker="o", capsize=4, color=BAND_COLOURS[band],
                     label=f"{BAND_LABELS[band]} only")
     ax.set(title="Fig. 1b: radio failures without band switching", xlabel="rate threshold",
@@ -74,9 +80,7 @@ def fig2a_failures_by_method(table: Mapping[str, Mapping[str, Estimate]]):
     fig, ax = plt.subplots(figsize=(7, 4))
     x = np.arange(len(thresholds))
     for i, method in enumerate(methods):
-        est = [table[method][t] for t in thresholds]
-        y = np.array([e.value for e in est])
-        err = np.array([[e.value - e.low for e in est], [e.high - e.value for e in est]])
+        y, err = _values_and_errors([table[method][t] for t in thresholds])
         ax.bar(x + (i - (len(methods) - 1) / 2) * width, y, width, yerr=err, capsize=3,
                label=method)
     ax.set_xticks(x, thresholds)

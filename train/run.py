@@ -157,7 +157,7 @@ def _policy_kwargs(config: TrainConfig) -> dict:
     return kwargs
 
 
-def _build_model(config: TrainConfig, venv, tensorboard_dir: str | None):
+def _build_model(config: TrainConfig, venv):
     from train.bridge import SlotReplayBuffer
     from train.double_dqn import DoubleDQN
 
@@ -173,7 +173,7 @@ def _build_model(config: TrainConfig, venv, tensorboard_dir: str | None):
         replay_buffer_class=SlotReplayBuffer,
         replay_buffer_kwargs={"n_steps": config.n_steps, "gamma": config.gamma},
         policy_kwargs=_policy_kwargs(config),
-        tensorboard_log=tensorboard_dir, seed=config.seed, device="cpu", verbose=0,
+        seed=config.seed, device="cpu", verbose=0,
     )
 
 
@@ -212,7 +212,7 @@ def train(config: TrainConfig, runs_dir: str | os.PathLike = "runs", resume: boo
         if buffer_path.exists():
             model.load_replay_buffer(buffer_path)
     else:
-        model = _build_model(config, venv, None)
+        model = _build_model(config, venv)
     logger = configure(str(run_dir), ["csv", "tensorboard"])
     model.set_logger(logger)
     seeds = range(config.eval_seed_base, config.eval_seed_base + config.n_eval_episodes)
