@@ -86,7 +86,6 @@ Version history
 
 from __future__ import annotations
 
-import copy
 import numbers
 import warnings
 from typing import ClassVar
@@ -383,10 +382,6 @@ class MultiUAVParallelEnv(ParallelEnv):
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
-
-    def state_copy(self) -> SimState:
-        """A deep copy of the simulator state (for planners and tests)."""
-        return copy.deepcopy(self.state)
 
     def __getstate__(self):
         d = self.__dict__.copy()

@@ -15,7 +15,6 @@ random numbers across policies).
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,9 +60,6 @@ class SimState:
     fading_nlos: NDArray | None  # same, NLoS links, when m differs by LoS
     link: LinkEvaluation | None = None  # at the current positions and bands
     history: list = field(default_factory=list)  # (pos, band, failure) per step, for render
-
-    def copy(self) -> SimState:
-        return copy.deepcopy(self)
 
 
 @dataclass(slots=True)
