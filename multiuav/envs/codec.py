@@ -12,6 +12,7 @@ feature        size meaning                                                 boun
 ``position``   3    x / x_max, y / y_max, (h − h_min) / (h_max − h_min)     [0, 1]
 ``band``       1    current band (0 sub-6, 1 mmWave)                        {0, 1}
 ``destination``3    the destination, normalised like ``position``           [0, 1]
+``offset``     3    destination − position, normalised like ``position``    [−1, 1]
 ``rate``       1    min(R / R_TH, 4) / 4 of the last step on the current band [0, 1]
 ``time``       1    moves left / K                                          [0, 1]
 ``neighbours`` 5·n  per nearest other flying UAV: Δx / x_max, Δy / y_max,   [−1, 1] ×3,
@@ -29,7 +30,8 @@ from multiuav.config import Scenario
 
 __all__ = ["FEATURES", "ActionCodec", "ObservationCodec", "default_features"]
 
-FEATURES: tuple[str, ...] = ("position", "band", "destination", "rate", "time", "neighbours")
+FEATURES: tuple[str, ...] = ("position", "band", "destination", "offset", "rate", "time",
+                             "neighbours")
 RATE_RATIO_CAP = 4.0
 
 
@@ -78,9 +80,9 @@ class ObservationCodec:
         self._max_moves = scenario.episode.max_moves
         low, high = [], []
         for f in self.features:
-            size = {"position": 3, "band": 1, "destination": 3, "rate": 1, "time": 1,
-                    "neighbours": 5 * self.n_neighbours}[f]
-            lo = -1.0 if f == "neighbours" else 0.0
+            size = {"position": 3, "band": 1, "destination": 3, "offset": 3, "rate": 1,
+                    "time": 1, "neighbours": 5 * self.n_neighbours}[f]
+            lo = -1.0 if f in ("neighbours", "offset") else 0.0
             if f == "neighbours":
                 lo_block = np.tile([-1.0, -1.0, -1.0, 0.0, 0.0], self.n_neighbours)
                 low.append(lo_block)
@@ -115,6 +117,8 @@ class ObservationCodec:
                 parts.append(band[:, None])
             elif f == "destination":
                 parts.append(dest * self._scale)
+            elif f == "offset":
+                parts.append((dest - pos) * self._scale)
             elif f == "rate":
                 parts.append(np.minimum(rate_ratio, RATE_RATIO_CAP)[:, None] / RATE_RATIO_CAP)
             elif f == "time":

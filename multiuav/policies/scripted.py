@@ -27,7 +27,7 @@ class ShortestPathPolicy:
             raise ValueError("ShortestPathPolicy needs the 'position' observation feature")
         self.span = np.maximum(np.array(scenario.area.shape) - 1, 1)
         offsets, i = {}, 0
-        sizes = {"position": 3, "band": 1, "destination": 3, "rate": 1, "time": 1}
+        sizes = {"position": 3, "band": 1, "destination": 3, "offset": 3, "rate": 1, "time": 1}
         for f in features:
             offsets[f] = i
             i += sizes.get(f, 0)

@@ -275,3 +275,14 @@ def test_default_reward_has_no_shaping():
     _, rew, _, _, infos = env.step({"uav_0": 0})
     t = infos["uav_0"]["reward_terms"]
     assert rew["uav_0"] == pytest.approx(0.1 * t["time"] + 0.8 * t["rate"] + 0.1 * t["switch"])
+
+
+def test_offset_feature_is_the_normalised_destination_offset():
+    env = _env("smart", n_uavs=2, obs_features=("position", "offset"))
+    space = env.observation_space("uav_0")
+    assert space.shape == (6,) and space.low[3:].tolist() == [-1.0] * 3
+    obs, infos = env.reset(seed=2)
+    for a in env.agents:
+        pos, dest = np.array(infos[a]["position_m"]), np.array(infos[a]["destination_m"])
+        np.testing.assert_allclose(obs[a][3:], (dest - pos) / [400, 400, 20], atol=1e-6)
+        assert space.contains(obs[a])
