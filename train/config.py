@@ -48,7 +48,7 @@ class TrainConfig:
     """Independent env copies, each seeded from ``seed``; slots = n_copies × n_uavs."""
     seed: int = 0
     """Seeds the network, the replay sampling, exploration and every env copy."""
-    learning_rate: float = 5e-4
+    learning_rate: float = 2.5e-4
     """Adam step size (not given by the paper)."""
     buffer_size: int = 100_000
     """Replay capacity in real transitions (paper)."""
@@ -65,22 +65,24 @@ class TrainConfig:
     """Gradient steps per update."""
     n_steps: int = 1
     """n-step returns (1 = one-step TD), accumulated per slot by ``SlotReplayBuffer``."""
-    target_update_interval: int = 2_000
-    """Slot-steps between hard target-network updates (C, not given by the paper)."""
+    target_update_interval: int = 20_000
+    """Slot-steps between hard target-network updates (C, not given by the paper). With 2 000
+    (≈ 125 gradient steps) the paper runs learned to arrive and then unlearned it; 20 000
+    (≈ 1 250 gradient steps) reached 100 % arrival (README "Training")."""
     exploration_initial_eps: float = 1.0
     """ε at the start (paper: constant 0.4; see README "Training" for why we decay)."""
     exploration_final_eps: float = 0.05
     """ε after ``exploration_fraction`` of the run."""
     exploration_fraction: float = 0.3
     """Share of the run over which ε decays linearly."""
-    net_arch: list = field(default_factory=lambda: [64, 64, 64, 64])
+    net_arch: list = field(default_factory=lambda: [128, 128, 128, 128])
     """Hidden layers (paper: four ReLU layers; width not given)."""
     input_encoding: str = "fourier"
     """How the Q-network sees the observation (``train.features``): ``fourier``, ``onehot``
     (lattice coordinates one-hot) or ``raw``. With ``raw`` inputs the network could not resolve
     single lattice cells (README "Training")."""
-    fourier_frequencies: int = 8
-    """Octaves of the ``fourier`` encoding (2^k π, k < n)."""
+    fourier_frequencies: int = 10
+    """Octaves of the ``fourier`` encoding (2^k π, k < n); 10 resolves the 1/200 lattice step."""
     eval_every: int = 25_000
     """Slot-steps between greedy evaluations (and checkpoints)."""
     n_eval_episodes: int = 50
