@@ -54,9 +54,9 @@ class TrainConfig:
     """Replay capacity in real transitions (paper)."""
     batch_size: int = 32
     """Minibatch (paper)."""
-    gamma: float = 0.99
-    """Discount. The paper uses 1; with γ = 1 and bootstrapped truncations the loop values have
-    no fixed point and learning oscillated (README "Training"), so we use 0.99."""
+    gamma: float = 1.0
+    """Discount (paper: 1; truncations bootstrap). It learns once the target period is long
+    enough; with the old 2 000-step period it oscillated (README "Training")."""
     learning_starts: int = 2_000
     """Slot-steps of random play before the first update."""
     train_freq: int = 4
@@ -69,10 +69,10 @@ class TrainConfig:
     """Slot-steps between hard target-network updates (C, not given by the paper). With 2 000
     (≈ 125 gradient steps) the paper runs learned to arrive and then unlearned it; 20 000
     (≈ 1 250 gradient steps) reached 100 % arrival (README "Training")."""
-    exploration_initial_eps: float = 1.0
-    """ε at the start (paper: constant 0.4; see README "Training" for why we decay)."""
-    exploration_final_eps: float = 0.05
-    """ε after ``exploration_fraction`` of the run."""
+    exploration_initial_eps: float = 0.4
+    """ε at the start (paper: constant 0.4)."""
+    exploration_final_eps: float = 0.4
+    """ε after ``exploration_fraction`` of the run (paper: constant 0.4)."""
     exploration_fraction: float = 0.3
     """Share of the run over which ε decays linearly."""
     net_arch: list = field(default_factory=lambda: [128, 128, 128, 128])
