@@ -34,6 +34,15 @@ def _values_and_errors(estimates: Sequence[Estimate]) -> tuple[np.ndarray, np.nd
     return y, np.array([below, above])
 
 
+def _finish(fig, ax, title: str, xlabel: str, ylabel: str, **grid):
+    """The common frame of every 2-D figure: title, axis labels, light grid, legend."""
+    ax.set(title=title, xlabel=xlabel, ylabel=ylabel)
+    ax.grid(alpha=0.3, **grid)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
 def _rows(records) -> list[dict]:
     return [r if isinstance(r, dict) else r.as_dict() for r in records]
 
@@ -49,11 +58,7 @@ def fig1a_rates_along_trajectory(steps: Sequence, thresholds_bps: Mapping[str, f
         ax.semilogy(t, np.maximum(rate, 1e-4), color=BAND_COLOURS[band], label=BAND_LABELS[band])
         ax.axhline(thresholds_bps[band] / 1e6, color=BAND_COLOURS[band], ls="--", lw=1,
                    label=f"threshold {BAND_LABELS[band].split()[0]}")
-    ax.set(title=title, xlabel="trajectory step", ylabel="rate (Mbit/s)")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    return _finish(fig, ax, title, "trajectory step", "rate (Mbit/s)", which="both")
 
 
 def fig1b_single_band_failures(table: Mapping[str, Mapping[str, Estimate]]):
@@ -64,12 +69,8 @@ def fig1b_single_band_failures(table: Mapping[str, Mapping[str, Estimate]]):
         y, err = _values_and_errors([per_threshold[n] for n in names])
         ax.errorbar(names, y, yerr=err, marker="o", capsize=4, color=BAND_COLOURS[band],
                     label=f"{BAND_LABELS[band]} only")
-    ax.set(title="Fig. 1b: radio failures without band switching", xlabel="rate threshold",
-           ylabel="% of steps in radio failure")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    return _finish(fig, ax, "Fig. 1b: radio failures without band switching", "rate threshold",
+                   "% of steps in radio failure")
 
 
 def fig2a_failures_by_method(table: Mapping[str, Mapping[str, Estimate]]):
@@ -84,12 +85,8 @@ def fig2a_failures_by_method(table: Mapping[str, Mapping[str, Estimate]]):
         ax.bar(x + (i - (len(methods) - 1) / 2) * width, y, width, yerr=err, capsize=3,
                label=method)
     ax.set_xticks(x, thresholds)
-    ax.set(title="Fig. 2a: radio failures by band-switch method", xlabel="rate threshold",
-           ylabel="% of steps in radio failure")
-    ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    return _finish(fig, ax, "Fig. 2a: radio failures by band-switch method", "rate threshold",
+                   "% of steps in radio failure", axis="y")
 
 
 def fig2b_switch_cdf(records: Sequence, group_by: Sequence[str] = ("policy", "threshold")):
@@ -102,12 +99,8 @@ def fig2b_switch_cdf(records: Sequence, group_by: Sequence[str] = ("policy", "th
     for key, values in sorted(groups.items()):
         v = np.sort(values)
         ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post", label=" ".join(map(str, key)))
-    ax.set(title="Fig. 2b: CDF of band switches per episode", xlabel="band switches per episode",
-           ylabel="fraction of episodes")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return fig
+    return _finish(fig, ax, "Fig. 2b: CDF of band switches per episode",
+                   "band switches per episode", "fraction of episodes")
 
 
 def fig_trajectories(steps: Sequence, city_heights=None, extent=None,

@@ -16,7 +16,6 @@ import json
 import os
 import platform
 import subprocess
-import tempfile
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 
 import multiuav
+from multiuav.fileio import atomic_write, atomic_write_text
 from train.config import TrainConfig
 
 __all__ = ["EvalResult", "evaluate_greedy", "make_env_fn", "train"]
@@ -64,59 +64,23 @@ class EvalResult:
 
 
 def evaluate_greedy(policy, env_fn, seeds) -> EvalResult:
-    """Run ``policy.predict(obs, deterministic=True)`` on each seed; all agents of an episode in
-    one batch (one shared network)."""
-    env = env_fn()
-    arrived = failures = switches = steps = 0
-    returns = []
-    for seed in seeds:
-        obs, _ = env.reset(seed=int(seed))
-        ret = dict.fromkeys(env.agents, 0.0)
-        last = {}
-        while env.agents:
-            live = list(env.agents)
-            actions, _ = policy.predict(np.stack([obs[a] for a in live]), deterministic=True)
-            obs, rew, _, _, infos = env.step({a: int(x) for a, x in zip(live, actions,
-                                                                         strict=True)})
-            for a in live:
-                ret[a] += rew[a]
-                last[a] = (infos[a], env.state.t)
-        for a, (info, t) in last.items():
-            arrived += info["arrived"]
-            failures += info["n_failures"]
-            switches += info["n_switches"]
-            steps += t
-            returns.append(ret[a])
-    n = len(returns)
-    return EvalResult(arrival_rate=arrived / n, failure_pct=100.0 * failures / max(steps, 1),
-                      switches=switches / n, mission_steps=steps / n,
-                      episode_return=float(np.mean(returns)), n_agent_episodes=n)
+    """Run ``policy.predict(obs, deterministic=True)`` on each seed (all agents of an episode in
+    one batch: one shared network), through :func:`eval.rollouts.rollout`."""
+    from eval.rollouts import rollout
+
+    records, _ = rollout(policy, env_fn, seeds, policy_name="greedy")
+    n = len(records)
+    steps = sum(r.steps for r in records)
+    return EvalResult(
+        arrival_rate=sum(r.arrived for r in records) / n,
+        failure_pct=100.0 * sum(r.failures for r in records) / max(steps, 1),
+        switches=sum(r.switches for r in records) / n, mission_steps=steps / n,
+        episode_return=float(np.mean([r.episode_return for r in records])),
+        n_agent_episodes=n,
+    )
 
 
 # --------------------------------------------------------------------------- files
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
-
-
-def _atomic_save(path: Path, save_fn) -> None:
-    """``save_fn(tmp_path)`` then rename: a crash never leaves a half-written checkpoint."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=path.suffix)
-    os.close(fd)
-    try:
-        save_fn(tmp)
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
 
 
 def _git_commit() -> str | None:
@@ -201,10 +165,10 @@ def train(config: TrainConfig, runs_dir: str | os.PathLike = "runs", resume: boo
         raise ValueError(f"run directory {run_dir} already holds a run; pass --resume to "
                          "continue it or choose another --name")
     run_dir.mkdir(parents=True, exist_ok=True)
-    _atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
-    _atomic_write_text(run_dir / "scenario.json", probe.scenario.to_json())
+    atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
+    atomic_write_text(run_dir / "scenario.json", probe.scenario.to_json())
     if not (run_dir / "meta.json").exists():
-        _atomic_write_text(run_dir / "meta.json", json.dumps(_meta(), indent=1))
+        atomic_write_text(run_dir / "meta.json", json.dumps(_meta(), indent=1))
 
     venv = make_vec_env(env_fn, n_copies=config.n_copies, seed=config.seed)
     if resume and model_path.exists():
@@ -270,9 +234,9 @@ def train(config: TrainConfig, runs_dir: str | os.PathLike = "runs", resume: boo
             score = (result.arrival_rate, result.episode_return)
             if score > self.best:
                 self.best = score
-                _atomic_save(run_dir / "best_model.zip", model.save)
-            _atomic_save(model_path, model.save)
-            _atomic_save(buffer_path, model.save_replay_buffer)
+                atomic_write(run_dir / "best_model.zip", model.save)
+            atomic_write(model_path, model.save)
+            atomic_write(buffer_path, model.save_replay_buffer)
             if self.bar is not None:
                 self.bar.set_postfix(eval_arrival=f"{result.arrival_rate:.2f}",
                                      fail=f"{result.failure_pct:.1f}%",
@@ -288,7 +252,7 @@ def train(config: TrainConfig, runs_dir: str | os.PathLike = "runs", resume: boo
     if remaining > 0:
         model.learn(remaining, callback=Monitor(), reset_num_timesteps=False,
                     progress_bar=False)
-    _atomic_save(model_path, model.save)
+    atomic_write(model_path, model.save)
     venv.close()
     return run_dir
 
@@ -300,7 +264,7 @@ _EVAL_FIELDS = ("timesteps", "arrival_rate", "failure_pct", "switches", "mission
 def _write_eval_csv(path: Path, rows: list[dict]) -> None:
     lines = [",".join(_EVAL_FIELDS)]
     lines += [",".join(f"{row[k]:.6g}" for k in _EVAL_FIELDS) for row in rows]
-    _atomic_write_text(path, "\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def _read_eval_csv(path: Path) -> list[dict]:

@@ -79,9 +79,13 @@ class ObservationCodec:
         self._scale = 1.0 / np.maximum(shape, 1.0)  # lattice index -> [0, 1]
         self._max_moves = scenario.episode.max_moves
         low, high = [], []
+        self.slices: dict[str, slice] = {}  # where each feature sits in the observation
+        start = 0
         for f in self.features:
             size = {"position": 3, "band": 1, "destination": 3, "offset": 3, "rate": 1,
                     "time": 1, "neighbours": 5 * self.n_neighbours}[f]
+            self.slices[f] = slice(start, start + size)
+            start += size
             lo = -1.0 if f in ("neighbours", "offset") else 0.0
             if f == "neighbours":
                 lo_block = np.tile([-1.0, -1.0, -1.0, 0.0, 0.0], self.n_neighbours)

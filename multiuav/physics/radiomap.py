@@ -20,7 +20,6 @@ import functools
 import hashlib
 import json
 import os
-import tempfile
 import time
 import warnings
 import zipfile
@@ -32,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from multiuav.config import Scenario
+from multiuav.fileio import atomic_write
 from multiuav.physics.channel import shadowing_sigma_db, uma_av_los_probability
 from multiuav.physics.linkbudget import band_mean_rsrp_dbm, db_to_linear, scenario_los
 from multiuav.physics.scene import (
@@ -290,7 +290,6 @@ def get_radio_map(
 
 
 def _save_atomic(path: Path, radio_map: RadioMap) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
     meta = {
         "format_version": RADIO_MAP_FORMAT_VERSION,
         "key": radio_map.key,
@@ -305,16 +304,11 @@ def _save_atomic(path: Path, radio_map: RadioMap) -> None:
     }
     if radio_map.serving_rsrp_dbm is not radio_map.rsrp_dbm:
         arrays["serving_rsrp_dbm"] = radio_map.serving_rsrp_dbm
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+
+    atomic_write(path, write)
 
 
 def _load(path: Path, scenario: Scenario, key: str, cache_dir: str | None) -> RadioMap:

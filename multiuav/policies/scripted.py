@@ -15,24 +15,20 @@ from __future__ import annotations
 import numpy as np
 
 from multiuav.config import Scenario
-from multiuav.envs.codec import FEATURES
+from multiuav.envs.codec import ObservationCodec
 
 __all__ = ["ShortestPathPolicy"]
 
 
 class ShortestPathPolicy:
     def __init__(self, scenario: Scenario, obs_features: tuple[str, ...]) -> None:
-        features = tuple(f for f in FEATURES if f in obs_features)
-        if "position" not in features:
+        slices = ObservationCodec(scenario, tuple(obs_features), n_neighbours=0).slices
+        if "position" not in slices:
             raise ValueError("ShortestPathPolicy needs the 'position' observation feature")
         self.span = np.maximum(np.array(scenario.area.shape) - 1, 1)
-        offsets, i = {}, 0
-        sizes = {"position": 3, "band": 1, "destination": 3, "offset": 3, "rate": 1, "time": 1}
-        for f in features:
-            offsets[f] = i
-            i += sizes.get(f, 0)
-        self._pos = offsets["position"]
-        self._dest = offsets.get("destination")
+        # Neighbour features come last in the codec's order, so their count never shifts these.
+        self._pos = slices["position"]
+        self._dest = slices.get("destination")
         if self._dest is None:
             if scenario.episode.destination_m is None:
                 raise ValueError("destinations vary in this scenario: the observation must "
@@ -43,11 +39,11 @@ class ShortestPathPolicy:
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         obs = np.atleast_2d(np.asarray(observation, dtype=float))
-        pos = np.rint(obs[:, self._pos:self._pos + 3] * self.span).astype(int)
+        pos = np.rint(obs[:, self._pos] * self.span).astype(int)
         if self._dest is None:
             dest = np.broadcast_to(self._fixed_dest, pos.shape)
         else:
-            dest = np.rint(obs[:, self._dest:self._dest + 3] * self.span).astype(int)
+            dest = np.rint(obs[:, self._dest] * self.span).astype(int)
         delta = dest - pos
         ax, ay = np.abs(delta[:, 0]), np.abs(delta[:, 1])
         move_x = np.where(delta[:, 0] > 0, 0, 1)
