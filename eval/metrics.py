@@ -14,14 +14,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["METRICS", "Estimate", "bootstrap_ci", "summarise"]
+__all__ = ["METRICS", "Estimate", "bootstrap_ci", "bootstrap_diff", "cell_loads",
+           "episode_table", "jain_index", "summarise"]
 
 
 def _failure_pct(r: dict[str, np.ndarray]) -> float:
     return 100.0 * r["failures"].sum() / max(r["steps"].sum(), 1)
 
 
-def _mission(r: dict[str, np.ndarray]) -> float:
+def _mission(r: dict[str, np.ndarray]) -> float:  # mean steps of the arrived episodes
     arrived = r["arrived"].astype(bool)
     return float(r["steps"][arrived].mean()) if arrived.any() else float("nan")
 
@@ -34,7 +35,6 @@ METRICS: dict[str, Callable[[dict[str, np.ndarray]], float]] = {
     "mean_rate_bps": lambda r: float(r["mean_rate_bps"].mean()),
     "time_share_mmwave": lambda r: float(r["time_share_mmwave"].mean()),
 }
-_FIELDS = ("failures", "steps", "switches", "arrived", "mean_rate_bps", "time_share_mmwave")
 
 
 @dataclass(frozen=True)
@@ -49,8 +49,11 @@ class Estimate:
 
 
 def _columns(records: Sequence) -> dict[str, np.ndarray]:
+    """Every numeric field of the records as a float array (the metrics' inputs)."""
     rows = [r if isinstance(r, dict) else r.as_dict() for r in records]
-    return {f: np.array([row[f] for row in rows], dtype=float) for f in _FIELDS}
+    numeric = [k for k, v in rows[0].items()
+               if isinstance(v, (bool, int, float, np.number)) and k != "training_seed"]
+    return {f: np.array([row[f] for row in rows], dtype=float) for f in numeric}
 
 
 def bootstrap_ci(records: Sequence, metric: str | Callable, n_boot: int = 2000,
@@ -73,10 +76,142 @@ def bootstrap_ci(records: Sequence, metric: str | Callable, n_boot: int = 2000,
                               for g in picked])
         values[b] = fn({k: v[idx] for k, v in cols.items()})
     alpha = (1.0 - level) / 2.0
-    low, high = np.nanquantile(values, [alpha, 1.0 - alpha])
+    low, high = _quantiles(values, alpha)
     return Estimate(fn(cols), float(low), float(high), len(rows))
+
+
+def _quantiles(values: np.ndarray, alpha: float) -> tuple[float, float]:
+    """Percentile interval; NaN when every draw is undefined (e.g. mission length, no arrival)."""
+    if np.isnan(values).all():
+        return float("nan"), float("nan")
+    low, high = np.nanquantile(values, [alpha, 1.0 - alpha])
+    return float(low), float(high)
 
 
 def summarise(records: Sequence, metrics: Sequence[str] = tuple(METRICS), **kwargs
               ) -> dict[str, Estimate]:
     return {m: bootstrap_ci(records, m, **kwargs) for m in metrics}
+
+
+# --------------------------------------------------------------------------- differences
+
+
+def _sums(rows: list[dict], seeds: list, episodes: list) -> np.ndarray:
+    """(training seeds, episodes, 7) sums of the ratio metrics' numerators and denominators."""
+    t_index = {t: i for i, t in enumerate(seeds)}
+    e_index = {e: i for i, e in enumerate(episodes)}
+    out = np.zeros((len(seeds), len(episodes), 7))
+    for r in rows:
+        cell = out[t_index[r.get("training_seed")], e_index[r["episode_seed"]]]
+        arrived = float(r["arrived"])
+        cell += (r["failures"], r["steps"], r["switches"], arrived, r["steps"] * arrived, 1.0,
+                 r["mean_rate_bps"])
+    return out
+
+
+_RATIO = {  # metric -> (numerator column, denominator column, scale) of _sums
+    "failure_pct": (0, 1, 100.0), "switches": (2, 5, 1.0), "arrival_rate": (3, 5, 1.0),
+    "mission_steps": (4, 3, 1.0), "mean_rate_bps": (6, 5, 1.0),
+}
+
+
+def bootstrap_diff(records_a: Sequence, records_b: Sequence, metric: str, n_boot: int = 2000,
+                   seed: int = 0, level: float = 0.95) -> Estimate:
+    """metric(a) − metric(b) with a paired bootstrap interval.
+
+    The evaluation episodes are common random numbers (same seeds, same starts and fading for
+    both), so they are resampled *jointly* for a and b; training seeds are independent between
+    the two methods and are resampled separately. Only the episode seeds both sides have count.
+    """
+    if metric not in _RATIO:
+        raise ValueError(f"bootstrap_diff supports {sorted(_RATIO)}, got {metric!r}")
+    rows_a = [r if isinstance(r, dict) else r.as_dict() for r in records_a]
+    rows_b = [r if isinstance(r, dict) else r.as_dict() for r in records_b]
+    episodes = sorted({r["episode_seed"] for r in rows_a} & {r["episode_seed"] for r in rows_b})
+    if not episodes:
+        raise ValueError("the two record sets share no episode seed")
+    keep = set(episodes)
+    rows_a = [r for r in rows_a if r["episode_seed"] in keep]
+    rows_b = [r for r in rows_b if r["episode_seed"] in keep]
+    num, den, scale = _RATIO[metric]
+    tensors = []
+    for rows in (rows_a, rows_b):
+        seeds = sorted({r.get("training_seed") for r in rows}, key=repr)
+        tensors.append(_sums(rows, seeds, episodes))
+    rng = np.random.default_rng(seed)
+    n_e = len(episodes)
+
+    def value(tensor, w_t, w_e):
+        total = np.einsum("t,tek,e->k", w_t, tensor, w_e)
+        return scale * total[num] / total[den] if total[den] > 0 else np.nan
+
+    ones = [np.ones(t.shape[0]) for t in tensors]
+    point = value(tensors[0], ones[0], np.ones(n_e)) - value(tensors[1], ones[1], np.ones(n_e))
+    draws = np.empty(n_boot)
+    for b in range(n_boot):
+        w_e = np.bincount(rng.integers(n_e, size=n_e), minlength=n_e).astype(float)
+        w = [np.bincount(rng.integers(t.shape[0], size=t.shape[0]),
+                         minlength=t.shape[0]).astype(float) for t in tensors]
+        draws[b] = value(tensors[0], w[0], w_e) - value(tensors[1], w[1], w_e)
+    low, high = _quantiles(draws, (1.0 - level) / 2.0)
+    return Estimate(float(point), low, high, len(rows_a) + len(rows_b))
+
+
+# --------------------------------------------------------------------------- many UAVs
+
+
+def jain_index(values) -> float:
+    """Jain's fairness index (Σx)² / (n Σx²) ∈ [1/n, 1]; 1 when all equal (all zero: 1)."""
+    x = np.asarray(values, dtype=float)
+    if x.size == 0:
+        raise ValueError("Jain's index of no values")
+    if (x < 0).any():
+        raise ValueError("Jain's index needs non-negative values")
+    squares = float((x * x).sum())
+    return 1.0 if squares == 0 else float(x.sum() ** 2 / (x.size * squares))
+
+
+def episode_table(records: Sequence) -> list[dict]:
+    """One row per episode (training seed, episode seed, eval): Jain's index of the agents'
+    mean rates (``jain``), the agents' totals and the mean share of UAVs on mmWave."""
+    rows = [r if isinstance(r, dict) else r.as_dict() for r in records]
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r.get("training_seed"), r["episode_seed"], r.get("eval")), []
+                          ).append(r)
+    out = []
+    for (tseed, eseed, ev), members in groups.items():
+        out.append({"training_seed": tseed, "episode_seed": eseed, "eval": ev,
+                    "n_uavs": len(members),
+                    "jain": jain_index([m["mean_rate_bps"] for m in members]),
+                    "failures": sum(m["failures"] for m in members),
+                    "steps": sum(m["steps"] for m in members),
+                    "switches": float(np.mean([m["switches"] for m in members])),
+                    "arrived": float(np.mean([m["arrived"] for m in members])),
+                    "mean_rate_bps": float(np.mean([m["mean_rate_bps"] for m in members])),
+                    "time_share_mmwave": float(np.mean([m["time_share_mmwave"]
+                                                        for m in members]))})
+    return out
+
+
+def cell_loads(steps: Sequence) -> list[dict]:
+    """Time-sharing load per cell from step records: for each (DU, sector), the share of steps
+    it serves anyone (``busy_share``) and the mean number of UAVs it time-shares among when busy
+    (``mean_load``). Steps are (policy, episode seed, t) instants of the traced episodes."""
+    rows = [r if isinstance(r, dict) else r.as_dict() for r in steps]
+    if not rows:
+        raise ValueError("no step records")
+    instants: dict[tuple, dict[tuple, int]] = {}
+    for r in rows:
+        at = instants.setdefault((r["policy"], r.get("training_seed"), r["episode_seed"], r["t"]),
+                                 {})
+        cell = (int(r["serving_du"]), int(r["serving_sector"]))
+        at[cell] = at.get(cell, 0) + 1
+    cells = sorted({c for at in instants.values() for c in at})
+    out = []
+    for cell in cells:
+        loads = [at[cell] for at in instants.values() if cell in at]
+        out.append({"du": cell[0], "sector": cell[1],
+                    "busy_share": len(loads) / len(instants),
+                    "mean_load": float(np.mean(loads)), "max_load": int(max(loads))})
+    return out

@@ -33,6 +33,7 @@ class EpisodeRecord:
     training_seed: int | None
     episode_seed: int
     agent: str
+    n_uavs: int  # agents in the episode
     steps: int
     failures: int
     switches: int
@@ -41,6 +42,7 @@ class EpisodeRecord:
     mean_rate_bps: float
     time_share_sub6: float
     time_share_mmwave: float
+    mean_cell_load: float  # mean over steps of n_k: UAVs sharing this UAV's serving cell (≥ 1)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -61,6 +63,9 @@ class StepRecord:
     rate_mmwave_bps: float
     failure: bool
     switched: bool
+    serving_du: int
+    serving_sector: int
+    cell_load: int  # n_k of the serving cell this step (UAVs it time-shares among, this one too)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -89,6 +94,7 @@ def rollout(
         rate_sum = dict.fromkeys(agents, 0.0)
         on_mmwave = dict.fromkeys(agents, 0)
         n_steps = dict.fromkeys(agents, 0)
+        load_sum = dict.fromkeys(agents, 0)
         last = {}
         while env.agents:
             live = list(env.agents)
@@ -96,8 +102,11 @@ def rollout(
                                         deterministic=deterministic)
             obs, rew, _, _, infos = env.step(dict(zip(live, np.asarray(actions).tolist(),
                                                       strict=True)))
-            for a in live:
+            cells = [tuple(infos[a]["serving_cell"]) for a in live]
+            load = {c: cells.count(c) for c in set(cells)}
+            for a, cell in zip(live, cells, strict=True):
                 info = infos[a]
+                load_sum[a] += load[cell]
                 ret[a] += rew[a]
                 rate_sum[a] += info["rate_bps"]
                 on_mmwave[a] += info["band"] == "mmwave"
@@ -108,14 +117,17 @@ def rollout(
                     steps_out.append(StepRecord(
                         policy_name, seed, a, n_steps[a], x, y, h, info["band"],
                         info["rate_bps"], info["rates_bps"]["sub6"],
-                        info["rates_bps"]["mmwave"], info["failure"], info["switched"]))
+                        info["rates_bps"]["mmwave"], info["failure"], info["switched"],
+                        int(cell[0]), int(cell[1]), load[cell]))
         for a in agents:
             info, n = last[a], n_steps[a]
             episodes.append(EpisodeRecord(
                 scenario=scenario.name, scenario_key=key, policy=policy_name,
                 band_policy=env.band_policy, threshold=scenario.threshold,
-                training_seed=training_seed, episode_seed=seed, agent=a, steps=n,
+                training_seed=training_seed, episode_seed=seed, agent=a,
+                n_uavs=len(agents), steps=n,
                 failures=info["n_failures"], switches=info["n_switches"],
                 arrived=info["arrived"], episode_return=ret[a], mean_rate_bps=rate_sum[a] / n,
-                time_share_sub6=1.0 - on_mmwave[a] / n, time_share_mmwave=on_mmwave[a] / n))
+                time_share_sub6=1.0 - on_mmwave[a] / n, time_share_mmwave=on_mmwave[a] / n,
+                mean_cell_load=load_sum[a] / n))
     return episodes, steps_out

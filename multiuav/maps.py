@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.config import BAND_NAMES, Scenario
-from multiuav.fileio import atomic_write
+from multiuav.fileio import save_figure
 from multiuav.physics.channel import noise_power_dbm
 from multiuav.physics.linkbudget import db_to_linear, interference_mask, linear_to_db
 from multiuav.physics.radiomap import RadioMap, get_radio_map
@@ -149,16 +149,6 @@ def plot_los_count(scenario: Scenario, los: NDArray, height_m: float):
     return fig
 
 
-def _save_figure_atomic(fig, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    try:
-        atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110,
-                                                   bbox_inches="tight"))
-    finally:
-        plt.close(fig)
-
-
 def write_maps(scenario: Scenario, height_m: float, out_dir: str | os.PathLike,
                progress: bool = True) -> dict:
     """Write every map PNG and ``summary.json`` into ``out_dir``; return the summary."""
@@ -173,9 +163,9 @@ def write_maps(scenario: Scenario, height_m: float, out_dir: str | os.PathLike,
     load_s = time.perf_counter() - t0
     city = build_city(scenario)
     written = ["city.png"]
-    _save_figure_atomic(plot_city(scenario, city), out / "city.png")
+    save_figure(plot_city(scenario, city), out / "city.png")
     los = radio_map.los[:, :, h_index]
-    _save_figure_atomic(plot_los_count(scenario, los, height_m), out / f"los_h{height_m:g}.png")
+    save_figure(plot_los_count(scenario, los, height_m), out / f"los_h{height_m:g}.png")
     written.append(f"los_h{height_m:g}.png")
     summary: dict = {
         "scenario": scenario.name, "height_m": height_m, "radio_map_key": radio_map.key,
@@ -185,9 +175,9 @@ def write_maps(scenario: Scenario, height_m: float, out_dir: str | os.PathLike,
     for b, band in enumerate(BAND_NAMES):
         sinr = mean_sinr_db(radio_map, scenario, b, h_index)
         serving = radio_map.serving_cell[b][:, :, h_index]
-        _save_figure_atomic(plot_sinr(scenario, sinr, band, height_m),
+        save_figure(plot_sinr(scenario, sinr, band, height_m),
                             out / f"sinr_{band}_h{height_m:g}.png")
-        _save_figure_atomic(plot_serving_cell(scenario, serving, band, height_m),
+        save_figure(plot_serving_cell(scenario, serving, band, height_m),
                             out / f"serving_{band}_h{height_m:g}.png")
         written += [f"sinr_{band}_h{height_m:g}.png", f"serving_{band}_h{height_m:g}.png"]
         summary["bands"][band] = {

@@ -13,7 +13,15 @@ from eval.figures import (
     fig2b_switch_cdf,
     fig_trajectories,
 )
-from eval.metrics import Estimate, bootstrap_ci, summarise
+from eval.metrics import (
+    Estimate,
+    bootstrap_ci,
+    bootstrap_diff,
+    cell_loads,
+    episode_table,
+    jain_index,
+    summarise,
+)
 from eval.rollouts import rollout
 from multiuav.policies import ShortestPathPolicy
 
@@ -112,3 +120,110 @@ def test_figures_render_with_titles_labels_legends():
     _check_figure(fig2a_failures_by_method({"blind": {"T1": est}, "smart": {"T1": est}}))
     _check_figure(fig2b_switch_cdf(episodes))
     _check_figure(fig_trajectories(steps))
+
+
+# --------------------------------------------------------------------------- paired differences
+
+
+def _paired(failures, seed=None, episode=0, steps=100):
+    return {**_record(failures, steps, seed=seed), "episode_seed": episode}
+
+
+def test_bootstrap_diff_pairs_episodes():
+    # b's failures vary a lot between episodes; a = b + 5 on every episode (same seeds).
+    rng = np.random.default_rng(0)
+    base = rng.integers(0, 60, size=200)
+    a = [_paired(int(f) + 5, episode=e) for e, f in enumerate(base)]
+    b = [_paired(int(f), episode=e) for e, f in enumerate(base)]
+    est = bootstrap_diff(a, b, "failure_pct", n_boot=500)
+    assert est.value == pytest.approx(5.0)
+    assert est.high - est.low == pytest.approx(0.0, abs=1e-9)  # pairing removes the spread
+    unpaired = bootstrap_ci(a, "failure_pct", n_boot=500)
+    assert unpaired.high - unpaired.low > 3.0
+    with pytest.raises(ValueError, match="share no episode seed"):
+        bootstrap_diff(a, [_paired(1, episode=10_000)], "failure_pct")
+    with pytest.raises(ValueError, match="supports"):
+        bootstrap_diff(a, b, "time_share_mmwave")
+
+
+def test_bootstrap_diff_resamples_training_seeds_per_side():
+    a = [_paired(10 * (s + 1), seed=s, episode=e) for s in range(3) for e in range(30)]
+    b = [_paired(20, seed=s, episode=e) for s in range(3) for e in range(30)]
+    est = bootstrap_diff(a, b, "failure_pct", n_boot=1000)
+    assert est.value == pytest.approx(0.0)
+    assert est.low < -3 and est.high > 3  # seed-to-seed spread of a is in the interval
+
+
+# --------------------------------------------------------------------------- many UAVs
+
+
+def test_jain_index():
+    assert jain_index([3.0, 3.0, 3.0]) == pytest.approx(1.0)
+    assert jain_index([1.0, 0.0, 0.0, 0.0]) == pytest.approx(0.25)  # 1/n: one gets everything
+    assert jain_index([1.0, 2.0, 3.0]) == pytest.approx(36 / 42)
+    assert jain_index([0.0, 0.0]) == 1.0
+    assert jain_index([5.0]) == 1.0
+    with pytest.raises(ValueError, match="non-negative"):
+        jain_index([1.0, -1.0])
+    with pytest.raises(ValueError, match="no values"):
+        jain_index([])
+
+
+def test_episode_table_groups_agents_of_an_episode():
+    pairs = [(1e6, 1e6), (1e6, 0.0)]
+    rows = [{**_record(2, 10, rate=r), "episode_seed": e, "eval": "n2", "agent": a}
+            for e, pair in enumerate(pairs) for a, r in zip("xy", pair, strict=True)]
+    table = episode_table(rows)
+    assert [t["jain"] for t in table] == pytest.approx([1.0, 0.5])
+    assert [t["n_uavs"] for t in table] == [2, 2]
+    assert table[0]["failures"] == 4 and table[0]["steps"] == 20
+
+
+def test_cell_loads_on_hand_built_steps():
+    def step(t, agent, du, sector):
+        return {"policy": "p", "episode_seed": 1, "t": t, "agent": agent, "serving_du": du,
+                "serving_sector": sector}
+
+    steps = [step(1, "a", 0, 0), step(1, "b", 0, 0), step(1, "c", 1, 2),
+             step(2, "a", 0, 0), step(2, "b", 1, 2), step(2, "c", 1, 2),
+             step(3, "a", 0, 0)]
+    loads = {(r["du"], r["sector"]): r for r in cell_loads(steps)}
+    assert loads[(0, 0)]["busy_share"] == pytest.approx(1.0)
+    assert loads[(0, 0)]["mean_load"] == pytest.approx((2 + 1 + 1) / 3)
+    assert loads[(1, 2)]["busy_share"] == pytest.approx(2 / 3)
+    assert loads[(1, 2)]["mean_load"] == pytest.approx(1.5)
+    assert loads[(1, 2)]["max_load"] == 2
+    with pytest.raises(ValueError, match="no step records"):
+        cell_loads([])
+
+
+def test_rollout_cell_load_is_the_simulators_time_share():
+    """R = (1 / n_k) B log2(1 + SINR): the load the rollout counts is the simulator's τ."""
+    def env_fn():
+        return multiuav.parallel_env("paper-multi", n_uavs=12, band_policy="blind")
+
+    env = env_fn()
+    policy = ShortestPathPolicy(env.scenario, env.obs_codec.features)
+    bandwidth = {"sub6": env.scenario.bands.sub6.bandwidth_hz,
+                 "mmwave": env.scenario.bands.mmwave.bandwidth_hz}
+    obs, _ = env.reset(seed=11)
+    expected, checked = [], 0
+    while env.agents:
+        live = list(env.agents)
+        actions, _ = policy.predict(np.stack([obs[a] for a in live]))
+        obs, _, _, _, infos = env.step(dict(zip(live, actions.tolist(), strict=True)))
+        cells = [tuple(infos[a]["serving_cell"]) for a in live]
+        for a, cell in zip(live, cells, strict=True):
+            load = cells.count(cell)
+            info = infos[a]
+            full = bandwidth[info["band"]] * np.log2(1 + 10 ** (info["sinr_db"] / 10))
+            assert info["rate_bps"] == pytest.approx(full / load, rel=1e-6)
+            checked += load > 1
+            expected.append(load)
+    assert checked > 0  # shared cells did occur
+    episodes, steps = rollout(policy, env_fn, [11], "sp", trace=True)
+    assert [s.cell_load for s in steps] == expected
+    for r in episodes:
+        assert r.n_uavs == 12
+        mine = [s.cell_load for s in steps if s.agent == r.agent]
+        assert r.mean_cell_load == pytest.approx(np.mean(mine))

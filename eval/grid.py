@@ -1,0 +1,447 @@
+"""Experiment grids: independent cells run serially, in local processes or on Ray, cached by key.
+
+A grid is a list of :class:`Cell` s. A cell names a *cell function* by its import path
+(``"eval.tasks:scripted_eval"``) and carries a JSON spec; the function is called as
+``fn(spec, out_dir)``, writes its outputs into ``out_dir`` and returns a JSON-able dict whose
+``"files"`` entry lists the output files to keep. ``out_dir`` is the same folder on every attempt
+(so a retried or re-run cell can resume from checkpoints it left there) and is removed once the
+cell succeeded. The cell's **key** is a hash of the function
+name, the spec, the multiuav version and :data:`GRID_FORMAT`, so a cell is recomputed exactly when
+something that produced it changed. Results live in ``<cache_dir>/<key>/`` — ``result.json``
+(written last: its presence means done) and the listed files — whichever backend computed them:
+
+* ``serial``: in this process, one after the other;
+* ``local`` (default): a pool of ``workers`` spawned processes on this machine;
+* ``ray``: one Ray task per cell on the cluster at ``address`` (``None``: start a local Ray
+  instance with ``workers`` CPUs). Workers compute in a scratch folder of their own node and send
+  the listed files back; the driver writes them into its cache, so no shared file system is
+  needed. (A cell function may keep bulky state such as a training run's replay buffer in
+  ``spec["state_dir"]``-style folders of its own; those stay on the node that computed them.)
+
+A cell that raises (or whose worker dies) is retried ``retries`` times (default once) and then
+reported as failed in the returned list and in the summary — never dropped. The progress bar shows
+done / running / failed / cached. Results do not depend on the backend, the number of workers or
+the order cells finish in: every cell is seeded by its spec alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import multiuav
+from multiuav.fileio import atomic_write_bytes, atomic_write_text
+
+__all__ = [
+    "BACKENDS",
+    "GRID_FORMAT",
+    "Cell",
+    "CellResult",
+    "GridFailed",
+    "cell_key",
+    "load_cell",
+    "run_grid",
+]
+
+GRID_FORMAT = 1
+BACKENDS = ("serial", "local", "ray")
+RESULT_FILE = "result.json"
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One independent run: ``fn`` (``"module:function"``) applied to ``spec``."""
+
+    fn: str
+    spec: dict
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        if ":" not in self.fn:
+            raise ValueError(f"cell function must be 'module:function', got {self.fn!r}")
+        try:
+            json.dumps(self.spec, sort_keys=True, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"cell spec of {self.label or self.fn} is not plain JSON: {exc}"
+                             ) from None
+
+    @property
+    def key(self) -> str:
+        return cell_key(self.fn, self.spec)
+
+
+def cell_key(fn: str, spec: dict) -> str:
+    payload = {"fn": fn, "spec": spec, "multiuav": multiuav.__version__, "format": GRID_FORMAT}
+    text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+@dataclass
+class CellResult:
+    cell: Cell
+    status: str  # "cached", "done" or "failed"
+    result: dict | None = None
+    error: str | None = None
+    attempts: int = 0
+    wall_s: float = 0.0
+    directory: Path | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status != "failed"
+
+
+class GridFailed(RuntimeError):
+    """Raised by callers that need every cell: lists the failed cells with their errors."""
+
+    def __init__(self, failed: Sequence[CellResult]) -> None:
+        self.failed = list(failed)
+        lines = [f"{len(self.failed)} grid cell(s) failed after retrying:"]
+        for r in self.failed:
+            last = (r.error or "").strip().splitlines()[-1:] or ["?"]
+            lines.append(f"  {r.cell.label or r.cell.key}: {last[0]} (attempts: {r.attempts})")
+        super().__init__("\n".join(lines))
+
+
+# --------------------------------------------------------------------------- the cache
+
+
+def load_cell(cache_dir: str | os.PathLike, cell: Cell) -> dict | None:
+    """The cached result of ``cell`` or None; a corrupt cell folder is reported and ignored."""
+    directory = Path(cache_dir) / cell.key
+    path = directory / RESULT_FILE
+    if not path.is_file():
+        return None
+    try:
+        result = json.loads(path.read_text())
+        missing = [f for f in result.get("files", []) if not (directory / f).is_file()]
+        if missing:
+            raise ValueError(f"missing files {missing}")
+    except (OSError, ValueError) as exc:
+        print(f"warning: cache cell {directory} is corrupt ({exc}); recomputing it",
+              file=sys.stderr)
+        return None
+    return result
+
+
+def _store(cache_dir: Path, cell: Cell, payload: dict) -> Path:
+    """Write a worker's files then ``result.json`` (last, atomically) into the cache."""
+    directory = cache_dir / cell.key
+    directory.mkdir(parents=True, exist_ok=True)
+    for name, data in payload["files"].items():
+        atomic_write_bytes(directory / name, data)
+    result = {**payload["result"], "key": cell.key, "fn": cell.fn, "label": cell.label,
+              "spec": cell.spec}
+    atomic_write_text(directory / RESULT_FILE, json.dumps(result, indent=1))
+    return directory
+
+
+# --------------------------------------------------------------------------- execution
+
+
+def _resolve(fn: str) -> Callable:
+    module, _, name = fn.partition(":")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"cannot import cell function {fn!r}: {exc}") from None
+
+
+def execute_cell(fn: str, spec: dict, work_dir: str) -> dict:
+    """Run one cell in a worker; never raises. Returns ``{"ok", "result", "files", "error",
+    "wall_s"}`` with the listed output files' bytes."""
+    started = time.perf_counter()
+    try:
+        out = Path(work_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        result = _resolve(fn)(dict(spec), out)
+        if not isinstance(result, dict):
+            raise TypeError(f"cell function {fn} returned {type(result).__name__}, not a dict")
+        files = {name: (out / name).read_bytes() for name in result.get("files", [])}
+        json.dumps(result, allow_nan=True)  # must be JSON-able
+        shutil.rmtree(out, ignore_errors=True)
+        return {"ok": True, "result": result, "files": files, "error": None,
+                "wall_s": time.perf_counter() - started}
+    except BaseException as exc:
+        if isinstance(exc, KeyboardInterrupt):
+            raise
+        return {"ok": False, "result": None, "files": {}, "error": traceback.format_exc(),
+                "wall_s": time.perf_counter() - started}
+
+
+class _Progress:
+    def __init__(self, total: int, cached: int, enabled: bool, desc: str) -> None:
+        self.counts = {"done": 0, "running": 0, "failed": 0, "cached": cached}
+        self.bar = None
+        if enabled:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, initial=cached, desc=desc, unit="cell",
+                            dynamic_ncols=True)
+            self._show()
+
+    def _show(self) -> None:
+        if self.bar is not None:
+            self.bar.set_postfix(self.counts, refresh=True)
+
+    def running(self, delta: int) -> None:
+        self.counts["running"] += delta
+        self._show()
+
+    def finished(self, status: str) -> None:
+        self.counts[status] += 1
+        self.counts["running"] -= 1
+        if self.bar is not None:
+            self.bar.update(1)
+        self._show()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def run_grid(cells: Sequence[Cell], cache_dir: str | os.PathLike, backend: str = "local",
+             workers: int | None = None, address: str | None = None, retries: int = 1,
+             progress: bool = True, desc: str = "grid", work_dir: str | os.PathLike | None = None
+             ) -> list[CellResult]:
+    """Run every cell not yet in ``cache_dir``; return one :class:`CellResult` per cell, in order.
+
+    ``work_dir``: where workers compute (default ``<cache_dir>/work``; a Ray worker on another
+    node uses the same path on its own disk). Failed cells come back with ``status="failed"`` and
+    the traceback of their last attempt.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
+    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+        raise ValueError(f"retries must be an integer >= 0, got {retries!r}")
+    if workers is None:
+        workers = max(1, min(len(cells), os.cpu_count() or 1))
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if address is not None and backend != "ray":
+        raise ValueError("--address is only meaningful with the ray backend")
+    keys = [c.key for c in cells]
+    if len(set(keys)) != len(keys):
+        raise ValueError("the grid holds the same cell twice (identical function and spec)")
+    cache = Path(cache_dir)
+    cache.mkdir(parents=True, exist_ok=True)
+    work = Path(work_dir) if work_dir is not None else cache / "work"
+
+    results: list[CellResult | None] = [None] * len(cells)
+    todo = []
+    for i, cell in enumerate(cells):
+        cached = load_cell(cache, cell)
+        if cached is not None:
+            results[i] = CellResult(cell, "cached", cached, directory=cache / cell.key)
+        else:
+            todo.append(i)
+    bar = _Progress(len(cells), len(cells) - len(todo), progress, desc)
+    attempts = dict.fromkeys(todo, 0)
+
+    def settle(i: int, out: dict) -> bool:
+        """Record one attempt's outcome; True when the cell needs another attempt."""
+        attempts[i] += 1
+        cell = cells[i]
+        if out["ok"]:
+            directory = _store(cache, cell, out)
+            results[i] = CellResult(cell, "done", load_cell(cache, cell), None, attempts[i],
+                                    out["wall_s"], directory)
+            bar.finished("done")
+            return False
+        if attempts[i] <= retries:
+            print(f"\ngrid: {cell.label or cell.key} failed (attempt {attempts[i]}), retrying:\n"
+                  f"{out['error'].strip().splitlines()[-1]}", file=sys.stderr)
+            return True
+        results[i] = CellResult(cell, "failed", None, out["error"], attempts[i], out["wall_s"])
+        bar.finished("failed")
+        return False
+
+    def scratch(i: int) -> str:
+        # Stable per cell: a retry or a later run continues from what a killed attempt left
+        # (training checkpoints); removed by the worker once the cell succeeded.
+        return str(work / cells[i].key)
+
+    try:
+        if todo and (backend == "serial" or (backend == "local" and workers == 1)):
+            _run_serial(cells, todo, settle, scratch, bar)
+        elif todo and backend == "local":
+            _run_local(cells, todo, settle, scratch, bar, workers)
+        elif todo:
+            _run_ray(cells, todo, settle, scratch, bar, workers, address)
+    finally:
+        bar.close()
+    failed = [r for r in results if r is not None and r.status == "failed"]
+    if failed:
+        print(f"grid: {len(failed)} of {len(cells)} cells FAILED after {retries + 1} attempts:",
+              file=sys.stderr)
+        for r in failed:
+            print(f"--- {r.cell.label or r.cell.key} ---\n{r.error}", file=sys.stderr)
+    return [r for r in results if r is not None]
+
+
+def _run_serial(cells, todo, settle, scratch, bar) -> None:
+    for i in todo:
+        again = True
+        while again:
+            bar.running(1)
+            out = execute_cell(cells[i].fn, cells[i].spec, scratch(i))
+            again = settle(i, out)
+            if again:
+                bar.running(-1)
+
+
+def _run_local(cells, todo, settle, scratch, bar, workers) -> None:
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    context = multiprocessing.get_context("spawn")  # no fork of a process holding threads
+    queue = list(todo)
+    while queue:
+        # At most `workers` cells in flight, so "running" on the bar means running.
+        with ProcessPoolExecutor(max_workers=min(workers, len(queue)),
+                                 mp_context=context) as pool:
+            futures: dict = {}
+            broken = False
+
+            def submit(pool=pool, futures=futures) -> None:
+                while queue and len(futures) < workers:
+                    i = queue.pop(0)
+                    futures[pool.submit(execute_cell, cells[i].fn, cells[i].spec,
+                                        scratch(i))] = i
+                    bar.running(1)
+
+            submit()
+            while futures:
+                finished, _ = wait(futures, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    i = futures.pop(future)
+                    try:
+                        out = future.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        out = {"ok": False, "files": {}, "result": None, "wall_s": 0.0,
+                               "error": "the worker process died (BrokenProcessPool: killed, "
+                                        "out of memory or crashed)"}
+                    if settle(i, out):
+                        bar.running(-1)
+                        queue.insert(0, i)
+                if not broken:  # a broken pool takes nothing more: a new one is started
+                    submit()
+
+
+def _run_ray(cells, todo, settle, scratch, bar, workers, address) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise RuntimeError("the ray backend needs Ray: pip install 'multiuav[ray]' "
+                           "(or -c constraints.txt ray)") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        if address is None:
+            kwargs["num_cpus"] = workers
+        else:
+            kwargs["address"] = address
+        ray.init(**kwargs)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(execute_cell)
+        slots = max(1, int(ray.cluster_resources().get("CPU", workers)))
+        queue = list(todo)
+        refs: dict = {}
+
+        def submit() -> None:  # at most one cell per cluster CPU in flight
+            while queue and len(refs) < slots:
+                i = queue.pop(0)
+                refs[remote.remote(cells[i].fn, cells[i].spec, scratch(i))] = i
+                bar.running(1)
+
+        submit()
+        while refs:
+            ready, _ = ray.wait(list(refs), num_returns=1)
+            for ref in ready:
+                i = refs.pop(ref)
+                try:
+                    out = ray.get(ref)
+                except Exception as exc:  # worker died, node lost, ...
+                    out = {"ok": False, "files": {}, "result": None, "wall_s": 0.0,
+                           "error": f"Ray task failed: {type(exc).__name__}: {exc}"}
+                if settle(i, out):
+                    bar.running(-1)
+                    queue.insert(0, i)
+            submit()
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+# --------------------------------------------------------------------------- self-check cells
+
+
+def selfcheck_cell(spec: dict, out_dir: Path) -> dict:
+    """A cheap, deterministic cell for checking a backend (``python -m eval.grid``): a scripted
+    rollout on ``tiny``. ``spec["fail_first"]`` / ``spec["crash_first"]``: path of a marker file;
+    the first attempt creates it and raises / kills its worker process (to exercise retries);
+    ``spec["always_fail"]``: every attempt raises."""
+    marker = spec.get("fail_first")
+    if marker and not Path(marker).exists():
+        Path(marker).write_text("failed once\n")
+        raise RuntimeError(f"selfcheck: deliberate failure of the first attempt ({marker})")
+    marker = spec.get("crash_first")
+    if marker and not Path(marker).exists():
+        Path(marker).write_text("crashed once\n")
+        os._exit(3)  # the worker process dies without a word
+    if spec.get("always_fail"):
+        raise RuntimeError("selfcheck: deliberate failure")
+    from eval.tasks import scripted_eval
+
+    return scripted_eval({"scenario": "tiny", "band_policy": spec.get("band_policy", "blind"),
+                          "threshold": spec.get("threshold", "T1"),
+                          "seeds": [spec.get("seed", 0), spec.get("episodes", 3)]}, out_dir)
+
+
+def noop_cell(spec: dict, out_dir: Path) -> dict:
+    """Does nothing: measures the grid's own overhead per cell (benchmarks/bench_grid.py)."""
+    return {"files": [], "value": spec.get("i")}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m eval.grid",
+        description="Check a grid backend: run a small grid of scripted rollouts on 'tiny'.")
+    parser.add_argument("--backend", choices=BACKENDS, default="local")
+    parser.add_argument("--address", default=None, help="Ray cluster address (ray backend)")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--cells", type=int, default=8)
+    parser.add_argument("--cache", default=None, help="cache folder (default: a temporary one)")
+    args = parser.parse_args(argv)
+    cells = [Cell("eval.grid:selfcheck_cell", {"seed": 10 * k, "band_policy": bp},
+                  f"selfcheck {bp} {k}")
+             for k in range(args.cells // 2) for bp in ("blind", "optimal")]
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = args.cache or tmp
+        started = time.perf_counter()
+        out = run_grid(cells, cache, backend=args.backend, workers=args.workers,
+                       address=args.address, desc=f"selfcheck ({args.backend})")
+        wall = time.perf_counter() - started
+    failed = [r for r in out if not r.ok]
+    print(f"{len(out) - len(failed)} cells ok, {len(failed)} failed, {wall:.2f} s wall "
+          f"({args.backend}, {args.workers} workers)")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+

@@ -1,0 +1,524 @@
+"""Reproduce the paper's figures and claims: ``python -m eval.reproduce [--quick | --full]``.
+
+The reproduction is a grid (:mod:`eval.grid`) of independent cells:
+
+* the nine trainings (smart / blind / optimal × T1 / T2 / T3) × ``seeds`` training seeds, each
+  evaluated greedily at the end on the evaluation seeds (:mod:`eval.tasks`);
+* the no-learning references: the shortest lattice path flown with each band rule (blind,
+  optimal, sub6 only, mmWave only) at every threshold.
+
+Every cell is cached under a key of what produced it, so re-running recomputes nothing that is
+done and an interrupted run resumes (a training cell resumes from its last checkpoint). From the
+records it writes into ``--out``: ``fig1a`` … ``fig2b`` and trajectory figures (PNG, each with
+the CSV behind it), ``summary.csv`` / ``summary.md`` (every metric with a 95 % CI per method and
+threshold), ``claims.md`` (each claim of MODEL §12 with its verdict and numbers), all records
+(``episodes.csv``, ``steps.csv``) and ``manifest.json`` (profile, command, machine, wall time).
+
+Profiles: ``quick`` (the default, what ``make run`` runs): 2 training seeds × 30 000 slot-steps,
+100 evaluation episodes — a few minutes on 2 cores, *reduced budgets*, labelled as such on every
+figure; ``full`` (``make reproduce``): 3 seeds × 200 000 slot-steps (the budget at which all nine
+paper configurations reach 100 % greedy arrival), 200 evaluation episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import os
+import platform
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from eval.grid import BACKENDS, Cell, GridFailed, run_grid
+from eval.metrics import METRICS, Estimate, bootstrap_ci, bootstrap_diff
+from eval.tasks import EVAL_SEED_BASE, read_csv, write_csv
+from multiuav.fileio import atomic_write_text, save_figure
+
+__all__ = ["PROFILES", "Profile", "build_cells", "claims", "main", "reproduce"]
+
+METHODS = ("smart", "blind", "optimal")
+SCRIPTED = ("blind", "optimal", "sub6", "mmwave")
+
+
+@dataclass(frozen=True)
+class Profile:
+    name: str
+    seeds: int
+    timesteps: int
+    eval_episodes: int
+    scripted_episodes: int
+    eval_every: int
+    n_boot: int = 2000
+    reduced: bool = True
+
+    @property
+    def label(self) -> str:
+        if not self.reduced:
+            return f"{self.name}: {self.seeds} seeds x {self.timesteps:,} slot-steps"
+        return (f"{self.name.upper()} RUN, REDUCED BUDGET: {self.seeds} seeds x "
+                f"{self.timesteps:,} slot-steps (paper scale: make reproduce)")
+
+
+PROFILES = {
+    "quick": Profile("quick", seeds=2, timesteps=30_000, eval_episodes=100,
+                     scripted_episodes=100, eval_every=30_000),
+    "full": Profile("full", seeds=3, timesteps=200_000, eval_episodes=200,
+                    scripted_episodes=200, eval_every=25_000, reduced=False),
+    # For the test suite: every code path, seconds of work.
+    "smoke": Profile("smoke", seeds=2, timesteps=600, eval_episodes=4, scripted_episodes=4,
+                     eval_every=600, n_boot=200),
+}
+
+
+def method_name(policy: str, scripted: bool) -> str:
+    return f"shortest path + {policy}" if scripted else policy
+
+
+def build_cells(profile: Profile, scenario: str = "paper",
+                thresholds: Sequence[str] = ("T1", "T2", "T3"),
+                methods: Sequence[str] = METHODS) -> list[Cell]:
+    """The reproduction grid: trainings (method × threshold × seed) and scripted references."""
+    from train.config import TrainConfig
+
+    cells = []
+    for method in methods:
+        for threshold in thresholds:
+            base = TrainConfig.from_file(f"paper_{method}_{threshold}")
+            for seed in range(profile.seeds):
+                config = base.replace(
+                    name=f"{scenario}_{method}_{threshold}_s{seed}", scenario=scenario,
+                    seed=seed, total_timesteps=profile.timesteps,
+                    eval_every=min(profile.eval_every, profile.timesteps),
+                    learning_starts=min(base.learning_starts, profile.timesteps // 2))
+                spec = {"train": config.to_dict(), "method": method,
+                        "evals": [{"name": "default", "seeds": [EVAL_SEED_BASE,
+                                                                 profile.eval_episodes],
+                                   "trace": 1}]}
+                cells.append(Cell("eval.tasks:train_eval", spec,
+                                  f"train {method} {threshold} seed {seed}"))
+    for policy in SCRIPTED:
+        for threshold in thresholds:
+            spec = {"scenario": scenario, "band_policy": policy, "threshold": threshold,
+                    "seeds": [EVAL_SEED_BASE, profile.scripted_episodes], "trace": 1,
+                    "method": method_name(policy, True)}
+            cells.append(Cell("eval.tasks:scripted_eval", spec,
+                              f"scripted {policy} {threshold}"))
+    return cells
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def _select(rows, **where) -> list[dict]:
+    return [r for r in rows if all(r[k] == v for k, v in where.items())]
+
+
+def summary_rows(episodes: list[dict], n_boot: int,
+                 by: Sequence[str] = ("method", "threshold")) -> list[dict]:
+    """Every metric with its 95 % CI for each group of the ``by`` columns."""
+    out = []
+    for values in sorted({tuple(r[k] for k in by) for r in episodes}, key=repr):
+        where = dict(zip(by, values, strict=True))
+        rows = _select(episodes, **where)
+        row = {**where, "training_seeds": len({r["training_seed"] for r in rows}),
+               "episodes": len({r["episode_seed"] for r in rows})}
+        for metric in METRICS:
+            est = bootstrap_ci(rows, metric, n_boot=n_boot)
+            row.update({metric: est.value, f"{metric}_low": est.low, f"{metric}_high": est.high})
+        out.append(row)
+    return out
+
+
+def _fmt(value: float, low: float, high: float, digits: int = 1) -> str:
+    if np.isnan(value):
+        return "n/a"
+    return f"{value:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def summary_markdown(rows: list[dict], label: str) -> str:
+    head = ("| method | threshold | seeds × episodes | % radio failures | switches / episode | "
+            "arrival | mission steps | mean rate (Mbit/s) | mmWave share |")
+    lines = [f"Summary ({label}); 95 % bootstrap CIs over training seeds and episodes.", "",
+             head, "|" + "---|" * 9]
+    for r in rows:
+        lines.append(
+            f"| {r['method']} | {r['threshold']} | {r['training_seeds']} × {r['episodes']} | "
+            f"{_fmt(r['failure_pct'], r['failure_pct_low'], r['failure_pct_high'])} | "
+            f"{_fmt(r['switches'], r['switches_low'], r['switches_high'])} | "
+            f"{_fmt(r['arrival_rate'], r['arrival_rate_low'], r['arrival_rate_high'], 2)} | "
+            f"{_fmt(r['mission_steps'], r['mission_steps_low'], r['mission_steps_high'])} | "
+            + _fmt(r["mean_rate_bps"] / 1e6, r["mean_rate_bps_low"] / 1e6,
+                   r["mean_rate_bps_high"] / 1e6, 2) + " | "
+            + _fmt(r["time_share_mmwave"], r["time_share_mmwave_low"],
+                   r["time_share_mmwave_high"], 2) + " |")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- claims
+
+
+@dataclass(frozen=True)
+class Claim:
+    figure: str
+    text: str
+    verdict: str  # "holds", "does not hold", "mixed"
+    evidence: str
+
+
+def _verdict_less(est: Estimate) -> str:
+    """Verdict for 'a < b' from the CI of a − b."""
+    if est.high < 0:
+        return "holds"
+    if est.low > 0:
+        return "does not hold"
+    return "mixed"
+
+
+def _d(est: Estimate, unit: str = " points") -> str:
+    return f"{est.value:+.1f}{unit} [{est.low:+.1f}, {est.high:+.1f}]"
+
+
+def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
+           thresholds: Sequence[str] = ("T1", "T2", "T3")) -> list[Claim]:
+    """Each claim of MODEL §12 measured on the records, with a verdict.
+
+    Verdict rule: a claimed order 'a < b' holds when the 95 % CI of a − b lies below 0, does not
+    hold when it lies above 0, and is mixed when it straddles 0 (not resolved at this sample
+    size). 'a ≈ b' holds when the CI of a − b lies within ±3 points (of % failures) and does not
+    hold when it lies entirely outside that band. Composite claims hold when every part holds.
+    """
+    out = []
+    t_lo, t_hi = thresholds[0], thresholds[-1]
+
+    def recs(method, threshold):
+        return _select(episodes, method=method, threshold=threshold)
+
+    # Fig. 1a: rates along trajectories (all traced scripted episodes).
+    traced = [s for s in steps if str(s["method"]).startswith("shortest path")]
+    if traced:
+        s6 = np.array([s["rate_sub6_bps"] for s in traced], dtype=float)
+        mm = np.array([s["rate_mmwave_bps"] for s in traced], dtype=float)
+        drops = {}
+        for name, rate in (("sub6", s6), ("mmwave", mm)):
+            db = 10 * np.log10(np.maximum(rate, 1.0))
+            steps_db = np.diff(db)
+            drops[name] = (np.percentile(steps_db, 1), np.percentile(db, 95) -
+                           np.percentile(db, 5))
+        above, below = float((mm > s6).mean()), float((mm < s6).mean())
+        big_drops = all(drops[b][0] < -10 for b in drops)
+        wider = drops["mmwave"][1] > drops["sub6"][1]
+        verdict = "holds" if big_drops and wider and min(above, below) > 0.1 else (
+            "mixed" if big_drops or wider else "does not hold")
+        out.append(Claim(
+            "Fig. 1a", "along one trajectory both rates drop suddenly; mmWave swings between far "
+            "higher and far lower values than sub-6", verdict,
+            f"{len(traced)} traced steps: 1st percentile of the step-to-step change "
+            f"{drops['sub6'][0]:.1f} dB (sub-6), {drops['mmwave'][0]:.1f} dB (mmWave); "
+            f"5–95 % spread {drops['sub6'][1]:.1f} dB vs {drops['mmwave'][1]:.1f} dB; mmWave "
+            f"above sub-6 on {100 * above:.0f} % of steps, below on {100 * below:.0f} %"))
+
+    # Fig. 1b: one band only, failures grow with the threshold.
+    parts, evidence = [], []
+    for band in ("sub6", "mmwave"):
+        method = method_name(band, True)
+        for a, b in itertools.pairwise(thresholds):
+            ra, rb = recs(method, a), recs(method, b)
+            if not ra or not rb:
+                continue
+            growth = bootstrap_diff(rb, ra, "failure_pct", n_boot=n_boot)
+            if _thresholds_equal(band, a, b):
+                evidence.append(f"{band} {a}→{b}: same threshold, {_d(growth)} (expected 0)")
+                continue
+            parts.append(_verdict_less(_negate(growth)))
+            evidence.append(f"{band} {a}→{b}: {_d(growth)}")
+    if parts:
+        out.append(Claim("Fig. 1b", "with one band only and no switching, the % of steps in radio "
+                         "failure grows with the threshold, at both bands", _combine(parts),
+                         "; ".join(evidence) + " (change in % failures, shortest path)"))
+
+    # Fig. 2a.
+    if recs("smart", t_lo) and recs("blind", t_lo):
+        est = bootstrap_diff(recs("smart", t_lo), recs("blind", t_lo), "failure_pct",
+                             n_boot=n_boot)
+        verdict = ("holds" if est.low >= -3 and est.high <= 3 else
+                   "does not hold" if est.low > 3 or est.high < -3 else "mixed")
+        out.append(Claim("Fig. 2a", f"at {t_lo} smart ≈ blind", verdict,
+                         f"smart − blind at {t_lo}: {_d(est)} (≈: CI within ±3 points)"))
+    if all(recs(m, t) for m in ("smart", "blind") for t in (t_lo, t_hi)):
+        growth = {m: bootstrap_diff(recs(m, t_hi), recs(m, t_lo), "failure_pct", n_boot=n_boot)
+                  for m in ("smart", "blind")}
+        joint = _growth_gap(recs, t_lo, t_hi, n_boot)
+        out.append(Claim(
+            "Fig. 2a", f"as the threshold grows, blind's failures grow more than smart's "
+            f"({t_lo}→{t_hi})", _verdict_less(joint),
+            f"growth {t_lo}→{t_hi}: smart {_d(growth['smart'])}, blind {_d(growth['blind'])}; "
+            f"smart's growth − blind's: {_d(joint)}"))
+    lower = []
+    evidence = []
+    for t in thresholds:
+        for other in ("smart", "blind"):
+            if recs("optimal", t) and recs(other, t):
+                est = bootstrap_diff(recs("optimal", t), recs(other, t), "failure_pct",
+                                     n_boot=n_boot)
+                lower.append(_verdict_less(est))
+                evidence.append(f"optimal − {other} at {t}: {_d(est)}")
+    if lower:
+        out.append(Claim("Fig. 2a", "optimal is the lower bound (fewest failures at every "
+                         "threshold)", _combine(lower), "; ".join(evidence)))
+
+    # Fig. 2b.
+    if recs("smart", t_hi) and recs("blind", t_hi):
+        est = bootstrap_diff(recs("smart", t_hi), recs("blind", t_hi), "switches", n_boot=n_boot)
+        blind = bootstrap_ci(recs("blind", t_hi), "switches", n_boot=n_boot)
+        smart = bootstrap_ci(recs("smart", t_hi), "switches", n_boot=n_boot)
+        out.append(Claim("Fig. 2b", f"at {t_hi} smart switches markedly less than blind",
+                         _verdict_less(est),
+                         f"switches per episode at {t_hi}: smart {smart}, blind {blind}; "
+                         f"smart − blind {_d(est, '')}"))
+    return out
+
+
+def _thresholds_equal(band: str, a: str, b: str) -> bool:
+    from multiuav.config import PAPER_THRESHOLDS
+
+    table = {t.name: t for t in PAPER_THRESHOLDS}
+    if a not in table or b not in table:
+        return False
+    attr = "sub6_bps" if band == "sub6" else "mmwave_bps"
+    return getattr(table[a], attr) == getattr(table[b], attr)
+
+
+def _negate(est: Estimate) -> Estimate:
+    return Estimate(-est.value, -est.high, -est.low, est.n_episodes)
+
+
+def _combine(parts: list[str]) -> str:
+    if all(p == "holds" for p in parts):
+        return "holds"
+    if all(p == "does not hold" for p in parts):
+        return "does not hold"
+    return "mixed"
+
+
+def _growth_gap(recs, t_lo: str, t_hi: str, n_boot: int) -> Estimate:
+    """(smart_hi − smart_lo) − (blind_hi − blind_lo) with the episodes resampled jointly."""
+    from eval.metrics import _sums
+
+    sides = [recs(m, t) for m in ("smart", "blind") for t in (t_hi, t_lo)]
+    episodes = sorted(set.intersection(*[{r["episode_seed"] for r in s} for s in sides]))
+    tensors = []
+    for rows in sides:
+        rows = [r for r in rows if r["episode_seed"] in set(episodes)]
+        seeds = sorted({r.get("training_seed") for r in rows}, key=repr)
+        tensors.append(_sums(rows, seeds, episodes))
+    rng = np.random.default_rng(1)
+
+    def pct(tensor, w_t, w_e):
+        total = np.einsum("t,tek,e->k", w_t, tensor, w_e)
+        return 100.0 * total[0] / total[1]
+
+    def gap(ws, w_e):
+        v = [pct(t, w, w_e) for t, w in zip(tensors, ws, strict=True)]
+        return (v[0] - v[1]) - (v[2] - v[3])
+
+    n_e = len(episodes)
+    point = gap([np.ones(t.shape[0]) for t in tensors], np.ones(n_e))
+    draws = []
+    for _ in range(n_boot):
+        w_e = np.bincount(rng.integers(n_e, size=n_e), minlength=n_e).astype(float)
+        # Every (method, threshold) is its own set of trainings: each draws its own seeds.
+        ws = [np.bincount(rng.integers(t.shape[0], size=t.shape[0]),
+                          minlength=t.shape[0]).astype(float) for t in tensors]
+        draws.append(gap(ws, w_e))
+    low, high = np.nanquantile(draws, [0.025, 0.975])
+    return Estimate(float(point), float(low), float(high), sum(len(s) for s in sides))
+
+
+def claims_markdown(found: list[Claim], label: str) -> str:
+    lines = [f"Claims of the paper (MODEL §12) measured here ({label}).", "",
+             "| figure | claim | verdict | evidence (95 % CIs) |", "|---|---|---|---|"]
+    lines += [f"| {c.figure} | {c.text} | **{c.verdict}** | {c.evidence} |" for c in found]
+    lines += ["", claims.__doc__.split("Verdict rule:")[1].strip().replace("\n    ", " ")]
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def write_figures(episodes: list[dict], steps: list[dict], summary: list[dict], out: Path,
+                  label: str, scenario_name: str, thresholds: Sequence[str]) -> list[str]:
+    from eval import figures
+    from multiuav.scenarios import get_scenario
+
+    written = []
+
+    def est(row, metric):
+        return Estimate(row[metric], row[f"{metric}_low"], row[f"{metric}_high"], 0)
+
+    def save(fig, name, rows):
+        fig.suptitle(label, fontsize=8, color="firebrick" if "REDUCED" in label else "black",
+                     y=0.995)
+        save_figure(fig, out / f"{name}.png")
+        write_csv(out / f"{name}.csv", rows)
+        written.append(name)
+
+    by = {(r["method"], r["threshold"]): r for r in summary}
+    scenario = get_scenario(scenario_name)
+
+    # Fig. 1a: the first traced scripted-blind episode at the lowest threshold.
+    trace = [s for s in steps if s["method"] == method_name("blind", True)
+             and s["threshold"] == thresholds[0]]
+    if trace:
+        first = (trace[0]["episode_seed"], trace[0]["agent"])
+        trace = [s for s in trace if (s["episode_seed"], s["agent"]) == first]
+        sc = get_scenario(scenario_name, {"threshold": thresholds[0]})
+        sub6, mmw = sc.threshold_bps
+        save(figures.fig1a_rates_along_trajectory(
+            trace, {"sub6": sub6, "mmwave": mmw},
+            title=f"Fig. 1a: both bands' rate along one trajectory (episode {first[0]}, "
+                  f"thresholds {thresholds[0]})"), "fig1a_rates", trace)
+
+    table = {band: {t: est(by[(method_name(band, True), t)], "failure_pct")
+                    for t in thresholds if (method_name(band, True), t) in by}
+             for band in ("sub6", "mmwave")}
+    if all(table.values()):
+        save(figures.fig1b_single_band_failures(table), "fig1b_single_band",
+             [r for r in summary if r["method"] in (method_name("sub6", True),
+                                                     method_name("mmwave", True))])
+
+    methods = [m for m in (*METHODS, method_name("blind", True), method_name("optimal", True))
+               if all((m, t) in by for t in thresholds)]
+    if methods:
+        save(figures.fig2a_failures_by_method(
+            {m: {t: est(by[(m, t)], "failure_pct") for t in thresholds} for m in methods}),
+            "fig2a_failures", [r for r in summary if r["method"] in methods])
+
+    cdf_rows = [r for r in episodes if r["method"] in ("smart", "blind")
+                and r["threshold"] in (thresholds[0], thresholds[-1])]
+    if cdf_rows:
+        save(figures.fig2b_switch_cdf(cdf_rows, group_by=("method", "threshold")),
+             "fig2b_switch_cdf", cdf_rows)
+
+    from multiuav.physics.scene import build_city
+
+    city = build_city(scenario)
+    res = max(scenario.area.x_max_m / 500.0, 1.0)
+    gx, gy = np.meshgrid(np.arange(0, scenario.area.x_max_m + res, res),
+                         np.arange(0, scenario.area.y_max_m + res, res))
+    heights = city.height_at(gx, gy)
+    extent = [0.0, scenario.area.x_max_m, 0.0, scenario.area.y_max_m]
+    for t in thresholds:
+        chosen = []
+        for method in ("smart", "blind", "optimal"):
+            rows = [s for s in steps if s["method"] == method and s["threshold"] == t]
+            if rows:
+                key = (rows[0]["training_seed"], rows[0]["episode_seed"])
+                chosen += [s for s in rows if (s["training_seed"], s["episode_seed"]) == key]
+        if chosen:
+            save(figures.fig_trajectories(chosen, heights, extent,
+                                          title=f"smart / blind / optimal at {t}"),
+                 f"trajectories_{t}", chosen)
+    return written
+
+
+# --------------------------------------------------------------------------- driver
+
+
+def _collect(results, name: str) -> list[dict]:
+    rows = []
+    for r in results:
+        if r.ok and name in r.result.get("files", []):
+            rows += read_csv(r.directory / name)
+    return rows
+
+
+def reproduce(profile: Profile, out: str | os.PathLike, cache_dir: str | os.PathLike,
+              scenario: str = "paper", backend: str = "local", workers: int | None = None,
+              address: str | None = None, progress: bool = True,
+              thresholds: Sequence[str] = ("T1", "T2", "T3")) -> dict:
+    """Run (or load) the grid and write every figure and table; returns the manifest."""
+    started = time.perf_counter()
+    cells = build_cells(profile, scenario, thresholds)
+    results = run_grid(cells, cache_dir, backend=backend, workers=workers, address=address,
+                       progress=progress, desc=f"reproduce ({profile.name})")
+    failed = [r for r in results if not r.ok]
+    if failed:
+        raise GridFailed(failed)
+    grid_wall = time.perf_counter() - started
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    episodes, steps = _collect(results, "episodes.csv"), _collect(results, "steps.csv")
+    write_csv(out / "episodes.csv", episodes)
+    write_csv(out / "steps.csv", steps)
+    summary = summary_rows(episodes, profile.n_boot)
+    write_csv(out / "summary.csv", summary)
+    atomic_write_text(out / "summary.md", summary_markdown(summary, profile.label))
+    found = claims(episodes, steps, profile.n_boot, thresholds)
+    atomic_write_text(out / "claims.md", claims_markdown(found, profile.label))
+    figures = write_figures(episodes, steps, summary, out, profile.label, scenario, thresholds)
+    compute = sum(r.wall_s for r in results if r.status == "done")
+    manifest = {
+        "profile": profile.__dict__, "label": profile.label, "scenario": scenario,
+        "command": " ".join(shlex.quote(a) for a in sys.argv) or "eval.reproduce.reproduce()",
+        "machine": {"platform": platform.platform(), "python": platform.python_version(),
+                    "cpus": os.cpu_count()},
+        "backend": backend, "workers": workers,
+        "cells": len(cells), "cells_cached": sum(r.status == "cached" for r in results),
+        "cells_computed": sum(r.status == "done" for r in results),
+        "compute_s_of_computed_cells": compute, "grid_wall_s": grid_wall,
+        "wall_s": time.perf_counter() - started, "figures": figures,
+        "claims": [c.__dict__ for c in found],
+        "keys": {c.label: c.key for c in cells},
+    }
+    atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))
+    return manifest
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m eval.reproduce",
+        description="Reproduce the paper's figures and claims (see module docstring).")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--quick", action="store_const", dest="profile", const="quick",
+                      help="reduced budgets, a few minutes (default)")
+    mode.add_argument("--full", action="store_const", dest="profile", const="full",
+                      help="paper scale: 9 trainings x 3 seeds")
+    mode.add_argument("--profile", choices=sorted(PROFILES), dest="profile")
+    parser.add_argument("--seeds", type=int, help="override the profile's training seeds")
+    parser.add_argument("--out", help="output folder (default results/reproduce-<profile>)")
+    parser.add_argument("--cache", default="results/cache", help="grid cache folder")
+    parser.add_argument("--scenario", default="paper")
+    parser.add_argument("--backend", choices=BACKENDS, default="local")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="parallel cells (default: CPU count)")
+    parser.add_argument("--address", default=None, help="Ray cluster address (--backend ray)")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    profile = PROFILES[args.profile or "quick"]
+    if args.seeds is not None:
+        if args.seeds < 1:
+            parser.error(f"--seeds must be >= 1, got {args.seeds}")
+        profile = replace(profile, seeds=args.seeds)
+    out = args.out or f"results/reproduce-{profile.name}"
+    try:
+        manifest = reproduce(profile, out, args.cache, args.scenario, args.backend,
+                             args.workers, args.address, not args.no_progress)
+    except (GridFailed, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(Path(out, "summary.md").read_text())
+    print(Path(out, "claims.md").read_text())
+    print(f"{manifest['cells']} cells ({manifest['cells_cached']} cached), "
+          f"{manifest['wall_s']:.0f} s wall; figures and tables in {out}/")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,169 @@
+"""The grid's cell functions: evaluate a scripted baseline, or train a model and evaluate it.
+
+Both write ``episodes.csv`` (one row per episode and agent: :class:`eval.rollouts.EpisodeRecord`
+plus ``method``, ``eval``, ``trained_n_uavs`` and ``coupling``) and ``steps.csv`` (the traced
+episodes step by step) and return a small JSON summary (see :mod:`eval.grid`).
+
+Spec of ``scripted_eval``::
+
+    {"scenario": "paper", "overrides": {}, "band_policy": "blind", "threshold": "T1",
+     "n_uavs": 1, "obs_features": null, "seeds": [2000000, 100], "trace": 1, "method": "..."}
+
+Spec of ``train_eval``::
+
+    {"train": <TrainConfig dict>, "method": "smart",
+     "evals": [{"name": "n4", "n_uavs": 4, "overrides": {}, "seeds": [2000000, 100],
+                "trace": 1}]}
+
+Trained models are evaluated as they are at the end of training (``model.zip``), greedily, on
+the evaluation seeds of the spec — by default 2 000 000 + i, disjoint from the seeds the training
+loop evaluates on (1 000 000 + i, which pick ``best_model.zip``), so no model is selected on the
+episodes it is scored on.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+from pathlib import Path
+
+import multiuav
+from multiuav.fileio import atomic_write_text
+
+__all__ = ["EVAL_SEED_BASE", "read_csv", "scripted_eval", "train_eval", "write_csv"]
+
+EVAL_SEED_BASE = 2_000_000
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """Atomic CSV of dict rows (the header is the first row's keys)."""
+    buffer = io.StringIO()
+    if rows:
+        writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    atomic_write_text(path, buffer.getvalue())
+
+
+def _parse(value: str):
+    if value == "":
+        return None
+    if value in ("True", "False"):
+        return value == "True"
+    for cast in (int, float):
+        try:
+            return cast(value)
+        except ValueError:
+            pass
+    return value
+
+
+def read_csv(path: str | Path) -> list[dict]:
+    """Rows written by :func:`write_csv`, typed back (ints, floats, bools; "" → None)."""
+    with open(path, newline="") as fh:
+        return [{k: _parse(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def _seeds(spec_seeds) -> range:
+    base, n = (int(v) for v in spec_seeds)
+    if n < 1 or base < 0 or base + n > 2**32:
+        raise ValueError(f"evaluation seeds [base, n] must give 1..2**32 seeds below 2**32, got "
+                         f"{spec_seeds!r}")
+    return range(base, base + n)
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    out = json.loads(json.dumps(base))
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _records(episodes, steps, extra: dict, trace_seeds: set, training_seed=None
+             ) -> tuple[list, list]:
+    rows = [{**r.as_dict(), **extra} for r in episodes]
+    traced = [{**s.as_dict(), **extra, "training_seed": training_seed} for s in steps
+              if s.episode_seed in trace_seeds]
+    return rows, traced
+
+
+def scripted_eval(spec: dict, out_dir: Path) -> dict:
+    """The shortest lattice path flown with ``spec["band_policy"]`` (no learning)."""
+    from eval.rollouts import rollout
+    from multiuav.policies import ShortestPathPolicy
+
+    started = time.perf_counter()
+    features = spec.get("obs_features")
+    overrides = spec.get("overrides", {})
+    seeds = _seeds(spec.get("seeds", [EVAL_SEED_BASE, 100]))
+    trace = int(spec.get("trace", 0))
+
+    def env_fn():
+        return multiuav.parallel_env(spec.get("scenario", "paper"),
+                                     n_uavs=int(spec.get("n_uavs", 1)),
+                                     band_policy=spec["band_policy"],
+                                     threshold=spec.get("threshold"),
+                                     obs_features=tuple(features) if features else None,
+                                     **overrides)
+
+    env = env_fn()
+    policy = ShortestPathPolicy(env.scenario, env.obs_codec.features)
+    method = spec.get("method", f"shortest path, {spec['band_policy']}")
+    episodes, steps = rollout(policy, env_fn, seeds, policy_name=method, trace=trace > 0)
+    extra = {"method": method, "eval": spec.get("eval", "default"),
+             "threshold": env.scenario.threshold,
+             "trained_n_uavs": "", "coupling": env.scenario.network.coupling}
+    rows, traced = _records(episodes, steps, extra, set(list(seeds)[:trace]))
+    write_csv(out_dir / "episodes.csv", rows)
+    write_csv(out_dir / "steps.csv", traced)
+    return {"files": ["episodes.csv", "steps.csv"], "kind": "scripted", "method": method,
+            "n_episode_rows": len(rows), "wall_s": time.perf_counter() - started}
+
+
+def train_eval(spec: dict, out_dir: Path) -> dict:
+    """Train ``spec["train"]`` (resuming a run left in ``out_dir``) and evaluate the final model
+    on every entry of ``spec["evals"]``."""
+    from eval.rollouts import rollout
+    from train.config import TrainConfig
+    from train.policy import TrainedPolicy
+    from train.run import make_env_fn, train
+
+    started = time.perf_counter()
+    config = TrainConfig.from_dict(spec["train"])
+    run_dir = train(config, runs_dir=out_dir / "runs", resume=True, progress=False)
+    train_wall = time.perf_counter() - started
+    policy = TrainedPolicy.load(run_dir, best=False)
+    method = spec.get("method", config.band_policy)
+    rows, traced = [], []
+    for ev in spec.get("evals") or [{"name": "default"}]:
+        overrides = _merge(config.scenario_overrides, ev.get("overrides", {}))
+        eval_config = config.replace(n_uavs=int(ev.get("n_uavs", config.n_uavs)),
+                                     scenario_overrides=overrides)
+        env_fn = make_env_fn(eval_config)
+        seeds = _seeds(ev.get("seeds", [EVAL_SEED_BASE, 100]))
+        trace = int(ev.get("trace", 0))
+        episodes, steps = rollout(policy, env_fn, seeds, policy_name=method,
+                                  training_seed=config.seed, trace=trace > 0)
+        scenario = env_fn().scenario
+        extra = {"method": method, "eval": ev.get("name", "default"),
+                 "threshold": scenario.threshold, "trained_n_uavs": config.n_uavs,
+                 "coupling": scenario.network.coupling}
+        r, t = _records(episodes, steps, extra, set(list(seeds)[:trace]), config.seed)
+        rows += r
+        traced += t
+    write_csv(out_dir / "episodes.csv", rows)
+    write_csv(out_dir / "steps.csv", traced)
+    files = ["episodes.csv", "steps.csv"]
+    for name in ("model.zip", "config.json", "scenario.json", "meta.json", "eval.csv"):
+        if (run_dir / name).is_file():
+            (out_dir / name).write_bytes((run_dir / name).read_bytes())
+            files.append(name)
+    return {"files": files, "kind": "train_eval", "method": method, "config": config.name,
+            "seed": config.seed, "total_timesteps": config.total_timesteps,
+            "n_episode_rows": len(rows), "train_wall_s": train_wall,
+            "wall_s": time.perf_counter() - started}

@@ -1,0 +1,151 @@
+"""The grid runner: local processes and Ray give the serial results; retries; failures reported;
+the cache recomputes nothing that is done and survives corruption."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from eval.grid import Cell, GridFailed, cell_key, run_grid
+
+SEEDS = (0, 7, 30)
+
+
+def _small_grid(tmp_path, with_training: bool = True) -> list[Cell]:
+    cells = [Cell("eval.grid:selfcheck_cell", {"seed": s, "band_policy": bp, "episodes": 2},
+                  f"scripted {bp} {s}") for s in SEEDS for bp in ("blind", "optimal")]
+    if with_training:
+        from train.config import TrainConfig
+
+        config = TrainConfig(name="grid-test", scenario="tiny", band_policy="smart",
+                             threshold="T1", total_timesteps=400, learning_starts=100,
+                             n_copies=2, eval_every=400, n_eval_episodes=2, seed=3,
+                             net_arch=[16, 16])
+        cells.append(Cell("eval.tasks:train_eval",
+                          {"train": config.to_dict(), "method": "smart",
+                           "evals": [{"name": "default", "seeds": [2_000_000, 3], "trace": 1}]},
+                          "train tiny smart"))
+    return cells
+
+
+def _outputs(results) -> dict[str, bytes]:
+    out = {}
+    for r in results:
+        assert r.ok, r.error
+        for name in r.result["files"]:
+            if name in ("episodes.csv", "steps.csv"):  # eval.csv holds wall times
+                out[f"{r.cell.key}/{name}"] = (r.directory / name).read_bytes()
+    return out
+
+
+def test_local_processes_give_the_serial_results_and_cache_them(tmp_path, capsys):
+    cells = _small_grid(tmp_path)
+    serial = run_grid(cells, tmp_path / "serial", backend="serial", progress=False)
+    local = run_grid(cells, tmp_path / "local", backend="local", workers=2, progress=False)
+    assert [r.status for r in serial] == ["done"] * len(cells)
+    assert [r.status for r in local] == ["done"] * len(cells)
+    assert [r.cell for r in local] == cells  # results come back in grid order
+    assert _outputs(serial) == _outputs(local)  # byte-identical records
+    assert len(_outputs(serial)) == 2 * len(cells)
+    again = run_grid(cells, tmp_path / "local", backend="local", workers=2, progress=False)
+    assert [r.status for r in again] == ["cached"] * len(cells)
+    assert _outputs(again) == _outputs(local)
+    assert not (tmp_path / "local" / "work").exists() or not any(
+        (tmp_path / "local" / "work").iterdir())  # scratch folders of finished cells are gone
+
+
+@pytest.mark.parametrize("backend", ["serial", "local"])
+def test_a_raising_cell_is_retried_once(tmp_path, backend, capsys):
+    marker = tmp_path / "marker"
+    cells = [Cell("eval.grid:selfcheck_cell", {"fail_first": str(marker), "episodes": 1}, "flaky"),
+             Cell("eval.grid:selfcheck_cell", {"seed": 5, "episodes": 1}, "fine")]
+    results = run_grid(cells, tmp_path / "cache", backend=backend, workers=2, progress=False)
+    assert [r.status for r in results] == ["done", "done"]
+    assert results[0].attempts == 2 and results[1].attempts == 1
+    assert "flaky failed (attempt 1), retrying" in capsys.readouterr().err
+
+
+def test_a_failing_cell_is_reported_not_dropped(tmp_path, capsys):
+    cells = [Cell("eval.grid:selfcheck_cell", {"always_fail": True}, "broken"),
+             Cell("eval.grid:selfcheck_cell", {"seed": 5, "episodes": 1}, "fine")]
+    results = run_grid(cells, tmp_path / "cache", backend="local", workers=2, progress=False)
+    assert [r.status for r in results] == ["failed", "done"]
+    assert results[0].attempts == 2
+    assert "selfcheck: deliberate failure" in results[0].error
+    err = capsys.readouterr().err
+    assert "1 of 2 cells FAILED" in err and "--- broken ---" in err
+    assert "broken" in str(GridFailed([results[0]]))
+    # Nothing is cached for the failed cell: the next run tries it again.
+    assert not (tmp_path / "cache" / cells[0].key / "result.json").exists()
+
+
+def test_a_dying_worker_is_retried(tmp_path):
+    marker = tmp_path / "marker"
+    cells = [Cell("eval.grid:selfcheck_cell", {"crash_first": str(marker), "episodes": 1},
+                  "crashes once"),
+             Cell("eval.grid:selfcheck_cell", {"seed": 9, "episodes": 1}, "fine")]
+    results = run_grid(cells, tmp_path / "cache", backend="local", workers=2, progress=False)
+    assert [r.status for r in results] == ["done", "done"]
+    assert results[0].attempts == 2
+
+
+def test_corrupt_cache_cell_is_recomputed(tmp_path, capsys):
+    cells = _small_grid(tmp_path, with_training=False)[:1]
+    first = run_grid(cells, tmp_path, backend="serial", progress=False)
+    (first[0].directory / "result.json").write_text("{not json")
+    again = run_grid(cells, tmp_path, backend="serial", progress=False)
+    assert again[0].status == "done"
+    assert "is corrupt" in capsys.readouterr().err
+    (first[0].directory / "episodes.csv").unlink()
+    assert run_grid(cells, tmp_path, backend="serial", progress=False)[0].status == "done"
+
+
+def test_key_depends_on_function_and_spec():
+    assert cell_key("a:b", {"x": 1}) == cell_key("a:b", {"x": 1})
+    assert cell_key("a:b", {"x": 1}) != cell_key("a:b", {"x": 2})
+    assert cell_key("a:b", {"x": 1}) != cell_key("a:c", {"x": 1})
+    assert cell_key("a:b", {"x": 1, "y": 2}) == cell_key("a:b", {"y": 2, "x": 1})
+
+
+def test_bad_grids_are_refused(tmp_path):
+    cell = Cell("eval.grid:noop_cell", {"i": 1})
+    with pytest.raises(ValueError, match="unknown backend 'dask'"):
+        run_grid([cell], tmp_path, backend="dask")
+    with pytest.raises(ValueError, match="workers must be an integer >= 1"):
+        run_grid([cell], tmp_path, workers=0)
+    with pytest.raises(ValueError, match="retries must be"):
+        run_grid([cell], tmp_path, retries=-1)
+    with pytest.raises(ValueError, match="same cell twice"):
+        run_grid([cell, Cell("eval.grid:noop_cell", {"i": 1})], tmp_path)
+    with pytest.raises(ValueError, match="only meaningful with the ray backend"):
+        run_grid([cell], tmp_path, address="ray://x:10001")
+    with pytest.raises(ValueError, match="module:function"):
+        Cell("noop", {})
+    with pytest.raises(ValueError, match="not plain JSON"):
+        Cell("eval.grid:noop_cell", {"x": object()})
+    results = run_grid([Cell("eval.grid:missing_fn", {})], tmp_path, backend="serial",
+                       retries=0, progress=False)
+    assert results[0].status == "failed" and "cannot import cell function" in results[0].error
+
+
+def test_result_json_records_what_produced_it(tmp_path):
+    cell = Cell("eval.grid:noop_cell", {"i": 4}, "noop")
+    (r,) = run_grid([cell], tmp_path, backend="serial", progress=False)
+    saved = json.loads((r.directory / "result.json").read_text())
+    assert saved["key"] == cell.key and saved["spec"] == {"i": 4} and saved["value"] == 4
+
+
+def test_ray_backend_gives_the_same_results(tmp_path, capsys):
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'multiuav[ray]')")
+    cells = _small_grid(tmp_path)
+    marker = tmp_path / "marker"
+    flaky = Cell("eval.grid:selfcheck_cell", {"fail_first": str(marker), "episodes": 1},
+                 "flaky")
+    serial = run_grid(cells, tmp_path / "serial", backend="serial", progress=False)
+    on_ray = run_grid([*cells, flaky], tmp_path / "ray", backend="ray", workers=2,
+                      progress=False)
+    assert not ray.is_initialized()  # the runner shuts down the instance it started
+    assert [r.status for r in on_ray] == ["done"] * (len(cells) + 1)
+    assert on_ray[-1].attempts == 2
+    assert _outputs(on_ray[:-1]) == _outputs(serial)
