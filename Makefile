@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv test run lint bench clean-cache
+.PHONY: venv test run reproduce study maps lint bench clean-cache
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -22,11 +22,24 @@ test: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check $(wildcard multiuav train eval tests benchmarks)
 
+# The quick reproduction (reduced budgets, a few minutes on 2 cores): every figure and table.
 run: $(STAMP)
+	$(PY) -m eval.reproduce --quick
+
+# Paper scale: the nine trainings x 3 seeds + evaluation (resumable, cached under results/cache).
+reproduce: $(STAMP)
+	$(PY) -m eval.reproduce --full
+
+# The multi-UAV study (issue 6): N = 1..16, transfer, neighbour features, both couplings.
+study: $(STAMP)
+	$(PY) -m eval.multi --full
+
+maps: $(STAMP)
 	$(PY) -m multiuav.maps --scenario paper --height 100 --out results/maps
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_radiomap.py
+	$(PY) benchmarks/bench_grid.py
 
 clean-cache:
 	rm -rf $${MULTIUAV_CACHE_DIR:-$${XDG_CACHE_HOME:-$$HOME/.cache}/multiuav}

@@ -105,33 +105,49 @@ def fig2b_switch_cdf(records: Sequence, group_by: Sequence[str] = ("policy", "th
 
 def fig_trajectories(steps: Sequence, city_heights=None, extent=None,
                      title: str = "trajectories coloured by band"):
-    """Top view and 3-D view of trajectories: colour = band, red x = radio failure."""
+    """One column per policy: top view (zoomed on the paths, city underneath) and 3-D view of
+    its trajectories; colour = band, red x = radio failure, o = start, * = destination."""
     rows = _rows(steps)
-    fig = plt.figure(figsize=(12, 5))
-    top = fig.add_subplot(1, 2, 1)
-    side = fig.add_subplot(1, 2, 2, projection="3d")
-    if city_heights is not None:
-        top.imshow(city_heights, origin="lower", extent=extent, cmap="Greys", alpha=0.6)
-    episodes: dict[tuple, list[dict]] = {}
-    for r in rows:
-        episodes.setdefault((r["policy"], r["episode_seed"], r["agent"]), []).append(r)
-    for path in episodes.values():
-        for a, b in itertools.pairwise(path):
-            colour = BAND_COLOURS[b["band"]]
-            top.plot([a["x_m"], b["x_m"]], [a["y_m"], b["y_m"]], color=colour, lw=1.5)
-            side.plot([a["x_m"], b["x_m"]], [a["y_m"], b["y_m"]], [a["h_m"], b["h_m"]],
-                      color=colour, lw=1.5)
-        fails = [p for p in path if p["failure"]]
-        top.plot([p["x_m"] for p in fails], [p["y_m"] for p in fails], "x", color="crimson",
-                 ms=4)
-        side.plot([p["x_m"] for p in fails], [p["y_m"] for p in fails],
-                  [p["h_m"] for p in fails], "x", color="crimson", ms=4)
-    for ax in (top, side):
-        for band, colour in BAND_COLOURS.items():
-            ax.plot([], [], color=colour, label=BAND_LABELS[band])
-        ax.plot([], [], "x", color="crimson", label="radio failure")
-        ax.legend(fontsize=8)
-    top.set(title=f"{title} (top view)", xlabel="x (m)", ylabel="y (m)")
-    side.set(title="3-D view", xlabel="x (m)", ylabel="y (m)", zlabel="h (m)")
+    policies = sorted({r["policy"] for r in rows})
+    fig = plt.figure(figsize=(4.2 * len(policies) + 0.5, 8))
+    xs = [r["x_m"] for r in rows]
+    ys = [r["y_m"] for r in rows]
+    pad = max(max(xs) - min(xs), max(ys) - min(ys), 50.0) * 0.1
+    for col, name in enumerate(policies):
+        top = fig.add_subplot(2, len(policies), col + 1)
+        side = fig.add_subplot(2, len(policies), len(policies) + col + 1, projection="3d")
+        if city_heights is not None:
+            top.imshow(city_heights, origin="lower", extent=extent, cmap="Greys", alpha=0.6)
+        episodes: dict[tuple, list[dict]] = {}
+        for r in rows:
+            if r["policy"] == name:
+                episodes.setdefault((r["episode_seed"], r["agent"]), []).append(r)
+        for path in episodes.values():
+            for a, b in itertools.pairwise(path):
+                colour = BAND_COLOURS[b["band"]]
+                top.plot([a["x_m"], b["x_m"]], [a["y_m"], b["y_m"]], color=colour, lw=1.5)
+                side.plot([a["x_m"], b["x_m"]], [a["y_m"], b["y_m"]], [a["h_m"], b["h_m"]],
+                          color=colour, lw=1.5)
+            fails = [p for p in path if p["failure"]]
+            top.plot([p["x_m"] for p in fails], [p["y_m"] for p in fails], "x", color="crimson",
+                     ms=4)
+            side.plot([p["x_m"] for p in fails], [p["y_m"] for p in fails],
+                      [p["h_m"] for p in fails], "x", color="crimson", ms=4)
+            top.plot(path[0]["x_m"], path[0]["y_m"], "o", color="black", ms=5, mfc="none")
+            top.plot(path[-1]["x_m"], path[-1]["y_m"], "*", color="black", ms=8)
+        top.set_xlim(min(xs) - pad, max(xs) + pad)
+        top.set_ylim(min(ys) - pad, max(ys) + pad)
+        for ax in (top, side):
+            for band, colour in BAND_COLOURS.items():
+                ax.plot([], [], color=colour, label=BAND_LABELS[band])
+            ax.plot([], [], "x", color="crimson", label="radio failure")
+        top.plot([], [], "o", color="black", mfc="none", label="first step")
+        top.plot([], [], "*", color="black", label="last step")
+        top.legend(fontsize=7)
+        side.legend(fontsize=7)
+        top.set(title=f"{name}: {title} (top view)", xlabel="x (m)", ylabel="y (m)")
+        side.set(title=f"{name}: 3-D view", xlabel="x (m)", ylabel="y (m)", zlabel="h (m)")
+        top.title.set_fontsize(9)
+        side.title.set_fontsize(9)
     fig.tight_layout()
     return fig

@@ -273,7 +273,7 @@ def fig_cell_load(loads: list[dict], title: str):
 
 def study(p: StudyProfile, out: str | os.PathLike, cache_dir: str | os.PathLike,
           backend: str = "local", workers: int | None = None, address: str | None = None,
-          progress: bool = True) -> dict:
+          progress: bool = True, command: str = "eval.multi.study() (Python API)") -> dict:
     started = time.perf_counter()
     cells = build_cells(p)
     results = run_grid(cells, cache_dir, backend=backend, workers=workers, address=address,
@@ -335,7 +335,7 @@ def study(p: StudyProfile, out: str | os.PathLike, cache_dir: str | os.PathLike,
                "multi_cell_load", loads)
     manifest = {
         "profile": p.__dict__, "label": p.label, "feature_sets": FEATURE_SETS,
-        "command": " ".join(shlex.quote(a) for a in sys.argv) or "eval.multi.study()",
+        "command": command,
         "machine": {"platform": platform.platform(), "python": platform.python_version(),
                     "cpus": os.cpu_count()},
         "backend": backend, "workers": workers, "cells": len(cells),
@@ -364,8 +364,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     profile = STUDY_PROFILES[args.profile or "full"]
     out = args.out or f"results/multi-{profile.name}"
     try:
+        command = " ".join(["python -m eval.multi",
+                            *map(shlex.quote, sys.argv[1:] if argv is None else argv)])
         manifest = study(profile, out, args.cache, args.backend, args.workers, args.address,
-                         not args.no_progress)
+                         not args.no_progress, command=command)
     except (GridFailed, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

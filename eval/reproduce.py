@@ -14,7 +14,7 @@ the CSV behind it), ``summary.csv`` / ``summary.md`` (every metric with a 95 % C
 threshold), ``claims.md`` (each claim of MODEL §12 with its verdict and numbers), all records
 (``episodes.csv``, ``steps.csv``) and ``manifest.json`` (profile, command, machine, wall time).
 
-Profiles: ``quick`` (the default, what ``make run`` runs): 2 training seeds × 30 000 slot-steps,
+Profiles: ``quick`` (the default, what ``make run`` runs): 2 training seeds × 50 000 slot-steps,
 100 evaluation episodes — a few minutes on 2 cores, *reduced budgets*, labelled as such on every
 figure; ``full`` (``make reproduce``): 3 seeds × 200 000 slot-steps (the budget at which all nine
 paper configurations reach 100 % greedy arrival), 200 evaluation episodes.
@@ -45,6 +45,12 @@ __all__ = ["PROFILES", "Profile", "build_cells", "claims", "main", "reproduce"]
 
 METHODS = ("smart", "blind", "optimal")
 SCRIPTED = ("blind", "optimal", "sub6", "mmwave")
+BOUND = "shortest path + per-step best band (bound)"  # eval.tasks.bound_eval
+# Variants of smart (method name -> changes to its training config), see REPRODUCTION.md.
+INVESTIGATIONS = {
+    "smart+rate": {"obs_features": ["position", "band", "rate"]},  # sees its last rate, as blind
+    "smart 3x steps": {"timesteps_factor": 3},  # 600 k slot-steps
+}
 
 
 @dataclass(frozen=True)
@@ -57,6 +63,7 @@ class Profile:
     eval_every: int
     n_boot: int = 2000
     reduced: bool = True
+    investigations: tuple[str, ...] = ()
 
     @property
     def label(self) -> str:
@@ -67,10 +74,14 @@ class Profile:
 
 
 PROFILES = {
-    "quick": Profile("quick", seeds=2, timesteps=30_000, eval_episodes=100,
-                     scripted_episodes=100, eval_every=30_000),
+    "quick": Profile("quick", seeds=2, timesteps=50_000, eval_episodes=100,
+                     scripted_episodes=100, eval_every=50_000),
     "full": Profile("full", seeds=3, timesteps=200_000, eval_episodes=200,
                     scripted_episodes=200, eval_every=25_000, reduced=False),
+    # The full run plus the trainings that look into why smart does not beat blind.
+    "investigate": Profile("investigate", seeds=3, timesteps=200_000, eval_episodes=200,
+                           scripted_episodes=200, eval_every=25_000, reduced=False,
+                           investigations=tuple(INVESTIGATIONS)),
     # For the test suite: every code path, seconds of work.
     "smoke": Profile("smoke", seeds=2, timesteps=600, eval_episodes=4, scripted_episodes=4,
                      eval_every=600, n_boot=200),
@@ -88,15 +99,20 @@ def build_cells(profile: Profile, scenario: str = "paper",
     from train.config import TrainConfig
 
     cells = []
-    for method in methods:
+    variants = [(m, m, {}) for m in methods]
+    variants += [(name, "smart", INVESTIGATIONS[name]) for name in profile.investigations]
+    for method, policy, change in variants:
         for threshold in thresholds:
-            base = TrainConfig.from_file(f"paper_{method}_{threshold}")
+            base = TrainConfig.from_file(f"paper_{policy}_{threshold}")
             for seed in range(profile.seeds):
+                change = dict(change)
+                steps = profile.timesteps * change.pop("timesteps_factor", 1)
+                slug = method.replace(" ", "_").replace("+", "_")
                 config = base.replace(
-                    name=f"{scenario}_{method}_{threshold}_s{seed}", scenario=scenario,
-                    seed=seed, total_timesteps=profile.timesteps,
-                    eval_every=min(profile.eval_every, profile.timesteps),
-                    learning_starts=min(base.learning_starts, profile.timesteps // 2))
+                    name=f"{scenario}_{slug}_{threshold}_s{seed}", scenario=scenario,
+                    seed=seed, total_timesteps=steps,
+                    eval_every=min(profile.eval_every, steps),
+                    learning_starts=min(base.learning_starts, steps // 2), **change)
                 spec = {"train": config.to_dict(), "method": method,
                         "evals": [{"name": "default", "seeds": [EVAL_SEED_BASE,
                                                                  profile.eval_episodes],
@@ -110,6 +126,10 @@ def build_cells(profile: Profile, scenario: str = "paper",
                     "method": method_name(policy, True)}
             cells.append(Cell("eval.tasks:scripted_eval", spec,
                               f"scripted {policy} {threshold}"))
+    for threshold in thresholds:
+        spec = {"scenario": scenario, "threshold": threshold,
+                "seeds": [EVAL_SEED_BASE, profile.scripted_episodes], "method": BOUND}
+        cells.append(Cell("eval.tasks:bound_eval", spec, f"bound {threshold}"))
     return cells
 
 
@@ -189,10 +209,11 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
            thresholds: Sequence[str] = ("T1", "T2", "T3")) -> list[Claim]:
     """Each claim of MODEL §12 measured on the records, with a verdict.
 
-    Verdict rule: a claimed order 'a < b' holds when the 95 % CI of a − b lies below 0, does not
-    hold when it lies above 0, and is mixed when it straddles 0 (not resolved at this sample
-    size). 'a ≈ b' holds when the CI of a − b lies within ±3 points (of % failures) and does not
-    hold when it lies entirely outside that band. Composite claims hold when every part holds.
+    Verdict rule: Fig. 1a is judged by the thresholds stated in its evidence. A claimed order
+    'a < b' holds when the 95 % CI of a − b lies below 0, does not hold when it lies above 0,
+    and is mixed when it straddles 0 (not resolved at this sample size). 'a ≈ b' holds when the
+    CI of a − b lies within ±3 points (of % failures) and does not hold when it lies entirely
+    outside that band. Composite claims hold when every part holds.
     """
     out = []
     t_lo, t_hi = thresholds[0], thresholds[-1]
@@ -200,29 +221,31 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
     def recs(method, threshold):
         return _select(episodes, method=method, threshold=threshold)
 
-    # Fig. 1a: rates along trajectories (all traced scripted episodes).
-    traced = [s for s in steps if str(s["method"]).startswith("shortest path")]
-    if traced:
-        s6 = np.array([s["rate_sub6_bps"] for s in traced], dtype=float)
-        mm = np.array([s["rate_mmwave_bps"] for s in traced], dtype=float)
-        drops = {}
-        for name, rate in (("sub6", s6), ("mmwave", mm)):
-            db = 10 * np.log10(np.maximum(rate, 1.0))
-            steps_db = np.diff(db)
-            drops[name] = (np.percentile(steps_db, 1), np.percentile(db, 95) -
-                           np.percentile(db, 5))
-        above, below = float((mm > s6).mean()), float((mm < s6).mean())
-        big_drops = all(drops[b][0] < -10 for b in drops)
-        wider = drops["mmwave"][1] > drops["sub6"][1]
-        verdict = "holds" if big_drops and wider and min(above, below) > 0.1 else (
-            "mixed" if big_drops or wider else "does not hold")
+    # Fig. 1a: rates along every traced trajectory (each path on its own).
+    paths: dict[tuple, list[dict]] = {}
+    for s in steps:
+        paths.setdefault((s["method"], s["threshold"], s.get("training_seed"),
+                          s["episode_seed"], s["agent"]), []).append(s)
+    if paths:
+        def db(rows, band):
+            return 10 * np.log10(np.maximum([r[f"rate_{band}_bps"] for r in rows], 1.0))
+
+        change = {b: np.concatenate([np.diff(db(p, b)) for p in paths.values()])
+                  for b in ("sub6", "mmwave")}
+        ratio = np.concatenate([db(p, "mmwave") - db(p, "sub6") for p in paths.values()])
+        drop = {b: float(np.percentile(change[b], 1)) for b in change}
+        hi, lo = float(np.percentile(ratio, 99)), float(np.percentile(ratio, 1))
+        parts = ["holds" if ok else "does not hold"
+                 for ok in (drop["sub6"] <= -10, drop["mmwave"] <= -10, hi >= 10, lo <= -10)]
+        verdict = _combine(parts)
         out.append(Claim(
             "Fig. 1a", "along one trajectory both rates drop suddenly; mmWave swings between far "
             "higher and far lower values than sub-6", verdict,
-            f"{len(traced)} traced steps: 1st percentile of the step-to-step change "
-            f"{drops['sub6'][0]:.1f} dB (sub-6), {drops['mmwave'][0]:.1f} dB (mmWave); "
-            f"5–95 % spread {drops['sub6'][1]:.1f} dB vs {drops['mmwave'][1]:.1f} dB; mmWave "
-            f"above sub-6 on {100 * above:.0f} % of steps, below on {100 * below:.0f} %"))
+            f"{len(paths)} traced trajectories, {len(ratio)} steps. Sudden drops (1st percentile "
+            f"of the step-to-step rate change; rule ≤ −10 dB): sub-6 {drop['sub6']:.1f} dB, "
+            f"mmWave {drop['mmwave']:.1f} dB. mmWave / sub-6 rate (rule: 99th percentile ≥ "
+            f"+10 dB and 1st ≤ −10 dB): 99th {hi:+.1f} dB, 1st {lo:+.1f} dB; mmWave below "
+            f"sub-6 on {100 * float((ratio < 0).mean()):.0f} % of steps"))
 
     # Fig. 1b: one band only, failures grow with the threshold.
     parts, evidence = [], []
@@ -269,9 +292,31 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
                                      n_boot=n_boot)
                 lower.append(_verdict_less(est))
                 evidence.append(f"optimal − {other} at {t}: {_d(est)}")
+    bound = [f"{t} {bootstrap_ci(recs(BOUND, t), 'failure_pct', n_boot=n_boot)} %"
+             for t in thresholds if recs(BOUND, t)]
+    if lower and bound:
+        evidence.append("for reference, the per-step best band on the shortest path fails in "
+                        + ", ".join(bound))
     if lower:
         out.append(Claim("Fig. 2a", "optimal is the lower bound (fewest failures at every "
                          "threshold)", _combine(lower), "; ".join(evidence)))
+
+    # Investigations: variants of smart against blind (and against smart) at every threshold.
+    variants = sorted({r["method"] for r in episodes} - set(METHODS)
+                      - {method_name(p, True) for p in SCRIPTED} - {BOUND})
+    for variant in variants:
+        parts, evidence = [], []
+        for t in thresholds:
+            if recs(variant, t) and recs("blind", t) and recs("smart", t):
+                vs_blind = bootstrap_diff(recs(variant, t), recs("blind", t), "failure_pct",
+                                          n_boot=n_boot)
+                vs_smart = bootstrap_diff(recs(variant, t), recs("smart", t), "failure_pct",
+                                          n_boot=n_boot)
+                parts.append(_verdict_less(vs_blind))
+                evidence.append(f"{t}: − blind {_d(vs_blind)}, − smart {_d(vs_smart)}")
+        if parts:
+            out.append(Claim("investigation", f"{variant} fails less than blind",
+                             _combine(parts), "; ".join(evidence)))
 
     # Fig. 2b.
     if recs("smart", t_hi) and recs("blind", t_hi):
@@ -393,8 +438,8 @@ def write_figures(episodes: list[dict], steps: list[dict], summary: list[dict], 
              [r for r in summary if r["method"] in (method_name("sub6", True),
                                                      method_name("mmwave", True))])
 
-    methods = [m for m in (*METHODS, method_name("blind", True), method_name("optimal", True))
-               if all((m, t) in by for t in thresholds)]
+    methods = [m for m in (*METHODS, method_name("blind", True), method_name("optimal", True),
+                           BOUND) if all((m, t) in by for t in thresholds)]
     if methods:
         save(figures.fig2a_failures_by_method(
             {m: {t: est(by[(m, t)], "failure_pct") for t in thresholds} for m in methods}),
@@ -423,7 +468,7 @@ def write_figures(episodes: list[dict], steps: list[dict], summary: list[dict], 
                 chosen += [s for s in rows if (s["training_seed"], s["episode_seed"]) == key]
         if chosen:
             save(figures.fig_trajectories(chosen, heights, extent,
-                                          title=f"smart / blind / optimal at {t}"),
+                                          title=f"{t}"),
                  f"trajectories_{t}", chosen)
     return written
 
@@ -442,7 +487,8 @@ def _collect(results, name: str) -> list[dict]:
 def reproduce(profile: Profile, out: str | os.PathLike, cache_dir: str | os.PathLike,
               scenario: str = "paper", backend: str = "local", workers: int | None = None,
               address: str | None = None, progress: bool = True,
-              thresholds: Sequence[str] = ("T1", "T2", "T3")) -> dict:
+              thresholds: Sequence[str] = ("T1", "T2", "T3"),
+              command: str = "eval.reproduce.reproduce() (Python API)") -> dict:
     """Run (or load) the grid and write every figure and table; returns the manifest."""
     started = time.perf_counter()
     cells = build_cells(profile, scenario, thresholds)
@@ -466,7 +512,7 @@ def reproduce(profile: Profile, out: str | os.PathLike, cache_dir: str | os.Path
     compute = sum(r.wall_s for r in results if r.status == "done")
     manifest = {
         "profile": profile.__dict__, "label": profile.label, "scenario": scenario,
-        "command": " ".join(shlex.quote(a) for a in sys.argv) or "eval.reproduce.reproduce()",
+        "command": command,
         "machine": {"platform": platform.platform(), "python": platform.python_version(),
                     "cpus": os.cpu_count()},
         "backend": backend, "workers": workers,
@@ -508,8 +554,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         profile = replace(profile, seeds=args.seeds)
     out = args.out or f"results/reproduce-{profile.name}"
     try:
+        command = " ".join(["python -m eval.reproduce",
+                            *map(shlex.quote, sys.argv[1:] if argv is None else argv)])
         manifest = reproduce(profile, out, args.cache, args.scenario, args.backend,
-                             args.workers, args.address, not args.no_progress)
+                             args.workers, args.address, not args.no_progress, command=command)
     except (GridFailed, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

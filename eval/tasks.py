@@ -32,7 +32,8 @@ from pathlib import Path
 import multiuav
 from multiuav.fileio import atomic_write_text
 
-__all__ = ["EVAL_SEED_BASE", "read_csv", "scripted_eval", "train_eval", "write_csv"]
+__all__ = ["EVAL_SEED_BASE", "bound_eval", "read_csv", "scripted_eval", "train_eval",
+           "write_csv"]
 
 EVAL_SEED_BASE = 2_000_000
 
@@ -167,3 +168,58 @@ def train_eval(spec: dict, out_dir: Path) -> dict:
             "seed": config.seed, "total_timesteps": config.total_timesteps,
             "n_episode_rows": len(rows), "train_wall_s": train_wall,
             "wall_s": time.perf_counter() - started}
+
+
+def bound_eval(spec: dict, out_dir: Path) -> dict:
+    """A per-step lower bound on failures along the shortest path (one UAV only).
+
+    Along each shortest-path trajectory the rates of both bands are known every step (with one
+    UAV they do not depend on the band flown). A step fails for *every* band-switch method on
+    that path exactly when both bands are below their thresholds, so that fraction is the least
+    any band rule can reach there. The rule recorded here reaches it with few switches: keep the
+    current band while it meets its threshold, else take the other band if that one does.
+    Spec as :func:`scripted_eval` (its ``band_policy`` is ignored).
+    """
+    from eval.rollouts import EpisodeRecord
+    from multiuav.physics.radiomap import radio_map_key
+    from multiuav.policies import ShortestPathPolicy
+
+    started = time.perf_counter()
+    if int(spec.get("n_uavs", 1)) != 1:
+        raise ValueError("bound_eval is exact for one UAV only (with N > 1 the rates depend on "
+                         "the other UAVs' bands)")
+    env = multiuav.parallel_env(spec.get("scenario", "paper"), band_policy="sub6",
+                                threshold=spec.get("threshold"), **spec.get("overrides", {}))
+    policy = ShortestPathPolicy(env.scenario, env.obs_codec.features)
+    thresholds = dict(zip(("sub6", "mmwave"), env.scenario.threshold_bps, strict=True))
+    method = spec.get("method", "shortest path + per-step best band (bound)")
+    key = f"{radio_map_key(env.scenario)[:12]}-{env.scenario.threshold}-bound"
+    rows = []
+    for seed in _seeds(spec.get("seeds", [EVAL_SEED_BASE, 100])):
+        obs, _ = env.reset(seed=seed)
+        band, steps, failures, switches, rate_sum, on_mmwave = "sub6", 0, 0, 0, 0.0, 0
+        while env.agents:
+            actions, _ = policy.predict(obs["uav_0"][None])
+            obs, _, _, _, infos = env.step({"uav_0": int(actions[0])})
+            info = infos["uav_0"]
+            rates = info["rates_bps"]
+            other = "mmwave" if band == "sub6" else "sub6"
+            if rates[band] < thresholds[band] and rates[other] >= thresholds[other]:
+                band, switches = other, switches + 1
+            failures += rates[band] < thresholds[band]
+            rate_sum += rates[band]
+            on_mmwave += band == "mmwave"
+            steps += 1
+        rows.append({**EpisodeRecord(
+            scenario=env.scenario.name, scenario_key=key, policy=method, band_policy="bound",
+            threshold=env.scenario.threshold, training_seed=None, episode_seed=seed,
+            agent="uav_0", n_uavs=1, steps=steps, failures=failures, switches=switches,
+            arrived=info["arrived"], episode_return=float("nan"), mean_rate_bps=rate_sum / steps,
+            time_share_sub6=1 - on_mmwave / steps, time_share_mmwave=on_mmwave / steps,
+            mean_cell_load=1.0).as_dict(), "method": method, "eval": spec.get("eval", "default"),
+            "threshold": env.scenario.threshold, "trained_n_uavs": "",
+            "coupling": env.scenario.network.coupling})
+    write_csv(out_dir / "episodes.csv", rows)
+    write_csv(out_dir / "steps.csv", [])
+    return {"files": ["episodes.csv", "steps.csv"], "kind": "bound", "method": method,
+            "n_episode_rows": len(rows), "wall_s": time.perf_counter() - started}
