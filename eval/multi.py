@@ -64,6 +64,7 @@ class StudyProfile:
     trace_episodes: int
     transfer_from: int
     ablation_n: tuple[int, ...]
+    scaled_n: tuple[int, ...] = ()  # also train with timesteps x N / transfer_from
     n_boot: int = 1000
     scenario: str = "paper-multi"
     threshold: str = "T3"
@@ -78,12 +79,12 @@ class StudyProfile:
 STUDY_PROFILES = {
     "full": StudyProfile("full", (1, 2, 4, 8, 16), seeds=2, timesteps=150_000,
                          eval_episodes=100, trace_episodes=10, transfer_from=4,
-                         ablation_n=(4, 8, 16)),
+                         ablation_n=(4, 8, 16), scaled_n=(8, 16)),
     "quick": StudyProfile("quick", (1, 4, 16), seeds=1, timesteps=40_000, eval_episodes=30,
                           trace_episodes=5, transfer_from=4, ablation_n=(4,)),
-    "smoke": StudyProfile("smoke", (1, 2), seeds=1, timesteps=400, eval_episodes=3,
-                          trace_episodes=2, transfer_from=2, ablation_n=(2,), n_boot=100,
-                          scenario="tiny"),
+    "smoke": StudyProfile("smoke", (1, 2, 4), seeds=1, timesteps=400, eval_episodes=3,
+                          trace_episodes=2, transfer_from=2, ablation_n=(2,), scaled_n=(4,),
+                          n_boot=100, scenario="tiny"),
 }
 
 
@@ -114,13 +115,15 @@ def build_cells(p: StudyProfile) -> list[Cell]:
                     for m in p.n_values if m != n]
         return out
 
-    def train_cell(method: str, band_policy: str, n: int, feature_set: str, seed: int):
+    def train_cell(method: str, band_policy: str, n: int, feature_set: str, seed: int,
+                   factor: int = 1):
+        steps = p.timesteps * factor
         config = base.replace(
-            name=f"multi_{method}_n{n}_s{seed}", scenario=p.scenario, band_policy=band_policy,
-            threshold=p.threshold, n_uavs=n, n_copies=_copies(n),
+            name=f"multi_{method}_n{n}_s{seed}".replace(" ", "_"), scenario=p.scenario,
+            band_policy=band_policy, threshold=p.threshold, n_uavs=n, n_copies=_copies(n),
             obs_features=_features(feature_set, band_policy), seed=seed,
-            total_timesteps=p.timesteps, eval_every=min(50_000, p.timesteps),
-            learning_starts=min(base.learning_starts, p.timesteps // 2))
+            total_timesteps=steps, eval_every=min(50_000 * factor, steps),
+            learning_starts=min(base.learning_starts, steps // 2))
         spec = {"train": config.to_dict(), "method": method, "evals": evals(n, n)}
         return Cell("eval.tasks:train_eval", spec, f"train {method} N={n} seed {seed}")
 
@@ -131,6 +134,12 @@ def build_cells(p: StudyProfile) -> list[Cell]:
         if n in p.ablation_n:
             for seed in range(p.seeds):
                 cells.append(train_cell("smart+nbr", "smart", n, "neighbours", seed))
+        if n in p.scaled_n:  # as many gradient updates as at N = transfer_from
+            factor = max(1, n // p.transfer_from)
+            for method in ("smart", "blind", "optimal"):
+                for seed in range(p.seeds):
+                    cells.append(train_cell(f"{method} ({factor}x steps)", method, n, "base",
+                                            seed, factor))
         for rule in SCRIPTED:
             for coupling in COUPLINGS:
                 spec = {"scenario": p.scenario, "band_policy": rule, "threshold": p.threshold,
@@ -189,6 +198,25 @@ def _transfer_lines(summary: list[dict], transfer_from: int) -> list[dict]:
             out.append({**r, "method": f"{r['method']} (trained at each N)"})
         if r["trained_n_uavs"] == transfer_from:
             out.append({**r, "method": f"{r['method']} (trained at N = {transfer_from})"})
+    return out
+
+
+def _budget_lines(summary: list[dict], p: StudyProfile) -> list[dict]:
+    """Per learned method at its own N: equal slot-steps (the study's budget) vs equal gradient
+    updates (the ``(kx steps)`` runs at N in ``scaled_n``; the same runs where k = 1)."""
+    out = []
+    for r in _same_n(summary):
+        if r["coupling"] != "network_band":
+            continue
+        method, _, scaled = r["method"].partition(" (")
+        if method not in ("smart", "blind", "optimal"):
+            continue
+        if not scaled:
+            out.append({**r, "method": f"{method}, {p.timesteps:,} slot-steps at every N"})
+            if r["n_uavs"] not in p.scaled_n:
+                out.append({**r, "method": f"{method}, equal gradient updates"})
+        else:
+            out.append({**r, "method": f"{method}, equal gradient updates"})
     return out
 
 
@@ -324,6 +352,12 @@ def study(p: StudyProfile, out: str | os.PathLike, cache_dir: str | os.PathLike,
     figure(fig_metrics_vs_n(lines, sorted({r["method"] for r in lines}),
                             f"{p.label}: models trained at N = {p.transfer_from} vs at each N "
                             "(network_band coupling)"), "multi_transfer", lines)
+    if p.scaled_n:
+        lines = _budget_lines(summary, p)
+        figure(fig_metrics_vs_n(lines, sorted({r["method"] for r in lines}),
+                                f"{p.label}: the same slot-steps at every N vs the same number "
+                                f"of gradient updates as at N = {p.transfer_from}"),
+               "multi_budget", lines)
     abl = [r for r in _same_n(summary) if r["coupling"] == "network_band"
            and r["method"] in ("smart", "smart+nbr")]
     figure(fig_metrics_vs_n(abl, ["smart", "smart+nbr"], f"{p.label}: smart with neighbour "

@@ -149,3 +149,29 @@ def test_ray_backend_gives_the_same_results(tmp_path, capsys):
     assert [r.status for r in on_ray] == ["done"] * (len(cells) + 1)
     assert on_ray[-1].attempts == 2
     assert _outputs(on_ray[:-1]) == _outputs(serial)
+
+
+def test_a_retried_training_cell_resumes_from_its_checkpoint(tmp_path, monkeypatch, capsys):
+    import train.run
+    from train.config import TrainConfig
+
+    config = TrainConfig(name="resume-test", scenario="tiny", band_policy="blind",
+                         threshold="T1", total_timesteps=800, learning_starts=100, n_copies=2,
+                         eval_every=400, n_eval_episodes=2, seed=1, net_arch=[16])
+    cell = Cell("eval.tasks:train_eval", {"train": config.to_dict(), "method": "blind",
+                                          "evals": [{"seeds": [2_000_000, 2]}]}, "resumable")
+    real = train.run.evaluate_greedy
+    calls = []
+
+    def flaky(*args, **kwargs):  # the first attempt dies after its first checkpoint
+        calls.append(1)
+        if len(calls) == 2:
+            raise RuntimeError("killed")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(train.run, "evaluate_greedy", flaky)
+    (r,) = run_grid([cell], tmp_path, backend="serial", progress=False)
+    assert r.status == "done" and r.attempts == 2
+    rows = (r.directory / "eval.csv").read_text().splitlines()
+    assert [row.split(",")[0] for row in rows[1:]] == ["400", "800"]  # 400 kept, not redone
+    assert len(calls) == 3  # eval at 400, failed eval at 800, eval at 800 after resuming

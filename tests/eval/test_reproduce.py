@@ -101,13 +101,16 @@ def test_smoke_multi_uav_study_writes_every_figure(tmp_path):
     manifest = study(STUDY_PROFILES["smoke"], out, tmp_path / "cache", workers=2,
                      progress=False)
     for name in ("multi_vs_n_network_band", "multi_vs_n_full_buffer", "multi_transfer",
-                 "multi_neighbours", "multi_cell_load"):
+                 "multi_budget", "multi_neighbours", "multi_cell_load"):
         assert (out / f"{name}.png").stat().st_size > 10_000, name
         assert read_csv(out / f"{name}.csv"), name
     summary = read_csv(out / "summary.csv")
     own = [r for r in summary if r["method"] == "smart" and r["trained_n_uavs"] == r["n_uavs"]]
     assert sorted((r["n_uavs"], r["coupling"]) for r in own) == [
-        (1, "full_buffer"), (1, "network_band"), (2, "full_buffer"), (2, "network_band")]
+        (1, "full_buffer"), (1, "network_band"), (2, "full_buffer"), (2, "network_band"),
+        (4, "full_buffer"), (4, "network_band")]
+    scaled = {r["method"] for r in summary if "x steps" in r["method"]}
+    assert scaled == {"smart (2x steps)", "blind (2x steps)", "optimal (2x steps)"}
     transfer = [r for r in summary if r["trained_n_uavs"] == 2 and r["n_uavs"] == 1]
     assert {r["method"] for r in transfer} >= {"smart", "blind", "optimal"}
     for r in summary:
@@ -117,7 +120,8 @@ def test_smoke_multi_uav_study_writes_every_figure(tmp_path):
             assert r["jain"] == pytest.approx(1.0) and r["mean_cell_load"] == 1.0
     loads = read_csv(out / "cell_load.csv")
     assert loads and all(r["mean_load"] >= 1 for r in loads)
-    assert manifest["figures"][-1] == "multi_cell_load" and manifest["cells"] == 23
+    # 3 N x (3 methods + 8 scripted) + neighbour ablation at N = 2 + 3 scaled at N = 4
+    assert manifest["figures"][-1] == "multi_cell_load" and manifest["cells"] == 37
 
 
 def test_per_step_best_band_bounds_every_band_rule(tmp_path):
