@@ -163,22 +163,58 @@ def execute_cell(fn: str, spec: dict, work_dir: str) -> dict:
     """Run one cell in a worker; never raises. Returns ``{"ok", "result", "files", "error",
     "wall_s"}`` with the listed output files' bytes."""
     started = time.perf_counter()
+    lock = None
     try:
         out = Path(work_dir)
         out.mkdir(parents=True, exist_ok=True)
+        lock = _lock(out)
         result = _resolve(fn)(dict(spec), out)
         if not isinstance(result, dict):
             raise TypeError(f"cell function {fn} returned {type(result).__name__}, not a dict")
         files = {name: (out / name).read_bytes() for name in result.get("files", [])}
         json.dumps(result, allow_nan=True)  # must be JSON-able
         shutil.rmtree(out, ignore_errors=True)
+        Path(f"{out}.lock").unlink(missing_ok=True)
         return {"ok": True, "result": result, "files": files, "error": None,
                 "wall_s": time.perf_counter() - started}
-    except BaseException as exc:
+    except BaseException as exc:  # reported to the driver, never swallowed
         if isinstance(exc, KeyboardInterrupt):
             raise
         return {"ok": False, "result": None, "files": {}, "error": traceback.format_exc(),
                 "wall_s": time.perf_counter() - started}
+    finally:
+        if lock is not None:
+            lock.close()
+
+
+def _lock(folder: Path):
+    """Hold an exclusive lock on ``<folder>.lock`` while a cell computes in ``folder``, so two
+    drivers sharing a cache never train the same cell in the same folder at once."""
+    fh = open(f"{folder}.lock", "w")  # noqa: SIM115 - held until the cell ends
+    try:
+        import fcntl
+
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except ImportError:  # not POSIX: no locking
+        pass
+    except BlockingIOError:
+        fh.close()
+        raise RuntimeError(f"another process is computing this cell right now (lock "
+                           f"{folder}.lock); wait for it or stop it") from None
+    return fh
+
+
+def _die_with_parent() -> None:
+    """Worker initializer: on Linux, get SIGTERM when the driver dies (no orphaned workers
+    training on after a killed run); elsewhere nothing."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
 
 
 class _Progress:
@@ -311,8 +347,8 @@ def _run_local(cells, todo, settle, scratch, bar, workers) -> None:
     queue = list(todo)
     while queue:
         # At most `workers` cells in flight, so "running" on the bar means running.
-        with ProcessPoolExecutor(max_workers=min(workers, len(queue)),
-                                 mp_context=context) as pool:
+        with ProcessPoolExecutor(max_workers=min(workers, len(queue)), mp_context=context,
+                                 initializer=_die_with_parent) as pool:
             futures: dict = {}
             broken = False
 
@@ -394,7 +430,8 @@ def selfcheck_cell(spec: dict, out_dir: Path) -> dict:
     """A cheap, deterministic cell for checking a backend (``python -m eval.grid``): a scripted
     rollout on ``tiny``. ``spec["fail_first"]`` / ``spec["crash_first"]``: path of a marker file;
     the first attempt creates it and raises / kills its worker process (to exercise retries);
-    ``spec["always_fail"]``: every attempt raises."""
+    ``spec["always_fail"]``: every attempt raises; ``spec["pid_file"]`` / ``spec["sleep_s"]``:
+    write the worker's PID there / sleep first (to exercise locks and killed drivers)."""
     marker = spec.get("fail_first")
     if marker and not Path(marker).exists():
         Path(marker).write_text("failed once\n")
@@ -405,6 +442,9 @@ def selfcheck_cell(spec: dict, out_dir: Path) -> dict:
         os._exit(3)  # the worker process dies without a word
     if spec.get("always_fail"):
         raise RuntimeError("selfcheck: deliberate failure")
+    if spec.get("pid_file"):
+        Path(spec["pid_file"]).write_text(str(os.getpid()))
+    time.sleep(float(spec.get("sleep_s", 0.0)))
     from eval.tasks import scripted_eval
 
     return scripted_eval({"scenario": "tiny", "band_policy": spec.get("band_policy", "blind"),

@@ -49,7 +49,7 @@ BOUND = "shortest path + per-step best band (bound)"  # eval.tasks.bound_eval
 # Variants of smart (method name -> changes to its training config), see REPRODUCTION.md.
 INVESTIGATIONS = {
     "smart+rate": {"obs_features": ["position", "band", "rate"]},  # sees its last rate, as blind
-    "smart 3x steps": {"timesteps_factor": 3},  # 600 k slot-steps
+    "smart 3x steps": {"timesteps_factor": 3, "thresholds": ["T3"]},  # 600 k slot-steps
 }
 
 
@@ -101,12 +101,16 @@ def build_cells(profile: Profile, scenario: str = "paper",
     cells = []
     variants = [(m, m, {}) for m in methods]
     variants += [(name, "smart", INVESTIGATIONS[name]) for name in profile.investigations]
-    for method, policy, change in variants:
+    for method, policy, variant in variants:
+        change = dict(variant)
+        factor = change.pop("timesteps_factor", 1)
+        only = change.pop("thresholds", None)
         for threshold in thresholds:
+            if only is not None and threshold not in only:
+                continue
             base = TrainConfig.from_file(f"paper_{policy}_{threshold}")
             for seed in range(profile.seeds):
-                change = dict(change)
-                steps = profile.timesteps * change.pop("timesteps_factor", 1)
+                steps = profile.timesteps * factor
                 slug = method.replace(" ", "_").replace("+", "_")
                 config = base.replace(
                     name=f"{scenario}_{slug}_{threshold}_s{seed}", scenario=scenario,
@@ -438,8 +442,11 @@ def write_figures(episodes: list[dict], steps: list[dict], summary: list[dict], 
              [r for r in summary if r["method"] in (method_name("sub6", True),
                                                      method_name("mmwave", True))])
 
-    methods = [m for m in (*METHODS, method_name("blind", True), method_name("optimal", True),
-                           BOUND) if all((m, t) in by for t in thresholds)]
+    scripted = {method_name(p, True) for p in SCRIPTED} | {BOUND}
+    variants = sorted({r["method"] for r in summary} - set(METHODS) - scripted)
+    methods = [m for m in (*METHODS, *variants, method_name("blind", True),
+                           method_name("optimal", True), BOUND)
+               if all((m, t) in by for t in thresholds)]
     if methods:
         save(figures.fig2a_failures_by_method(
             {m: {t: est(by[(m, t)], "failure_pct") for t in thresholds} for m in methods}),

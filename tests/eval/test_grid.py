@@ -4,6 +4,8 @@ the cache recomputes nothing that is done and survives corruption."""
 from __future__ import annotations
 
 import json
+import os
+import sys
 
 import pytest
 
@@ -175,3 +177,55 @@ def test_a_retried_training_cell_resumes_from_its_checkpoint(tmp_path, monkeypat
     rows = (r.directory / "eval.csv").read_text().splitlines()
     assert [row.split(",")[0] for row in rows[1:]] == ["400", "800"]  # 400 kept, not redone
     assert len(calls) == 3  # eval at 400, failed eval at 800, eval at 800 after resuming
+
+
+def test_a_cell_being_computed_elsewhere_is_refused(tmp_path):
+    from eval.grid import _lock, execute_cell
+
+    folder = tmp_path / "work" / "cell"
+    folder.mkdir(parents=True)
+    held = _lock(folder)
+    try:
+        out = execute_cell("eval.grid:noop_cell", {"i": 1}, str(folder))
+    finally:
+        held.close()
+    assert not out["ok"] and "another process is computing this cell" in out["error"]
+    assert execute_cell("eval.grid:noop_cell", {"i": 1}, str(folder))["ok"]  # lock released
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux-only")
+def test_workers_die_with_a_killed_driver(tmp_path):
+    import signal
+    import subprocess
+    import time
+
+    pid_file = tmp_path / "worker.pid"
+    code = ("from eval.grid import Cell, run_grid\n"
+            f"run_grid([Cell('eval.grid:selfcheck_cell', {{'pid_file': {str(pid_file)!r}, "
+            f"'sleep_s': 60}})], {str(tmp_path / 'cache')!r}, backend='local', workers=2, "
+            "progress=False)\n")
+    driver = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        deadline = time.monotonic() + 60
+        while not pid_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert pid_file.exists(), "the worker never started"
+        time.sleep(0.2)
+        worker = int(pid_file.read_text())
+        driver.send_signal(signal.SIGKILL)
+        driver.wait(timeout=10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:
+                state = open(f"/proc/{worker}/stat").read().rsplit(")", 1)[1].split()[0]
+            except (FileNotFoundError, ProcessLookupError):
+                break  # gone
+            if state in ("Z", "X"):  # dead, waiting to be reaped by init
+                break
+            time.sleep(0.1)
+        else:
+            os.kill(worker, signal.SIGKILL)
+            raise AssertionError("the worker outlived its killed driver")
+    finally:
+        if driver.poll() is None:
+            driver.kill()
