@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -217,7 +218,8 @@ def test_workers_die_with_a_killed_driver(tmp_path):
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline:
             try:
-                state = open(f"/proc/{worker}/stat").read().rsplit(")", 1)[1].split()[0]
+                stat = Path(f"/proc/{worker}/stat").read_text()
+                state = stat.rsplit(")", 1)[1].split()[0]
             except (FileNotFoundError, ProcessLookupError):
                 break  # gone
             if state in ("Z", "X"):  # dead, waiting to be reaped by init
