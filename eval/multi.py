@@ -116,10 +116,12 @@ def build_cells(p: StudyProfile) -> list[Cell]:
         return out
 
     def train_cell(method: str, band_policy: str, n: int, feature_set: str, seed: int,
-                   factor: int = 1):
+                   factor: int = 1, target_factor: int = 1):
         steps = p.timesteps * factor
         config = base.replace(
-            name=f"multi_{method}_n{n}_s{seed}".replace(" ", "_"), scenario=p.scenario,
+            target_update_interval=base.target_update_interval * target_factor,
+            name=f"multi_{method}_n{n}_s{seed}".replace(" ", "_").replace(",", ""),
+            scenario=p.scenario,
             band_policy=band_policy, threshold=p.threshold, n_uavs=n, n_copies=_copies(n),
             obs_features=_features(feature_set, band_policy), seed=seed,
             total_timesteps=steps, eval_every=min(50_000 * factor, steps),
@@ -140,6 +142,10 @@ def build_cells(p: StudyProfile) -> list[Cell]:
                 for seed in range(p.seeds):
                     cells.append(train_cell(f"{method} ({factor}x steps)", method, n, "base",
                                             seed, factor))
+                    # The target period is counted in slot-steps: at N UAVs per vector step it
+                    # spans N / transfer_from times fewer gradient updates; scale it back.
+                    cells.append(train_cell(f"{method} ({factor}x steps, {factor}x target)",
+                                            method, n, "base", seed, factor, factor))
         for rule in SCRIPTED:
             for coupling in COUPLINGS:
                 spec = {"scenario": p.scenario, "band_policy": rule, "threshold": p.threshold,
@@ -202,8 +208,13 @@ def _transfer_lines(summary: list[dict], transfer_from: int) -> list[dict]:
 
 
 def _budget_lines(summary: list[dict], p: StudyProfile) -> list[dict]:
-    """Per learned method at its own N: equal slot-steps (the study's budget) vs equal gradient
-    updates (the ``(kx steps)`` runs at N in ``scaled_n``; the same runs where k = 1)."""
+    """Per learned method at its own N: the study's budget (the same slot-steps at every N), the
+    same number of gradient updates as at N = transfer_from (``(kx steps)`` runs), and also the
+    same target period in gradient updates (``(kx steps, kx target)``); below ``scaled_n`` all
+    three are the same runs."""
+    names = {"": f"{p.timesteps:,} slot-steps at every N",
+             "steps)": "equal gradient updates",
+             "target)": "equal gradient updates and target period"}
     out = []
     for r in _same_n(summary):
         if r["coupling"] != "network_band":
@@ -211,12 +222,9 @@ def _budget_lines(summary: list[dict], p: StudyProfile) -> list[dict]:
         method, _, scaled = r["method"].partition(" (")
         if method not in ("smart", "blind", "optimal"):
             continue
-        if not scaled:
-            out.append({**r, "method": f"{method}, {p.timesteps:,} slot-steps at every N"})
-            if r["n_uavs"] not in p.scaled_n:
-                out.append({**r, "method": f"{method}, equal gradient updates"})
-        else:
-            out.append({**r, "method": f"{method}, equal gradient updates"})
+        kind = "" if not scaled else ("target)" if scaled.endswith("target)") else "steps)")
+        kinds = [kind] if kind or r["n_uavs"] in p.scaled_n else list(names)
+        out += [{**r, "method": f"{method}, {names[k]}"} for k in kinds]
     return out
 
 

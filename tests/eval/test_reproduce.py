@@ -110,7 +110,8 @@ def test_smoke_multi_uav_study_writes_every_figure(tmp_path):
         (1, "full_buffer"), (1, "network_band"), (2, "full_buffer"), (2, "network_band"),
         (4, "full_buffer"), (4, "network_band")]
     scaled = {r["method"] for r in summary if "x steps" in r["method"]}
-    assert scaled == {"smart (2x steps)", "blind (2x steps)", "optimal (2x steps)"}
+    assert scaled == {f"{m} (2x steps{t})" for m in ("smart", "blind", "optimal")
+                      for t in ("", ", 2x target")}
     transfer = [r for r in summary if r["trained_n_uavs"] == 2 and r["n_uavs"] == 1]
     assert {r["method"] for r in transfer} >= {"smart", "blind", "optimal"}
     for r in summary:
@@ -120,8 +121,8 @@ def test_smoke_multi_uav_study_writes_every_figure(tmp_path):
             assert r["jain"] == pytest.approx(1.0) and r["mean_cell_load"] == 1.0
     loads = read_csv(out / "cell_load.csv")
     assert loads and all(r["mean_load"] >= 1 for r in loads)
-    # 3 N x (3 methods + 8 scripted) + neighbour ablation at N = 2 + 3 scaled at N = 4
-    assert manifest["figures"][-1] == "multi_cell_load" and manifest["cells"] == 37
+    # 3 N x (3 methods + 8 scripted) + neighbour ablation at N = 2 + 6 scaled at N = 4
+    assert manifest["figures"][-1] == "multi_cell_load" and manifest["cells"] == 40
 
 
 def test_per_step_best_band_bounds_every_band_rule(tmp_path):
