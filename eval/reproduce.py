@@ -50,6 +50,10 @@ BOUND = "shortest path + per-step best band (bound)"  # eval.tasks.bound_eval
 INVESTIGATIONS = {
     "smart+rate": {"obs_features": ["position", "band", "rate"]},  # sees its last rate, as blind
     "smart 3x steps": {"timesteps_factor": 3, "thresholds": ["T3"]},  # 600 k slot-steps
+    # The same, scored with the checkpoint the training loop picked on its own evaluation seeds
+    # (1 000 000 + i; disjoint from the scoring seeds 2 000 000 + i): early stopping.
+    "smart 3x steps, best checkpoint": {"timesteps_factor": 3, "thresholds": ["T3"],
+                                        "checkpoint": "best"},
 }
 
 
@@ -105,6 +109,7 @@ def build_cells(profile: Profile, scenario: str = "paper",
         change = dict(variant)
         factor = change.pop("timesteps_factor", 1)
         only = change.pop("thresholds", None)
+        checkpoint = change.pop("checkpoint", None)
         for threshold in thresholds:
             if only is not None and threshold not in only:
                 continue
@@ -121,6 +126,8 @@ def build_cells(profile: Profile, scenario: str = "paper",
                         "evals": [{"name": "default", "seeds": [EVAL_SEED_BASE,
                                                                  profile.eval_episodes],
                                    "trace": 1}]}
+                if checkpoint is not None:
+                    spec["checkpoint"] = checkpoint
                 cells.append(Cell("eval.tasks:train_eval", spec,
                                   f"train {method} {threshold} seed {seed}"))
     for policy in SCRIPTED:
@@ -316,11 +323,16 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
                                           n_boot=n_boot)
                 vs_smart = bootstrap_diff(recs(variant, t), recs("smart", t), "failure_pct",
                                           n_boot=n_boot)
-                parts.append(_verdict_less(vs_blind))
-                evidence.append(f"{t}: − blind {_d(vs_blind)}, − smart {_d(vs_smart)}")
+                arrival = bootstrap_ci(recs(variant, t), "arrival_rate", n_boot=n_boot)
+                # Failing less by not flying to the destination is not a better band policy.
+                parts.append(_verdict_less(vs_blind) if arrival.value >= 0.95
+                             else "does not hold")
+                evidence.append(f"{t}: arrival {arrival}, − blind {_d(vs_blind)}, − smart "
+                                f"{_d(vs_smart)}")
         if parts:
-            out.append(Claim("investigation", f"{variant} fails less than blind",
-                             _combine(parts), "; ".join(evidence)))
+            out.append(Claim("investigation", f"{variant} completes its missions (≥ 95 % "
+                             "arrival) and fails less than blind", _combine(parts),
+                             "; ".join(evidence)))
 
     # Fig. 2b.
     if recs("smart", t_hi) and recs("blind", t_hi):

@@ -15,10 +15,11 @@ Spec of ``train_eval``::
      "evals": [{"name": "n4", "n_uavs": 4, "overrides": {}, "seeds": [2000000, 100],
                 "trace": 1}]}
 
-Trained models are evaluated as they are at the end of training (``model.zip``), greedily, on
-the evaluation seeds of the spec — by default 2 000 000 + i, disjoint from the seeds the training
-loop evaluates on (1 000 000 + i, which pick ``best_model.zip``), so no model is selected on the
-episodes it is scored on.
+Trained models are evaluated as they are at the end of training (``model.zip``; or, with
+``"checkpoint": "best"`` in the spec, ``best_model.zip``), greedily, on the evaluation seeds of
+the spec — by default 2 000 000 + i, disjoint from the seeds the training loop evaluates on
+(1 000 000 + i, which pick ``best_model.zip``), so no model is selected on the episodes it is
+scored on.
 """
 
 from __future__ import annotations
@@ -138,7 +139,10 @@ def train_eval(spec: dict, out_dir: Path) -> dict:
     config = TrainConfig.from_dict(spec["train"])
     run_dir = train(config, runs_dir=out_dir / "runs", resume=True, progress=False)
     train_wall = time.perf_counter() - started
-    policy = TrainedPolicy.load(run_dir, best=False)
+    checkpoint = spec.get("checkpoint", "final")
+    if checkpoint not in ("final", "best"):
+        raise ValueError(f"checkpoint must be 'final' or 'best', got {checkpoint!r}")
+    policy = TrainedPolicy.load(run_dir, best=checkpoint == "best")
     method = spec.get("method", config.band_policy)
     rows, traced = [], []
     for ev in spec.get("evals") or [{"name": "default"}]:
