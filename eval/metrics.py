@@ -14,8 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["METRICS", "Estimate", "bootstrap_ci", "bootstrap_diff", "cell_loads",
-           "episode_table", "jain_index", "summarise"]
+__all__ = ["METRICS", "Estimate", "bootstrap_ci", "bootstrap_contrast", "bootstrap_diff",
+           "cell_loads", "episode_table", "fmt_ci", "group_by", "jain_index", "summarise",
+           "summary_table"]
 
 
 def _failure_pct(r: dict[str, np.ndarray]) -> float:
@@ -115,46 +116,88 @@ _RATIO = {  # metric -> (numerator column, denominator column, scale) of _sums
 }
 
 
-def bootstrap_diff(records_a: Sequence, records_b: Sequence, metric: str, n_boot: int = 2000,
-                   seed: int = 0, level: float = 0.95) -> Estimate:
-    """metric(a) − metric(b) with a paired bootstrap interval.
+def bootstrap_contrast(groups: Sequence[Sequence], weights: Sequence[float], metric: str,
+                       n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> Estimate:
+    """Σ_i weights[i] · metric(groups[i]) with a paired bootstrap interval.
 
     The evaluation episodes are common random numbers (same seeds, same starts and fading for
-    both), so they are resampled *jointly* for a and b; training seeds are independent between
-    the two methods and are resampled separately. Only the episode seeds both sides have count.
+    every group), so they are resampled *jointly*; each group's training seeds are independent
+    trainings and are resampled separately. Only the episode seeds every group has count.
     """
     if metric not in _RATIO:
         raise ValueError(f"bootstrap_diff supports {sorted(_RATIO)}, got {metric!r}")
-    rows_a = [r if isinstance(r, dict) else r.as_dict() for r in records_a]
-    rows_b = [r if isinstance(r, dict) else r.as_dict() for r in records_b]
-    episodes = sorted({r["episode_seed"] for r in rows_a} & {r["episode_seed"] for r in rows_b})
+    sides = [[r if isinstance(r, dict) else r.as_dict() for r in g] for g in groups]
+    episodes = sorted(set.intersection(*[{r["episode_seed"] for r in rows} for rows in sides]))
     if not episodes:
         raise ValueError("the two record sets share no episode seed")
     keep = set(episodes)
-    rows_a = [r for r in rows_a if r["episode_seed"] in keep]
-    rows_b = [r for r in rows_b if r["episode_seed"] in keep]
+    sides = [[r for r in rows if r["episode_seed"] in keep] for rows in sides]
     num, den, scale = _RATIO[metric]
-    tensors = []
-    for rows in (rows_a, rows_b):
-        seeds = sorted({r.get("training_seed") for r in rows}, key=repr)
-        tensors.append(_sums(rows, seeds, episodes))
+    tensors = [_sums(rows, sorted({r.get("training_seed") for r in rows}, key=repr), episodes)
+               for rows in sides]
     rng = np.random.default_rng(seed)
     n_e = len(episodes)
 
-    def value(tensor, w_t, w_e):
-        total = np.einsum("t,tek,e->k", w_t, tensor, w_e)
-        return scale * total[num] / total[den] if total[den] > 0 else np.nan
+    def value(w_ts, w_e) -> float:
+        out = 0.0
+        for weight, tensor, w_t in zip(weights, tensors, w_ts, strict=True):
+            total = np.einsum("t,tek,e->k", w_t, tensor, w_e)
+            out += weight * (scale * total[num] / total[den] if total[den] > 0 else np.nan)
+        return out
 
-    ones = [np.ones(t.shape[0]) for t in tensors]
-    point = value(tensors[0], ones[0], np.ones(n_e)) - value(tensors[1], ones[1], np.ones(n_e))
+    point = value([np.ones(t.shape[0]) for t in tensors], np.ones(n_e))
     draws = np.empty(n_boot)
     for b in range(n_boot):
         w_e = np.bincount(rng.integers(n_e, size=n_e), minlength=n_e).astype(float)
-        w = [np.bincount(rng.integers(t.shape[0], size=t.shape[0]),
-                         minlength=t.shape[0]).astype(float) for t in tensors]
-        draws[b] = value(tensors[0], w[0], w_e) - value(tensors[1], w[1], w_e)
+        w_ts = [np.bincount(rng.integers(t.shape[0], size=t.shape[0]),
+                            minlength=t.shape[0]).astype(float) for t in tensors]
+        draws[b] = value(w_ts, w_e)
     low, high = _quantiles(draws, (1.0 - level) / 2.0)
-    return Estimate(float(point), low, high, len(rows_a) + len(rows_b))
+    return Estimate(float(point), low, high, sum(len(rows) for rows in sides))
+
+
+def bootstrap_diff(records_a: Sequence, records_b: Sequence, metric: str, n_boot: int = 2000,
+                   seed: int = 0, level: float = 0.95) -> Estimate:
+    """metric(a) − metric(b) with the paired bootstrap of :func:`bootstrap_contrast`."""
+    return bootstrap_contrast([records_a, records_b], [1.0, -1.0], metric, n_boot, seed, level)
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def group_by(rows: Sequence[dict], by: Sequence[str]) -> dict[tuple, list[dict]]:
+    """Rows grouped by the values of the ``by`` columns, in one pass (sorted by key)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r[k] for k in by), []).append(r)
+    return dict(sorted(groups.items(), key=lambda item: repr(item[0])))
+
+
+def summary_table(records: Sequence[dict], n_boot: int,
+                  by: Sequence[str] = ("method", "threshold"),
+                  extra: dict[str, Callable] | None = None) -> list[dict]:
+    """Every metric of :data:`METRICS` (and of ``extra``) with its 95 % CI per group of ``by``:
+    ``{metric, metric_low, metric_high}`` plus the group's training seeds and episodes."""
+    metrics = {**METRICS, **(extra or {})}
+    out = []
+    for values, rows in group_by(records, by).items():
+        row = {**dict(zip(by, values, strict=True)),
+               "training_seeds": len({r["training_seed"] for r in rows}),
+               "episodes": len({r["episode_seed"] for r in rows})}
+        for name, fn in metrics.items():
+            est = bootstrap_ci(rows, fn, n_boot=n_boot)
+            row.update({name: est.value, f"{name}_low": est.low, f"{name}_high": est.high})
+        out.append(row)
+    return out
+
+
+def fmt_ci(row: dict, metric: str, digits: int = 1, scale: float = 1.0) -> str:
+    """``value [low, high]`` of a :func:`summary_table` row (``n/a`` when undefined)."""
+    value, low, high = (row[metric] * scale, row[f"{metric}_low"] * scale,
+                        row[f"{metric}_high"] * scale)
+    if np.isnan(value):
+        return "n/a"
+    return f"{value:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
 
 
 # --------------------------------------------------------------------------- many UAVs

@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shlex
 import sys
 import time
@@ -38,10 +37,16 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.grid import BACKENDS, Cell, GridFailed, run_grid
-from eval.metrics import bootstrap_ci, cell_loads, episode_table
-from eval.reproduce import _collect, summary_rows
-from eval.tasks import EVAL_SEED_BASE, write_csv
+from eval.grid import BACKENDS, Cell, GridFailed
+from eval.metrics import (
+    bootstrap_ci,
+    cell_loads,
+    episode_table,
+    fmt_ci,
+    group_by,
+    summary_table,
+)
+from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
 from multiuav.fileio import atomic_write_text, save_figure
 
 __all__ = ["FEATURE_SETS", "STUDY_PROFILES", "StudyProfile", "build_cells", "main", "study"]
@@ -164,29 +169,24 @@ def build_cells(p: StudyProfile) -> list[Cell]:
 
 def _same_n(rows: list[dict]) -> list[dict]:
     """Rows of policies evaluated at the N they were trained at (and all scripted rows)."""
-    return [r for r in rows if r["trained_n_uavs"] in (None, "", r["n_uavs"])]
+    return [r for r in rows if r["trained_n_uavs"] in (None, r["n_uavs"])]
 
 
 def fairness_rows(episodes: list[dict], n_boot: int, by: Sequence[str]) -> list[dict]:
     """Mean Jain index per group (per-episode index, bootstrap over seeds and episodes)."""
     out = []
-    for values in sorted({tuple(r[k] for k in by) for r in episodes}, key=repr):
-        where = dict(zip(by, values, strict=True))
-        rows = [r for r in episodes if all(r[k] == v for k, v in where.items())]
-        table = episode_table(rows)
-        est = bootstrap_ci(table, lambda c: float(np.mean(c["jain"])), n_boot=n_boot)
-        out.append({**where, "jain": est.value, "jain_low": est.low, "jain_high": est.high})
+    for values, rows in group_by(episodes, by).items():
+        est = bootstrap_ci(episode_table(rows), lambda c: float(np.mean(c["jain"])),
+                           n_boot=n_boot)
+        out.append({**dict(zip(by, values, strict=True)), "jain": est.value,
+                    "jain_low": est.low, "jain_high": est.high})
     return out
 
 
 def load_rows(steps: list[dict], by: Sequence[str]) -> list[dict]:
-    out = []
-    for values in sorted({tuple(r[k] for k in by) for r in steps}, key=repr):
-        where = dict(zip(by, values, strict=True))
-        rows = [r for r in steps if all(r[k] == v for k, v in where.items())]
-        for cell in cell_loads(rows):
-            out.append({**where, **cell})
-    return out
+    """Per-cell load (:func:`eval.metrics.cell_loads`) of each group of step records."""
+    return [{**dict(zip(by, values, strict=True)), **cell}
+            for values, rows in group_by(steps, by).items() for cell in cell_loads(rows)]
 
 
 def _n_of(step: dict) -> int:
@@ -233,20 +233,14 @@ def _markdown(summary: list[dict], p: StudyProfile) -> str:
             "mean rate (Mbit/s) | Jain | mmWave share | UAVs / cell |")
     lines = [f"{p.label}; 95 % bootstrap CIs.", "", head, "|" + "---|" * 11]
 
-    def f(r, m, d=1, scale=1.0):
-        v, lo, hi = (r[m] * scale, r[f"{m}_low"] * scale, r[f"{m}_high"] * scale)
-        return "n/a" if np.isnan(v) else f"{v:.{d}f} [{lo:.{d}f}, {hi:.{d}f}]"
-
     for r in sorted(summary, key=lambda r: (r["coupling"], r["method"], r["n_uavs"],
                                             repr(r["trained_n_uavs"]))):
         lines.append(f"| {r['method']} | {r['trained_n_uavs'] or '-'} | {r['n_uavs']} | "
-                     f"{r['coupling']} | {f(r, 'failure_pct')} | {f(r, 'switches')} | "
-                     f"{f(r, 'arrival_rate', 2)} | {f(r, 'mean_rate_bps', 2, 1e-6)} | "
-                     f"{f(r, 'jain', 3)} | {f(r, 'time_share_mmwave', 2)} | "
-                     f"{f(r, 'mean_cell_load', 2)} |")
+                     f"{r['coupling']} | {fmt_ci(r, 'failure_pct')} | {fmt_ci(r, 'switches')} | "
+                     f"{fmt_ci(r, 'arrival_rate', 2)} | {fmt_ci(r, 'mean_rate_bps', 2, 1e-6)} | "
+                     f"{fmt_ci(r, 'jain', 3)} | {fmt_ci(r, 'time_share_mmwave', 2)} | "
+                     f"{fmt_ci(r, 'mean_cell_load', 2)} |")
     return "\n".join(lines) + "\n"
-
-
 
 
 PANELS = (("failure_pct", "% radio failures"), ("switches", "band switches / episode"),
@@ -312,33 +306,22 @@ def study(p: StudyProfile, out: str | os.PathLike, cache_dir: str | os.PathLike,
           progress: bool = True, command: str = "eval.multi.study() (Python API)") -> dict:
     started = time.perf_counter()
     cells = build_cells(p)
-    results = run_grid(cells, cache_dir, backend=backend, workers=workers, address=address,
-                       progress=progress, desc=f"multi-UAV study ({p.name})")
-    failed = [r for r in results if not r.ok]
-    if failed:
-        raise GridFailed(failed)
+    results, episodes, steps = run_cells(cells, cache_dir, f"multi-UAV study ({p.name})",
+                                         backend=backend, workers=workers, address=address,
+                                         progress=progress)
     grid_wall = time.perf_counter() - started
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    episodes, steps = _collect(results, "episodes.csv"), _collect(results, "steps.csv")
-    for r in episodes:
-        r["trained_n_uavs"] = r["trained_n_uavs"] if r["trained_n_uavs"] != "" else None
     write_csv(out / "episodes.csv", episodes)
 
     by = ("method", "trained_n_uavs", "n_uavs", "coupling")
-    summary = summary_rows(episodes, p.n_boot, by=by)
-    fair = {tuple(r[k] for k in by): r for r in fairness_rows(episodes, p.n_boot, by)}
-    for row in summary:
-        sel = [r for r in episodes if all(r[k] == row[k] for k in by)]
-        est = bootstrap_ci(sel, lambda c: float(np.mean(c["mean_cell_load"])), n_boot=p.n_boot)
-        f = fair[tuple(row[k] for k in by)]
-        row.update({"mean_cell_load": est.value, "mean_cell_load_low": est.low,
-                    "mean_cell_load_high": est.high,
-                    "jain": f["jain"], "jain_low": f["jain_low"], "jain_high": f["jain_high"]})
+    summary = summary_table(episodes, p.n_boot, by=by, extra={
+        "mean_cell_load": lambda c: float(np.mean(c["mean_cell_load"]))})
+    for row, fair in zip(summary, fairness_rows(episodes, p.n_boot, by), strict=True):
+        row.update({k: fair[k] for k in ("jain", "jain_low", "jain_high")})
     write_csv(out / "summary.csv", summary)
     atomic_write_text(out / "summary.md", _markdown(summary, p))
-    own = [{**s, "n_uavs": _n_of(s)} for s in steps if s["coupling"] == "network_band"]
-    own = [s for s in own if s["trained_n_uavs"] in (None, "", s["n_uavs"])]
+    own = _same_n([{**s, "n_uavs": _n_of(s)} for s in steps if s["coupling"] == "network_band"])
     loads = load_rows(own, ("method", "n_uavs")) if own else []
     write_csv(out / "cell_load.csv", loads)
 
@@ -377,13 +360,8 @@ def study(p: StudyProfile, out: str | os.PathLike, cache_dir: str | os.PathLike,
                "multi_cell_load", loads)
     manifest = {
         "profile": p.__dict__, "label": p.label, "feature_sets": FEATURE_SETS,
-        "command": command,
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "cpus": os.cpu_count()},
-        "backend": backend, "workers": workers, "cells": len(cells),
-        "cells_cached": sum(r.status == "cached" for r in results),
-        "compute_s_of_computed_cells": sum(r.wall_s for r in results if r.status == "done"),
-        "grid_wall_s": grid_wall, "wall_s": time.perf_counter() - started, "figures": written,
+        **run_manifest(results, command, backend, workers, started, grid_wall),
+        "figures": written,
     }
     atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1, default=list))
     return manifest

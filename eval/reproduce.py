@@ -26,7 +26,6 @@ import argparse
 import itertools
 import json
 import os
-import platform
 import shlex
 import sys
 import time
@@ -36,9 +35,17 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.grid import BACKENDS, Cell, GridFailed, run_grid
-from eval.metrics import METRICS, Estimate, bootstrap_ci, bootstrap_diff
-from eval.tasks import EVAL_SEED_BASE, read_csv, write_csv
+from eval.grid import BACKENDS, Cell, GridFailed
+from eval.metrics import (
+    Estimate,
+    bootstrap_ci,
+    bootstrap_contrast,
+    bootstrap_diff,
+    fmt_ci,
+    group_by,
+    summary_table,
+)
+from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
 from multiuav.fileio import atomic_write_text, save_figure
 
 __all__ = ["PROFILES", "Profile", "build_cells", "claims", "main", "reproduce"]
@@ -147,32 +154,6 @@ def build_cells(profile: Profile, scenario: str = "paper",
 # --------------------------------------------------------------------------- tables
 
 
-def _select(rows, **where) -> list[dict]:
-    return [r for r in rows if all(r[k] == v for k, v in where.items())]
-
-
-def summary_rows(episodes: list[dict], n_boot: int,
-                 by: Sequence[str] = ("method", "threshold")) -> list[dict]:
-    """Every metric with its 95 % CI for each group of the ``by`` columns."""
-    out = []
-    for values in sorted({tuple(r[k] for k in by) for r in episodes}, key=repr):
-        where = dict(zip(by, values, strict=True))
-        rows = _select(episodes, **where)
-        row = {**where, "training_seeds": len({r["training_seed"] for r in rows}),
-               "episodes": len({r["episode_seed"] for r in rows})}
-        for metric in METRICS:
-            est = bootstrap_ci(rows, metric, n_boot=n_boot)
-            row.update({metric: est.value, f"{metric}_low": est.low, f"{metric}_high": est.high})
-        out.append(row)
-    return out
-
-
-def _fmt(value: float, low: float, high: float, digits: int = 1) -> str:
-    if np.isnan(value):
-        return "n/a"
-    return f"{value:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
-
-
 def summary_markdown(rows: list[dict], label: str) -> str:
     head = ("| method | threshold | seeds × episodes | % radio failures | switches / episode | "
             "arrival | mission steps | mean rate (Mbit/s) | mmWave share |")
@@ -181,14 +162,9 @@ def summary_markdown(rows: list[dict], label: str) -> str:
     for r in rows:
         lines.append(
             f"| {r['method']} | {r['threshold']} | {r['training_seeds']} × {r['episodes']} | "
-            f"{_fmt(r['failure_pct'], r['failure_pct_low'], r['failure_pct_high'])} | "
-            f"{_fmt(r['switches'], r['switches_low'], r['switches_high'])} | "
-            f"{_fmt(r['arrival_rate'], r['arrival_rate_low'], r['arrival_rate_high'], 2)} | "
-            f"{_fmt(r['mission_steps'], r['mission_steps_low'], r['mission_steps_high'])} | "
-            + _fmt(r["mean_rate_bps"] / 1e6, r["mean_rate_bps_low"] / 1e6,
-                   r["mean_rate_bps_high"] / 1e6, 2) + " | "
-            + _fmt(r["time_share_mmwave"], r["time_share_mmwave_low"],
-                   r["time_share_mmwave_high"], 2) + " |")
+            f"{fmt_ci(r, 'failure_pct')} | {fmt_ci(r, 'switches')} | "
+            f"{fmt_ci(r, 'arrival_rate', 2)} | {fmt_ci(r, 'mission_steps')} | "
+            f"{fmt_ci(r, 'mean_rate_bps', 2, 1e-6)} | {fmt_ci(r, 'time_share_mmwave', 2)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -228,9 +204,10 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
     """
     out = []
     t_lo, t_hi = thresholds[0], thresholds[-1]
+    grouped = group_by(episodes, ("method", "threshold"))
 
     def recs(method, threshold):
-        return _select(episodes, method=method, threshold=threshold)
+        return grouped.get((method, threshold), [])
 
     # Fig. 1a: rates along every traced trajectory (each path on its own).
     paths: dict[tuple, list[dict]] = {}
@@ -288,7 +265,9 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
     if all(recs(m, t) for m in ("smart", "blind") for t in (t_lo, t_hi)):
         growth = {m: bootstrap_diff(recs(m, t_hi), recs(m, t_lo), "failure_pct", n_boot=n_boot)
                   for m in ("smart", "blind")}
-        joint = _growth_gap(recs, t_lo, t_hi, n_boot)
+        # (smart_hi − smart_lo) − (blind_hi − blind_lo), the common episodes resampled jointly
+        joint = bootstrap_contrast([recs(m, t) for m in ("smart", "blind") for t in (t_hi, t_lo)],
+                                   [1.0, -1.0, -1.0, 1.0], "failure_pct", n_boot=n_boot, seed=1)
         out.append(Claim(
             "Fig. 2a", f"as the threshold grows, blind's failures grow more than smart's "
             f"({t_lo}→{t_hi})", _verdict_less(joint),
@@ -366,40 +345,6 @@ def _combine(parts: list[str]) -> str:
     if all(p == "does not hold" for p in parts):
         return "does not hold"
     return "mixed"
-
-
-def _growth_gap(recs, t_lo: str, t_hi: str, n_boot: int) -> Estimate:
-    """(smart_hi − smart_lo) − (blind_hi − blind_lo) with the episodes resampled jointly."""
-    from eval.metrics import _sums
-
-    sides = [recs(m, t) for m in ("smart", "blind") for t in (t_hi, t_lo)]
-    episodes = sorted(set.intersection(*[{r["episode_seed"] for r in s} for s in sides]))
-    tensors = []
-    for rows in sides:
-        rows = [r for r in rows if r["episode_seed"] in set(episodes)]
-        seeds = sorted({r.get("training_seed") for r in rows}, key=repr)
-        tensors.append(_sums(rows, seeds, episodes))
-    rng = np.random.default_rng(1)
-
-    def pct(tensor, w_t, w_e):
-        total = np.einsum("t,tek,e->k", w_t, tensor, w_e)
-        return 100.0 * total[0] / total[1]
-
-    def gap(ws, w_e):
-        v = [pct(t, w, w_e) for t, w in zip(tensors, ws, strict=True)]
-        return (v[0] - v[1]) - (v[2] - v[3])
-
-    n_e = len(episodes)
-    point = gap([np.ones(t.shape[0]) for t in tensors], np.ones(n_e))
-    draws = []
-    for _ in range(n_boot):
-        w_e = np.bincount(rng.integers(n_e, size=n_e), minlength=n_e).astype(float)
-        # Every (method, threshold) is its own set of trainings: each draws its own seeds.
-        ws = [np.bincount(rng.integers(t.shape[0], size=t.shape[0]),
-                          minlength=t.shape[0]).astype(float) for t in tensors]
-        draws.append(gap(ws, w_e))
-    low, high = np.nanquantile(draws, [0.025, 0.975])
-    return Estimate(float(point), float(low), float(high), sum(len(s) for s in sides))
 
 
 def claims_markdown(found: list[Claim], label: str) -> str:
@@ -495,14 +440,6 @@ def write_figures(episodes: list[dict], steps: list[dict], summary: list[dict], 
 # --------------------------------------------------------------------------- driver
 
 
-def _collect(results, name: str) -> list[dict]:
-    rows = []
-    for r in results:
-        if r.ok and name in r.result.get("files", []):
-            rows += read_csv(r.directory / name)
-    return rows
-
-
 def reproduce(profile: Profile, out: str | os.PathLike, cache_dir: str | os.PathLike,
               scenario: str = "paper", backend: str = "local", workers: int | None = None,
               address: str | None = None, progress: bool = True,
@@ -511,35 +448,24 @@ def reproduce(profile: Profile, out: str | os.PathLike, cache_dir: str | os.Path
     """Run (or load) the grid and write every figure and table; returns the manifest."""
     started = time.perf_counter()
     cells = build_cells(profile, scenario, thresholds)
-    results = run_grid(cells, cache_dir, backend=backend, workers=workers, address=address,
-                       progress=progress, desc=f"reproduce ({profile.name})")
-    failed = [r for r in results if not r.ok]
-    if failed:
-        raise GridFailed(failed)
+    results, episodes, steps = run_cells(cells, cache_dir, f"reproduce ({profile.name})",
+                                         backend=backend, workers=workers, address=address,
+                                         progress=progress)
     grid_wall = time.perf_counter() - started
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    episodes, steps = _collect(results, "episodes.csv"), _collect(results, "steps.csv")
     write_csv(out / "episodes.csv", episodes)
     write_csv(out / "steps.csv", steps)
-    summary = summary_rows(episodes, profile.n_boot)
+    summary = summary_table(episodes, profile.n_boot)
     write_csv(out / "summary.csv", summary)
     atomic_write_text(out / "summary.md", summary_markdown(summary, profile.label))
     found = claims(episodes, steps, profile.n_boot, thresholds)
     atomic_write_text(out / "claims.md", claims_markdown(found, profile.label))
     figures = write_figures(episodes, steps, summary, out, profile.label, scenario, thresholds)
-    compute = sum(r.wall_s for r in results if r.status == "done")
     manifest = {
         "profile": profile.__dict__, "label": profile.label, "scenario": scenario,
-        "command": command,
-        "machine": {"platform": platform.platform(), "python": platform.python_version(),
-                    "cpus": os.cpu_count()},
-        "backend": backend, "workers": workers,
-        "cells": len(cells), "cells_cached": sum(r.status == "cached" for r in results),
-        "cells_computed": sum(r.status == "done" for r in results),
-        "compute_s_of_computed_cells": compute, "grid_wall_s": grid_wall,
-        "wall_s": time.perf_counter() - started, "figures": figures,
-        "claims": [c.__dict__ for c in found],
+        **run_manifest(results, command, backend, workers, started, grid_wall),
+        "figures": figures, "claims": [c.__dict__ for c in found],
         "keys": {c.label: c.key for c in cells},
     }
     atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=1))

@@ -11,6 +11,7 @@ not depend on the policy's actions.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 
@@ -103,7 +104,7 @@ def rollout(
             obs, rew, _, _, infos = env.step(dict(zip(live, np.asarray(actions).tolist(),
                                                       strict=True)))
             cells = [tuple(infos[a]["serving_cell"]) for a in live]
-            load = {c: cells.count(c) for c in set(cells)}
+            load = Counter(cells)  # n_k: UAVs each serving cell time-shares among this step
             for a, cell in zip(live, cells, strict=True):
                 info = infos[a]
                 load_sum[a] += load[cell]

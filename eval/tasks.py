@@ -26,15 +26,17 @@ from __future__ import annotations
 
 import csv
 import io
-import json
+import os
+import platform
 import time
 from pathlib import Path
 
 import multiuav
+from multiuav.config import merge_overrides
 from multiuav.fileio import atomic_write_text
 
-__all__ = ["EVAL_SEED_BASE", "bound_eval", "read_csv", "scripted_eval", "train_eval",
-           "write_csv"]
+__all__ = ["EVAL_SEED_BASE", "bound_eval", "collect", "read_csv", "run_cells", "run_manifest",
+           "scripted_eval", "train_eval", "write_csv"]
 
 EVAL_SEED_BASE = 2_000_000
 
@@ -76,22 +78,54 @@ def _seeds(spec_seeds) -> range:
     return range(base, base + n)
 
 
-def _merge(base: dict, extra: dict) -> dict:
-    out = json.loads(json.dumps(base))
-    for key, value in extra.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
-def _records(episodes, steps, extra: dict, trace_seeds: set, training_seed=None
-             ) -> tuple[list, list]:
+def _records(episodes, steps, scenario, method: str, eval_name: str, trained_n_uavs,
+             trace_seeds=(), training_seed=None) -> tuple[list, list]:
+    """Episode and step rows with the columns every cell adds (method, eval, threshold,
+    trained_n_uavs, coupling); steps only of the ``trace_seeds`` episodes."""
+    extra = {"method": method, "eval": eval_name, "threshold": scenario.threshold,
+             "trained_n_uavs": trained_n_uavs, "coupling": scenario.network.coupling}
     rows = [{**r.as_dict(), **extra} for r in episodes]
+    trace_seeds = set(trace_seeds)
     traced = [{**s.as_dict(), **extra, "training_seed": training_seed} for s in steps
               if s.episode_seed in trace_seeds]
     return rows, traced
+
+
+def collect(results, name: str) -> list[dict]:
+    """The rows of file ``name`` (``episodes.csv``, ``steps.csv``) of every successful cell."""
+    rows = []
+    for r in results:
+        if r.ok and name in r.result.get("files", []):
+            rows += read_csv(r.directory / name)
+    return rows
+
+
+def run_cells(cells, cache_dir, desc: str, **grid_kwargs):
+    """Run (or load) a grid of these cells; raise :class:`eval.grid.GridFailed` if any cell
+    failed; return ``(results, episode rows, step rows)``."""
+    from eval.grid import GridFailed, run_grid
+
+    results = run_grid(cells, cache_dir, desc=desc, **grid_kwargs)
+    failed = [r for r in results if not r.ok]
+    if failed:
+        raise GridFailed(failed)
+    return results, collect(results, "episodes.csv"), collect(results, "steps.csv")
+
+
+def run_manifest(results, command: str, backend: str, workers, started: float,
+                 grid_wall: float) -> dict:
+    """The manifest entries every driver records: command, machine, backend, cell counts,
+    compute and wall times (``started``: ``time.perf_counter()`` at the driver's start)."""
+    return {
+        "command": command,
+        "machine": {"platform": platform.platform(), "python": platform.python_version(),
+                    "cpus": os.cpu_count()},
+        "backend": backend, "workers": workers, "cells": len(results),
+        "cells_cached": sum(r.status == "cached" for r in results),
+        "cells_computed": sum(r.status == "done" for r in results),
+        "compute_s_of_computed_cells": sum(r.wall_s for r in results if r.status == "done"),
+        "grid_wall_s": grid_wall, "wall_s": time.perf_counter() - started,
+    }
 
 
 def scripted_eval(spec: dict, out_dir: Path) -> dict:
@@ -105,22 +139,14 @@ def scripted_eval(spec: dict, out_dir: Path) -> dict:
     seeds = _seeds(spec.get("seeds", [EVAL_SEED_BASE, 100]))
     trace = int(spec.get("trace", 0))
 
-    def env_fn():
-        return multiuav.parallel_env(spec.get("scenario", "paper"),
-                                     n_uavs=int(spec.get("n_uavs", 1)),
-                                     band_policy=spec["band_policy"],
-                                     threshold=spec.get("threshold"),
-                                     obs_features=tuple(features) if features else None,
-                                     **overrides)
-
-    env = env_fn()
+    env = multiuav.parallel_env(spec.get("scenario", "paper"), n_uavs=int(spec.get("n_uavs", 1)),
+                                band_policy=spec["band_policy"], threshold=spec.get("threshold"),
+                                obs_features=tuple(features) if features else None, **overrides)
     policy = ShortestPathPolicy(env.scenario, env.obs_codec.features)
     method = spec.get("method", f"shortest path, {spec['band_policy']}")
-    episodes, steps = rollout(policy, env_fn, seeds, policy_name=method, trace=trace > 0)
-    extra = {"method": method, "eval": spec.get("eval", "default"),
-             "threshold": env.scenario.threshold,
-             "trained_n_uavs": "", "coupling": env.scenario.network.coupling}
-    rows, traced = _records(episodes, steps, extra, set(list(seeds)[:trace]))
+    episodes, steps = rollout(policy, lambda: env, seeds, policy_name=method, trace=trace > 0)
+    rows, traced = _records(episodes, steps, env.scenario, method, spec.get("eval", "default"),
+                            "", seeds[:trace])
     write_csv(out_dir / "episodes.csv", rows)
     write_csv(out_dir / "steps.csv", traced)
     return {"files": ["episodes.csv", "steps.csv"], "kind": "scripted", "method": method,
@@ -146,19 +172,16 @@ def train_eval(spec: dict, out_dir: Path) -> dict:
     method = spec.get("method", config.band_policy)
     rows, traced = [], []
     for ev in spec.get("evals") or [{"name": "default"}]:
-        overrides = _merge(config.scenario_overrides, ev.get("overrides", {}))
+        overrides = merge_overrides(config.scenario_overrides, ev.get("overrides", {}))
         eval_config = config.replace(n_uavs=int(ev.get("n_uavs", config.n_uavs)),
                                      scenario_overrides=overrides)
-        env_fn = make_env_fn(eval_config)
+        env = make_env_fn(eval_config)()
         seeds = _seeds(ev.get("seeds", [EVAL_SEED_BASE, 100]))
         trace = int(ev.get("trace", 0))
-        episodes, steps = rollout(policy, env_fn, seeds, policy_name=method,
+        episodes, steps = rollout(policy, lambda env=env: env, seeds, policy_name=method,
                                   training_seed=config.seed, trace=trace > 0)
-        scenario = env_fn().scenario
-        extra = {"method": method, "eval": ev.get("name", "default"),
-                 "threshold": scenario.threshold, "trained_n_uavs": config.n_uavs,
-                 "coupling": scenario.network.coupling}
-        r, t = _records(episodes, steps, extra, set(list(seeds)[:trace]), config.seed)
+        r, t = _records(episodes, steps, env.scenario, method, ev.get("name", "default"),
+                        config.n_uavs, seeds[:trace], config.seed)
         rows += r
         traced += t
     write_csv(out_dir / "episodes.csv", rows)
@@ -198,7 +221,7 @@ def bound_eval(spec: dict, out_dir: Path) -> dict:
     thresholds = dict(zip(("sub6", "mmwave"), env.scenario.threshold_bps, strict=True))
     method = spec.get("method", "shortest path + per-step best band (bound)")
     key = f"{radio_map_key(env.scenario)[:12]}-{env.scenario.threshold}-bound"
-    rows = []
+    records = []
     for seed in _seeds(spec.get("seeds", [EVAL_SEED_BASE, 100])):
         obs, _ = env.reset(seed=seed)
         band, steps, failures, switches, rate_sum, on_mmwave = "sub6", 0, 0, 0, 0.0, 0
@@ -214,15 +237,14 @@ def bound_eval(spec: dict, out_dir: Path) -> dict:
             rate_sum += rates[band]
             on_mmwave += band == "mmwave"
             steps += 1
-        rows.append({**EpisodeRecord(
+        records.append(EpisodeRecord(
             scenario=env.scenario.name, scenario_key=key, policy=method, band_policy="bound",
             threshold=env.scenario.threshold, training_seed=None, episode_seed=seed,
             agent="uav_0", n_uavs=1, steps=steps, failures=failures, switches=switches,
             arrived=info["arrived"], episode_return=float("nan"), mean_rate_bps=rate_sum / steps,
             time_share_sub6=1 - on_mmwave / steps, time_share_mmwave=on_mmwave / steps,
-            mean_cell_load=1.0).as_dict(), "method": method, "eval": spec.get("eval", "default"),
-            "threshold": env.scenario.threshold, "trained_n_uavs": "",
-            "coupling": env.scenario.network.coupling})
+            mean_cell_load=1.0))
+    rows, _ = _records(records, [], env.scenario, method, spec.get("eval", "default"), "")
     write_csv(out_dir / "episodes.csv", rows)
     write_csv(out_dir / "steps.csv", [])
     return {"files": ["episodes.csv", "steps.csv"], "kind": "bound", "method": method,

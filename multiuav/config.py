@@ -32,6 +32,7 @@ __all__ = [
     "RewardConfig",
     "Scenario",
     "ThresholdSet",
+    "merge_overrides",
 ]
 
 BAND_NAMES: tuple[str, str] = ("sub6", "mmwave")
@@ -42,6 +43,18 @@ class ConfigError(ValueError):
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+def merge_overrides(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict:
+    """A new nested override mapping: ``extra`` merged into a deep copy of ``base`` (nested
+    mappings merge key by key, anything else replaces)."""
+    out = {k: merge_overrides(v, {}) if isinstance(v, Mapping) else v for k, v in base.items()}
+    for key, value in extra.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge_overrides(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 def _fail(path: str, requirement: str, value: Any) -> None:

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from multiuav.config import BAND_NAMES, Scenario
+from multiuav.config import BAND_NAMES, Scenario, merge_overrides
 from multiuav.fileio import save_figure
 from multiuav.physics.channel import noise_power_dbm
 from multiuav.physics.linkbudget import db_to_linear, interference_mask, linear_to_db
@@ -201,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     overrides: dict = {}
     for text in args.set:
-        _deep_merge(overrides, json.loads(text))
+        overrides = merge_overrides(overrides, json.loads(text))
     try:
         scenario = get_scenario(args.scenario, overrides)
         summary = write_maps(scenario, args.height, args.out)
@@ -215,14 +215,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {band:6s} mean SINR at {args.height:g} m: median {p50} dB "
               f"(5-95 %: {p5} .. {p95} dB), {100 * info['share_below_0db']:.1f} % below 0 dB")
     return 0
-
-
-def _deep_merge(into: dict, new: dict) -> None:
-    for key, value in new.items():
-        if isinstance(value, dict) and isinstance(into.get(key), dict):
-            _deep_merge(into[key], value)
-        else:
-            into[key] = value
 
 
 if __name__ == "__main__":

@@ -119,3 +119,13 @@ def test_overrides_leave_the_original_alone():
 def test_bad_json():
     with pytest.raises(ConfigError, match="not valid JSON"):
         Scenario.from_json("{nope")
+
+
+def test_merge_overrides_merges_nested_mappings_without_touching_its_inputs():
+    from multiuav.config import merge_overrides
+
+    base = {"network": {"coupling": "network_band", "du_height_m": [25.0]}, "threshold": "T1"}
+    merged = merge_overrides(base, {"network": {"coupling": "full_buffer"}, "threshold": "T3"})
+    assert merged == {"network": {"coupling": "full_buffer", "du_height_m": [25.0]},
+                      "threshold": "T3"}
+    assert base["network"]["coupling"] == "network_band"  # a copy, not an in-place merge
