@@ -4,12 +4,17 @@
     python -m train --config tiny_smart --set total_timesteps=50000 --name quick
     python -m train --config paper_smart_T3 --resume   # continue an interrupted run
     python -m train --list
+
+Ctrl-C finishes the current rollout, writes a checkpoint and prints the command that resumes
+it (a second Ctrl-C stops at once; the last checkpoint is kept). Exit status: 0 done, 2 bad
+input or a refused resume, 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 
 from train.config import CONFIG_DIR, TrainConfig
@@ -37,13 +42,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--name", help="run name (default: the config's name)")
     parser.add_argument("--runs-dir", default="runs")
     parser.add_argument("--resume", action="store_true", help="continue the run in its folder")
+    parser.add_argument("--force", action="store_true",
+                        help="with --resume: continue even if the config, scenario or package "
+                             "version changed since the run started")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--list", action="store_true", help="list the shipped configs")
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     if args.list:
         for path in sorted(CONFIG_DIR.glob("*.json")):
             print(path.stem)
         return 0
+    resume_command = shlex.join(["python", "-m", "train", *argv,
+                                 *([] if args.resume else ["--resume"])])
     try:
         config = TrainConfig.from_file(args.config)
         changes = _parse_set(args.set)
@@ -51,14 +62,26 @@ def main(argv: list[str] | None = None) -> int:
             changes["name"] = args.name
         if changes:
             config = config.replace(**changes)
-        from train.run import train
+        from multiuav.fileio import LockedError
+        from train.run import TrainingInterrupted, summary, train
 
-        run_dir = train(config, runs_dir=args.runs_dir, resume=args.resume,
-                        progress=not args.no_progress)
+        try:
+            run_dir = train(config, runs_dir=args.runs_dir, resume=args.resume,
+                            progress=not args.no_progress, force=args.force, handle_sigint=True)
+        except LockedError as exc:
+            raise ValueError(str(exc)) from None
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"run written to {run_dir}")
+    except TrainingInterrupted as exc:
+        print(f"interrupted at step {exc.step}; checkpoint written in {exc.run_dir}.\n"
+              f"resume with: {resume_command}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print(f"\ninterrupted; the run keeps its last complete checkpoint.\n"
+              f"resume with: {resume_command}", file=sys.stderr)
+        return 130
+    print(summary(run_dir))
     return 0
 
 

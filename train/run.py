@@ -14,8 +14,13 @@ from __future__ import annotations
 import csv
 import json
 import os
+import pickle
 import platform
+import random
+import shutil
+import signal
 import subprocess
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -25,10 +30,11 @@ from typing import Any
 import numpy as np
 
 import multiuav
-from multiuav.fileio import atomic_write, atomic_write_text
+from multiuav.fileio import atomic_write_text
 from train.config import TrainConfig
 
-__all__ = ["EvalResult", "evaluate_greedy", "make_env_fn", "train"]
+__all__ = ["EvalResult", "TrainingInterrupted", "evaluate_greedy", "make_env_fn", "run_directory",
+           "summary", "train"]
 
 
 def make_env_fn(config: TrainConfig):
@@ -141,120 +147,369 @@ def _build_model(config: TrainConfig, venv):
     )
 
 
+class TrainingInterrupted(Exception):
+    """Training stopped on Ctrl-C after writing a checkpoint at ``step`` (resume continues it
+    exactly)."""
+
+    def __init__(self, run_dir: Path, step: int) -> None:
+        super().__init__(f"training of {run_dir} interrupted at step {step}; checkpoint written")
+        self.run_dir, self.step = run_dir, step
+
+
+def run_directory(runs_dir: str | os.PathLike, name: str) -> Path:
+    """``<runs_dir>/<name>``; a name that would leave ``runs_dir`` is rejected."""
+    base = Path(runs_dir).resolve()
+    path = (base / name).resolve()
+    if path == base or base not in path.parents:
+        raise ValueError(f"run name {name!r} must name a folder inside --runs-dir {runs_dir}")
+    return Path(runs_dir) / name
+
+
+_PUBLISHED = ("model.zip", "best_model.zip", "eval.csv")
+
+
+def _saved_differences(run_dir: Path, config: TrainConfig, scenario_json: str) -> list[str]:
+    """How the run folder's config, scenario and package version differ from this run's."""
+    out = []
+    try:
+        saved = json.loads((run_dir / "config.json").read_text())
+    except (OSError, ValueError):
+        saved = None
+    if saved is not None and saved != config.to_dict():
+        keys = sorted(k for k in set(saved) | set(config.to_dict())
+                      if saved.get(k) != config.to_dict().get(k))
+        out.append("its config.json differs from the given config ("
+                   + ", ".join(f"{k}: {saved.get(k)!r} -> {config.to_dict().get(k)!r}"
+                               for k in keys) + ")")
+    try:
+        if (run_dir / "scenario.json").read_text() != scenario_json:
+            out.append("its scenario.json differs from the scenario the config gives now "
+                       "(a preset or the scenario code changed)")
+    except OSError:
+        pass
+    try:
+        version = json.loads((run_dir / "meta.json").read_text()).get("multiuav")
+    except (OSError, ValueError):
+        version = multiuav.__version__
+    if version != multiuav.__version__:
+        out.append(f"it was trained with multiuav {version}, this is {multiuav.__version__}")
+    return out
+
+
 def train(config: TrainConfig, runs_dir: str | os.PathLike = "runs", resume: bool = False,
-          progress: bool = True) -> Path:
-    """Train (or resume) ``config``; return the run directory."""
+          progress: bool = True, force: bool = False, handle_sigint: bool = False) -> Path:
+    """Train (or resume) ``config``; return the run directory.
+
+    ``resume``: continue from the last complete checkpoint of ``<runs_dir>/<config.name>`` (or
+    start it again if it has none); it refuses if the folder's config, scenario JSON or package
+    version differ, unless ``force``. Without ``resume`` a folder that holds a run is refused.
+    A finished run is left as it is. The run folder is locked while training (a second process
+    gets :class:`multiuav.fileio.LockedError`). ``handle_sigint``: the first Ctrl-C finishes the
+    current rollout, writes a checkpoint and raises :class:`TrainingInterrupted` (the second
+    aborts at once; the last checkpoint is kept).
+    """
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.logger import configure
+
+    from train.checkpoint import RunDir
+
+    torch.set_num_threads(config.torch_threads)
+    run_dir = run_directory(runs_dir, config.name)
+    env_fn = make_env_fn(config)
+    scenario_json = env_fn().scenario.to_json()
+    run = RunDir(run_dir)
+    run.lock()
+    try:
+        return _train_locked(config, run, env_fn, scenario_json, resume, progress, force,
+                             handle_sigint)
+    finally:
+        run.release()
+
+
+def _say(progress: bool, text: str) -> None:
+    if progress:
+        print(text, file=sys.stderr)
+
+
+def _train_locked(config, run, env_fn, scenario_json, resume, progress, force, handle_sigint):
+    import torch
 
     from train.bridge import make_vec_env
     from train.double_dqn import DoubleDQN
 
-    torch.set_num_threads(config.torch_threads)
-    run_dir = Path(runs_dir) / config.name
-    model_path, buffer_path = run_dir / "model.zip", run_dir / "replay_buffer.pkl"
-    env_fn = make_env_fn(config)
-    probe = env_fn()
-    if resume and model_path.exists():
-        saved = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
-        if saved != config:
-            raise ValueError(f"cannot resume {run_dir}: its config.json differs from the given "
-                             "config (use another --name)")
-    elif run_dir.exists() and any(run_dir.glob("*.zip")):
+    run_dir = run.path
+    checkpoint = run.latest()
+    started_before = (run_dir / "config.json").is_file() or checkpoint is not None
+    if checkpoint is None and (run_dir / "model.zip").is_file():
+        raise ValueError(f"run directory {run_dir} holds a model.zip but no complete checkpoint "
+                         "(an older run layout, or files copied by hand); choose another --name")
+    if started_before and not resume:
         raise ValueError(f"run directory {run_dir} already holds a run; pass --resume to "
                          "continue it or choose another --name")
-    run_dir.mkdir(parents=True, exist_ok=True)
+    if started_before:
+        differences = _saved_differences(run_dir, config, scenario_json)
+        if differences and not force:
+            raise ValueError(f"cannot resume {run_dir}: " + "; ".join(differences)
+                             + " (use another --name, or --force to continue it anyway)")
+    if checkpoint is None:  # a fresh start: remove what an attempt without checkpoint left
+        for stale in ("progress.csv", "eval.csv", "best_model.zip", "meta.json"):
+            (run_dir / stale).unlink(missing_ok=True)
+        for events in run_dir.glob("events.out.tfevents.*"):
+            events.unlink()
     atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
-    atomic_write_text(run_dir / "scenario.json", probe.scenario.to_json())
-    if not (run_dir / "meta.json").exists():
+    atomic_write_text(run_dir / "scenario.json", scenario_json)
+    if checkpoint is None or force or not (run_dir / "meta.json").exists():
         atomic_write_text(run_dir / "meta.json", json.dumps(_meta(), indent=1))
 
-    venv = make_vec_env(env_fn, n_copies=config.n_copies, seed=config.seed)
-    if resume and model_path.exists():
-        model = DoubleDQN.load(model_path, env=venv, device="cpu")
-        if buffer_path.exists():
-            model.load_replay_buffer(buffer_path)
+    if checkpoint is not None:
+        state = checkpoint.state()
+        if state["num_timesteps"] >= config.total_timesteps and state["finished"]:
+            run.publish(checkpoint, _PUBLISHED)
+            _say(progress, f"run {run_dir} is finished ({state['num_timesteps']} of "
+                           f"{config.total_timesteps} steps); nothing to train")
+            return run_dir
+        venv = state["venv"]
+        copy_seeds = list(venv._copy_seeds)
+        model = DoubleDQN.load(checkpoint.file("model.zip"), env=venv, device="cpu",
+                               force_reset=False)  # continue the saved episodes
+        model.load_replay_buffer(checkpoint.file("replay_buffer.pkl"))
+        # DoubleDQN.load re-seeds everything from config.seed: put back the saved streams
+        venv._copy_seeds = copy_seeds
+        model.action_space = state["action_space"]
+        np.random.set_state(state["rng"]["numpy"])  # noqa: NPY002 - SB3 samples with it
+        random.setstate(state["rng"]["random"])
+        torch.set_rng_state(state["rng"]["torch"])
+        history = _read_eval_csv(checkpoint.file("eval.csv"))
+        _say(progress, f"resuming {run_dir} from its checkpoint at step {checkpoint.step}")
     else:
+        state = {}
+        venv = make_vec_env(env_fn, n_copies=config.n_copies, seed=config.seed)
         model = _build_model(config, venv)
-    logger = configure(str(run_dir), ["csv", "tensorboard"])
-    model.set_logger(logger)
-    seeds = range(config.eval_seed_base, config.eval_seed_base + config.n_eval_episodes)
-    eval_csv = run_dir / "eval.csv"
-    history = _read_eval_csv(eval_csv)
+        history = []
+    loop = _Loop(config, run, model, env_fn, history, state, checkpoint)
+    previous = signal.getsignal(signal.SIGINT) if handle_sigint else None
+    if handle_sigint:
+        signal.signal(signal.SIGINT, loop.on_sigint)
+    try:
+        remaining = config.total_timesteps - model.num_timesteps
+        if remaining > 0:
+            model.learn(remaining, callback=loop.callback(progress), reset_num_timesteps=False,
+                        progress_bar=False)
+        loop.close_bar()
+        if handle_sigint:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # the final checkpoint is not cut
+        loop.evaluate()
+        loop.checkpoint(finished=True)
+    finally:
+        loop.close_bar()
+        if handle_sigint:
+            signal.signal(signal.SIGINT, previous)
+        loop.logger.close()
+        venv.close()
+    return run_dir
 
-    class Monitor(BaseCallback):
-        def __init__(self):
-            super().__init__()
-            self.episodes = deque(maxlen=200)
-            self.next_eval = (model.num_timesteps // config.eval_every + 1) * config.eval_every
-            self.best = max((h["arrival_rate"], h["episode_return"]) for h in history) \
-                if history else (-1.0, -np.inf)
+
+class _Loop:
+    """The training loop's own state: evaluations, best model, logs, checkpoints.
+
+    Evaluations and checkpoints happen at rollout boundaries (:meth:`BaseCallback.
+    _on_rollout_start`: the previous rollout is stored and trained on, the next not begun), the
+    one point where the whole state (model, optimizer, replay buffer, env copies, counters,
+    random generators) is consistent; so a run resumed from any checkpoint continues exactly
+    as the uninterrupted run (writing a checkpoint draws no random numbers).
+    """
+
+    def __init__(self, config, run, model, env_fn, history, state, checkpoint) -> None:
+        self.config, self.run, self.model, self.env_fn = config, run, model, env_fn
+        self.history = history
+        self.seeds = range(config.eval_seed_base, config.eval_seed_base + config.n_eval_episodes)
+        self.episodes = deque(state.get("episodes", ()), maxlen=200)
+        steps = model.num_timesteps
+        self.next_eval = state.get("next_eval",
+                                   (steps // config.eval_every + 1) * config.eval_every)
+        self.best = state.get("best", (-1.0, -np.inf))
+        self.best_file = (checkpoint.file("best_model.zip") if checkpoint is not None
+                          and checkpoint.file("best_model.zip").is_file() else None)
+        self.wall_before = state.get("wall_s", 0.0)
+        self.started = time.perf_counter()
+        self.stop_requested = False
+        self.bar = None
+        self.csv = _appending_csv(run.path / "progress.csv", state.get("progress_rows", 0))
+        from stable_baselines3.common.logger import Logger, make_output_format
+
+        self.logger = Logger(str(run.path), [self.csv,
+                                             make_output_format("tensorboard", str(run.path))])
+        model.set_logger(self.logger)
+
+    def on_sigint(self, signum, frame) -> None:
+        if self.stop_requested:
+            raise KeyboardInterrupt
+        self.stop_requested = True
+        print("\ninterrupt: finishing this rollout and writing a checkpoint (Ctrl-C again to "
+              "stop at once, keeping the last checkpoint)", file=sys.stderr)
+
+    def wall(self) -> float:
+        return time.perf_counter() - self.started + self.wall_before
+
+    # ------------------------------------------------------------------ per evaluation
+    def evaluate(self) -> None:
+        model, steps = self.model, self.model.num_timesteps
+        if self.history and int(self.history[-1]["timesteps"]) == steps:
+            return  # already evaluated at this step (a finished run resumed with --force)
+        if self.episodes:
+            eps = list(self.episodes)
+            n = sum(e["l"] for e in eps)
+            self.logger.record("rollout/ep_return", float(np.mean([e["r"] for e in eps])))
+            self.logger.record("rollout/arrival_rate", float(np.mean([e["arrived"]
+                                                                      for e in eps])))
+            self.logger.record("rollout/failure_pct",
+                               100.0 * sum(e["failures"] for e in eps) / max(n, 1))
+            self.logger.record("rollout/switches", float(np.mean([e["switches"] for e in eps])))
+        result = evaluate_greedy(model, self.env_fn, self.seeds)
+        row = {"timesteps": steps, **result.as_dict(), "wall_s": self.wall(),
+               "exploration_rate": model.exploration_rate}
+        self.history.append(row)
+        for key, value in result.as_dict().items():
+            self.logger.record(f"eval/{key}", value)
+        self.logger.record("time/total_timesteps", steps)
+        self.logger.dump(steps)
+        self.new_best = (result.arrival_rate, result.episode_return) > tuple(self.best)
+        if self.new_best:
+            self.best = (result.arrival_rate, result.episode_return)
+        self.next_eval = (steps // self.config.eval_every + 1) * self.config.eval_every
+        if self.bar is not None:
+            self.bar.set_postfix(eval_arrival=f"{result.arrival_rate:.2f}",
+                                 fail=f"{result.failure_pct:.1f}%",
+                                 eps=f"{model.exploration_rate:.2f}")
+
+    def checkpoint(self, finished: bool = False) -> None:
+        import torch
+
+        model = self.model
+        state = {
+            "format": 1, "num_timesteps": model.num_timesteps, "finished": finished,
+            "venv": model.env, "action_space": model.action_space,
+            "rng": {"numpy": np.random.get_state(),  # noqa: NPY002 - SB3 samples with it
+                    "random": random.getstate(),
+                    "torch": torch.get_rng_state()},
+            "episodes": list(self.episodes), "next_eval": self.next_eval, "best": self.best,
+            "progress_rows": self.csv.n_rows, "wall_s": self.wall(),
+            "config": self.config.to_dict(),
+        }
+
+        def write_state(path: str) -> None:
+            with open(path, "wb") as fh:
+                pickle.dump(state, fh, protocol=pickle.HIGHEST_PROTOCOL)
+
+        writers = {"model.zip": model.save, "replay_buffer.pkl": model.save_replay_buffer,
+                   "state.pkl": write_state,
+                   "eval.csv": lambda path: _write_eval_csv(Path(path), self.history)}
+        if getattr(self, "new_best", False):
+            writers["best_model.zip"] = model.save
+        elif self.best_file is not None:
+            writers["best_model.zip"] = lambda path, src=self.best_file: shutil.copyfile(src,
+                                                                                         path)
+        self.new_best = False
+        written = self.run.write(model.num_timesteps, writers, publish=_PUBLISHED)
+        if written.file("best_model.zip").is_file():
+            self.best_file = written.file("best_model.zip")
+
+    # ------------------------------------------------------------------ the SB3 callback
+    def callback(self, progress: bool):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        loop, config = self, self.config
+
+        class Monitor(BaseCallback):
+            def _on_training_start(self) -> None:
+                if progress:
+                    from tqdm.auto import tqdm
+
+                    loop.bar = tqdm(total=config.total_timesteps, initial=self.model.num_timesteps,
+                                    desc=config.name, unit="step", dynamic_ncols=True)
+
+            def _on_rollout_start(self) -> None:
+                if self.model.num_timesteps >= loop.next_eval:
+                    loop.evaluate()
+                    loop.checkpoint()
+                if loop.stop_requested:
+                    loop.checkpoint()
+                    raise TrainingInterrupted(loop.run.path, self.model.num_timesteps)
+
+            def _on_step(self) -> bool:
+                for info in self.locals["infos"]:
+                    ep = info.get("episode")
+                    if ep is not None:
+                        loop.episodes.append(ep)
+                if loop.bar is not None:
+                    loop.bar.n = min(self.num_timesteps, config.total_timesteps)
+                return True
+
+        return Monitor()
+
+    def close_bar(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
             self.bar = None
 
-        def _on_training_start(self):
-            if progress:
-                from tqdm.auto import tqdm
 
-                self.bar = tqdm(total=config.total_timesteps, initial=model.num_timesteps,
-                                desc=config.name, unit="step", dynamic_ncols=True)
+def _appending_csv(path: Path, keep_rows: int):
+    """A :class:`_AppendingCSV` (a subclass of SB3's ``KVWriter``, built on first use so that
+    importing this module does not import SB3)."""
+    from stable_baselines3.common.logger import KVWriter
 
-        def _on_step(self) -> bool:
-            for info in self.locals["infos"]:
-                ep = info.get("episode")
-                if ep is not None:
-                    self.episodes.append(ep)
-            if self.bar is not None:
-                self.bar.n = min(self.num_timesteps, config.total_timesteps)
-            if self.num_timesteps >= self.next_eval:
-                self.next_eval += config.eval_every
-                self._evaluate()
-            return True
+    global _AppendingCSV
+    if _AppendingCSV is None:
+        _AppendingCSV = type("_AppendingCSV", (_AppendingCSVBase, KVWriter), {})
+    return _AppendingCSV(path, keep_rows)
 
-        def _evaluate(self):
-            if self.episodes:
-                eps = list(self.episodes)
-                steps = sum(e["l"] for e in eps)
-                self.logger.record("rollout/ep_return", float(np.mean([e["r"] for e in eps])))
-                self.logger.record("rollout/arrival_rate", float(np.mean([e["arrived"]
-                                                                          for e in eps])))
-                self.logger.record("rollout/failure_pct",
-                                   100.0 * sum(e["failures"] for e in eps) / max(steps, 1))
-                self.logger.record("rollout/switches", float(np.mean([e["switches"]
-                                                                      for e in eps])))
-            result = evaluate_greedy(model, env_fn, seeds)
-            row = {"timesteps": self.num_timesteps, **result.as_dict(),
-                   "wall_s": time.perf_counter() - started + previous_wall,
-                   "exploration_rate": model.exploration_rate}
-            history.append(row)
-            for key, value in result.as_dict().items():
-                self.logger.record(f"eval/{key}", value)
-            self.logger.dump(self.num_timesteps)
-            _write_eval_csv(eval_csv, history)
-            score = (result.arrival_rate, result.episode_return)
-            if score > self.best:
-                self.best = score
-                atomic_write(run_dir / "best_model.zip", model.save)
-            atomic_write(model_path, model.save)
-            atomic_write(buffer_path, model.save_replay_buffer)
-            if self.bar is not None:
-                self.bar.set_postfix(eval_arrival=f"{result.arrival_rate:.2f}",
-                                     fail=f"{result.failure_pct:.1f}%",
-                                     eps=f"{model.exploration_rate:.2f}")
 
-        def _on_training_end(self):
-            if self.bar is not None:
-                self.bar.close()
+_AppendingCSV = None
 
-    previous_wall = history[-1]["wall_s"] if history else 0.0
-    started = time.perf_counter()
-    remaining = config.total_timesteps - model.num_timesteps
-    if remaining > 0:
-        model.learn(remaining, callback=Monitor(), reset_num_timesteps=False,
-                    progress_bar=False)
-    atomic_write(model_path, model.save)
-    venv.close()
-    return run_dir
+
+class _AppendingCSVBase:
+    """SB3's CSV log (``progress.csv``) continued across resumes: the first ``keep_rows`` data
+    rows of an existing file are kept (those the checkpoint had seen; later rows came from a
+    session that was killed and are written again), new rows are appended. Keys as in SB3's
+    ``CSVOutputFormat``: a new key widens the header and every earlier row."""
+
+    def __init__(self, path: Path, keep_rows: int) -> None:
+        from stable_baselines3.common.logger import CSVOutputFormat
+
+        lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
+        header, rows = (lines[0], lines[1:1 + keep_rows]) if lines and keep_rows else ("", [])
+        rows = [r for r in rows if r.endswith("\n")]
+        atomic_write_text(path, header + "".join(rows))
+        self._format = CSVOutputFormat.__new__(CSVOutputFormat)
+        self._format.file = open(path, "r+")  # noqa: SIM115 - closed by close()
+        self._format.file.seek(0, os.SEEK_END)
+        self._format.keys = header.rstrip("\n").split(",") if header else []
+        self._format.separator, self._format.quotechar = ",", '"'
+        self.n_rows = len(rows)
+
+    def write(self, key_values, key_excluded, step: int = 0) -> None:
+        self._format.write(key_values, key_excluded, step)
+        self.n_rows += 1
+
+    def close(self) -> None:
+        self._format.close()
+
+
+def summary(run_dir: str | os.PathLike) -> str:
+    """The final and the best greedy evaluation of a run and where their models are."""
+    run_dir = Path(run_dir)
+    rows = _read_eval_csv(run_dir / "eval.csv")
+    if not rows:
+        return f"run {run_dir}: no evaluation yet"
+
+    def line(row: dict) -> str:
+        return (f"step {int(row['timesteps'])}: arrival {row['arrival_rate']:.3f}, radio "
+                f"failures {row['failure_pct']:.2f} %, switches {row['switches']:.2f}, return "
+                f"{row['episode_return']:.2f}")
+
+    best = max(rows, key=lambda r: (r["arrival_rate"], r["episode_return"]))
+    return "\n".join([f"run {run_dir} ({len(rows)} evaluations in {run_dir / 'eval.csv'})",
+                      f"  final  {line(rows[-1])}  -> {run_dir / 'model.zip'}",
+                      f"  best   {line(best)}  -> {run_dir / 'best_model.zip'}"])
 
 
 _EVAL_FIELDS = ("timesteps", "arrival_rate", "failure_pct", "switches", "mission_steps",
