@@ -165,10 +165,7 @@ def train_eval(spec: dict, out_dir: Path) -> dict:
     config = TrainConfig.from_dict(spec["train"])
     run_dir = train(config, runs_dir=out_dir / "runs", resume=True, progress=False)
     train_wall = time.perf_counter() - started
-    checkpoint = spec.get("checkpoint", "final")
-    if checkpoint not in ("final", "best"):
-        raise ValueError(f"checkpoint must be 'final' or 'best', got {checkpoint!r}")
-    policy = TrainedPolicy.load(run_dir, best=checkpoint == "best")
+    policy = TrainedPolicy.load(run_dir, checkpoint=spec.get("checkpoint", "final"))
     method = spec.get("method", config.band_policy)
     rows, traced = [], []
     for ev in spec.get("evals") or [{"name": "default"}]:

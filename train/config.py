@@ -93,6 +93,14 @@ class TrainConfig:
     """CPU threads for torch (1 is fastest for these small networks)."""
 
     def __post_init__(self) -> None:
+        self._check_types()
+        if (not self.name or self.name in (".", "..") or "/" in self.name or "\\" in self.name
+                or "\0" in self.name):
+            raise ValueError(f"train config name must be a plain folder name (no '/', '\\', "
+                             f"'.' or '..'), got {self.name!r}")
+        if self.obs_features is not None and not self.obs_features:
+            raise ValueError("train config obs_features must list at least one feature (null "
+                             "gives the paper's state)")
         positive = ("n_uavs", "total_timesteps", "n_copies", "buffer_size", "batch_size", "n_steps",
                     "train_freq", "gradient_steps", "target_update_interval", "eval_every",
                     "n_eval_episodes", "torch_threads")
@@ -126,6 +134,31 @@ class TrainConfig:
         if not self.net_arch or not all(isinstance(w, int) and w > 0 for w in self.net_arch):
             raise ValueError(f"train config net_arch must list positive widths, got "
                              f"{self.net_arch!r}")
+
+    def _check_types(self) -> None:
+        """Each field has its annotated type (ints for int fields, finite numbers for float
+        fields, lists for list fields...), so a value such as ``learning_rate="abc"`` from
+        ``--set`` is named instead of failing later."""
+        import math
+
+        checks = {
+            "int": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
+            "float": (lambda v: isinstance(v, int | float) and not isinstance(v, bool)
+                      and math.isfinite(v), "a finite number"),
+            "str": (lambda v: isinstance(v, str), "a string"),
+            "list": (lambda v: isinstance(v, list | tuple), "a list"),
+            "dict": (lambda v: isinstance(v, dict), "a mapping"),
+            "list | None": (lambda v: v is None or isinstance(v, list | tuple), "a list or null"),
+        }
+        for f in fields(self):
+            check = checks.get(str(f.type))
+            value = getattr(self, f.name)
+            if check is not None and not check[0](value):
+                raise ValueError(f"train config {f.name} must be {check[1]}, got {value!r}")
+        if self.obs_features is not None and not all(isinstance(v, str)
+                                                     for v in self.obs_features):
+            raise ValueError(f"train config obs_features must list feature names, got "
+                             f"{self.obs_features!r}")
 
     # ------------------------------------------------------------------ (de)serialisation
     def to_dict(self) -> dict[str, Any]:

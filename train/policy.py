@@ -23,21 +23,28 @@ class TrainedPolicy:
         self.config = config
 
     @classmethod
-    def load(cls, path: str | Path, best: bool = True) -> TrainedPolicy:
-        """From a run directory (``best_model.zip`` or ``model.zip``) or a ``.zip`` file."""
+    def load(cls, path: str | Path, checkpoint: str = "final") -> TrainedPolicy:
+        """From a run directory or a ``.zip`` file.
+
+        In a run directory ``checkpoint="final"`` (default) loads ``model.zip``, the model at
+        the end of training — the one the evaluation grids score (``eval.tasks.train_eval``) —
+        and ``checkpoint="best"`` loads ``best_model.zip``, the best greedy evaluation of the
+        training loop (on its own seeds, ``eval_seed_base + i``).
+        """
         from train.config import TrainConfig
         from train.double_dqn import DoubleDQN
 
+        if checkpoint not in ("final", "best"):
+            raise ValueError(f"checkpoint must be 'final' or 'best', got {checkpoint!r}")
         path = Path(path)
         config = None
         if path.is_dir():
             if (path / "config.json").is_file():
                 config = TrainConfig.from_dict(json.loads((path / "config.json").read_text()))
-            candidates = ["best_model.zip", "model.zip"] if best else ["model.zip"]
-            found = [path / c for c in candidates if (path / c).is_file()]
-            if not found:
-                raise ValueError(f"no model.zip or best_model.zip in run directory {path}")
-            path = found[0]
+            name = "model.zip" if checkpoint == "final" else "best_model.zip"
+            if not (path / name).is_file():
+                raise ValueError(f"no {name} in run directory {path} (no checkpoint yet?)")
+            path = path / name
         elif not path.is_file():
             raise ValueError(f"no such model file or run directory: {str(path)!r}")
         return cls(DoubleDQN.load(path, device="cpu"), config)
@@ -58,5 +65,6 @@ class RandomPolicy:
         return self.rng.integers(self.n_actions, size=n), state
 
 
-def load_policy(path: str | Path) -> TrainedPolicy:
-    return TrainedPolicy.load(path)
+def load_policy(path: str | Path, checkpoint: str = "final") -> TrainedPolicy:
+    """:meth:`TrainedPolicy.load` (the final model by default)."""
+    return TrainedPolicy.load(path, checkpoint)

@@ -431,8 +431,9 @@ class _Loop:
                 if self.model.num_timesteps >= loop.next_eval:
                     loop.evaluate()
                     loop.checkpoint()
-                if loop.stop_requested:
+                elif loop.stop_requested:
                     loop.checkpoint()
+                if loop.stop_requested:
                     raise TrainingInterrupted(loop.run.path, self.model.num_timesteps)
 
             def _on_step(self) -> bool:

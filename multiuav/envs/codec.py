@@ -65,6 +65,9 @@ class ObservationCodec:
     """Builds the shared Box once and encodes the simulator state into it."""
 
     def __init__(self, scenario: Scenario, features: tuple[str, ...], n_neighbours: int) -> None:
+        if not features:
+            raise ValueError(f"obs_features must name at least one feature of {FEATURES} "
+                             "(None gives the paper's state)")
         unknown = [f for f in features if f not in FEATURES]
         if unknown:
             raise ValueError(f"unknown observation feature {unknown[0]!r}; known: {FEATURES}")

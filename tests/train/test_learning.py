@@ -20,7 +20,7 @@ def test_tiny_smart_learns_to_arrive(tmp_path):
     run_dir = train(config, runs_dir=tmp_path, progress=False)
     env_fn = make_env_fn(config)
     seeds = range(config.eval_seed_base, config.eval_seed_base + config.n_eval_episodes)
-    learned = evaluate_greedy(TrainedPolicy.load(run_dir), env_fn, seeds)
+    learned = evaluate_greedy(TrainedPolicy.load(run_dir, checkpoint="best"), env_fn, seeds)
     random = evaluate_greedy(RandomPolicy(12, seed=0), env_fn, seeds)
     print(f"tiny_smart: greedy arrival {learned.arrival_rate:.2f} "
           f"(random {random.arrival_rate:.2f}), failures {learned.failure_pct:.1f} % "

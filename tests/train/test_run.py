@@ -65,8 +65,13 @@ def test_run_folder_resume_and_policy(tmp_path):
     config = quick()
     run_dir = train(config, runs_dir=tmp_path, progress=False)
     for name in ("config.json", "scenario.json", "meta.json", "model.zip", "best_model.zip",
-                 "replay_buffer.pkl", "eval.csv", "progress.csv"):
+                 "eval.csv", "progress.csv"):
         assert (run_dir / name).is_file(), name
+    latest = sorted((run_dir / "checkpoints").iterdir())[-1]
+    assert latest.name == f"{3000:012d}"
+    for name in ("model.zip", "replay_buffer.pkl", "state.pkl", "eval.csv", "best_model.zip",
+                 "manifest.json"):
+        assert (latest / name).is_file(), name
     assert list(run_dir.glob("events.out.tfevents.*"))
     meta = json.loads((run_dir / "meta.json").read_text())
     assert {"multiuav", "git_commit", "torch", "stable_baselines3"} <= set(meta)
@@ -76,12 +81,12 @@ def test_run_folder_resume_and_policy(tmp_path):
     for column in ("eval/arrival_rate", "eval/failure_pct", "rollout/exploration_rate",
                    "train/loss"):
         assert column in progress_header
-    assert not list(run_dir.glob("*.tmp"))
+    assert not list(run_dir.rglob("*.tmp-*"))
 
     # an existing run is never overwritten; resuming needs the same config
     with pytest.raises(ValueError, match="already holds a run"):
         train(config, runs_dir=tmp_path, progress=False)
-    with pytest.raises(ValueError, match=r"config\.json differs"):
+    with pytest.raises(ValueError, match=r"config\.json differs.*learning_rate"):
         train(config.replace(learning_rate=1e-3), runs_dir=tmp_path, resume=True,
               progress=False)
     longer = config.replace(total_timesteps=5_000)
@@ -90,7 +95,10 @@ def test_run_folder_resume_and_policy(tmp_path):
     rows = list(csv.DictReader((run_dir / "eval.csv").open()))
     assert [int(float(r["timesteps"])) for r in rows] == [1000, 2000, 3000, 4000, 5000]
 
-    policy = TrainedPolicy.load(run_dir)
+    policy = TrainedPolicy.load(run_dir)  # the final model.zip
+    assert TrainedPolicy.load(run_dir, checkpoint="best").model is not None
+    with pytest.raises(ValueError, match="checkpoint must be 'final' or 'best'"):
+        TrainedPolicy.load(run_dir, checkpoint="last")
     env = make_env_fn(config)()
     obs, _ = env.reset(seed=0)
     actions, state = policy.predict(obs["uav_0"][None])
