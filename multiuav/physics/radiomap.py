@@ -7,14 +7,25 @@ fading, noise figure or episode settings never forces a rebuild.
 
 Cache: ``<cache_dir>/radiomap-v<FORMAT>-<key>.npz`` where ``cache_dir`` is
 ``$MULTIUAV_CACHE_DIR``, else ``$XDG_CACHE_HOME/multiuav``, else ``~/.cache/multiuav``. Files are
-written atomically (temporary file + ``os.replace``); a file that is corrupt, truncated, of
-another format version or of another key is reported with a warning and rebuilt. Within one
-process every env of a scenario shares one :class:`RadioMap` (read-only arrays); a pickled map
-carries the scenario, not the arrays, and is re-fetched from the cache when unpickled.
+written atomically (temporary file + ``os.replace``, mode 0o666 minus the umask, so a shared
+cache folder works for every user the umask lets in); a file that is corrupt, truncated, of
+another format version or of another key is reported with a warning and rebuilt. A cache that
+cannot be written (read-only folder, full disk, a folder where the file should be) gives one
+:class:`RadioMapCacheWarning` per folder and process; the map is then used from memory.
+Temporary files that killed processes left in the cache folder are removed on the first save
+into it.
+
+Within one process every env of a scenario shares one :class:`RadioMap` (read-only arrays); a
+pickled map carries the scenario, not the arrays, and is re-fetched from the cache when
+unpickled. The process keeps at most :func:`max_maps` maps (least recently used first out;
+``$MULTIUAV_MAX_MAPS``, default 4, or :func:`set_max_maps`): a paper-size map is ~100 MB, and a
+grid worker that runs many scenario variants would otherwise keep all of them. An evicted map
+stays alive as long as an env holds it.
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import hashlib
@@ -31,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from multiuav.config import Scenario
-from multiuav.fileio import atomic_write
+from multiuav.fileio import atomic_write, remove_stale_temps
 from multiuav.physics.channel import shadowing_sigma_db, uma_av_los_probability
 from multiuav.physics.linkbudget import band_mean_rsrp_dbm, db_to_linear, scenario_los
 from multiuav.physics.scene import (
@@ -51,8 +62,10 @@ __all__ = [
     "clear_memory_cache",
     "default_cache_dir",
     "get_radio_map",
+    "max_maps",
     "radio_map_key",
     "radio_map_key_fields",
+    "set_max_maps",
 ]
 
 #: Bump whenever the arrays or their meaning change: old cache files are then rebuilt.
@@ -244,12 +257,49 @@ def _make_map(scenario, axes, rsrp, serving_rsrp, serving_cell, los, seconds, ca
 
 # --------------------------------------------------------------------------- cache
 
-_MEMORY: dict[str, RadioMap] = {}
+_MEMORY: collections.OrderedDict[str, RadioMap] = collections.OrderedDict()
+_DEFAULT_MAX_MAPS = 4
+_max_maps: int | None = None
+_UNWRITABLE: set[str] = set()  # cache folders already reported as not writable
+_CLEANED: set[str] = set()  # cache folders whose stale temporary files were removed
 
 
 def clear_memory_cache() -> None:
     """Forget the radio maps shared in this process (disk files are kept)."""
     _MEMORY.clear()
+    _UNWRITABLE.clear()
+
+
+def max_maps() -> int:
+    """How many radio maps this process keeps in memory: :func:`set_max_maps`, else
+    ``$MULTIUAV_MAX_MAPS``, else 4."""
+    if _max_maps is not None:
+        return _max_maps
+    text = os.environ.get("MULTIUAV_MAX_MAPS")
+    if not text:
+        return _DEFAULT_MAX_MAPS
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ValueError(f"MULTIUAV_MAX_MAPS must be an integer >= 1, got {text!r}")
+    return value
+
+
+def set_max_maps(n: int | None) -> None:
+    """Keep at most ``n`` radio maps in memory (None: back to ``$MULTIUAV_MAX_MAPS`` / 4)."""
+    global _max_maps
+    if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+        raise ValueError(f"max_maps must be an integer >= 1 or None, got {n!r}")
+    _max_maps = n
+    _evict()
+
+
+def _evict() -> None:
+    limit = max_maps()
+    while len(_MEMORY) > limit:
+        _MEMORY.popitem(last=False)
 
 
 def cache_path(scenario: Scenario, cache_dir: str | os.PathLike | None = None) -> Path:
@@ -267,11 +317,12 @@ def get_radio_map(
     """The radio map of ``scenario``: from this process, else from disk, else built and saved."""
     key = radio_map_key(scenario)
     if key in _MEMORY:
+        _MEMORY.move_to_end(key)
         return _MEMORY[key]
     cache_dir_str = None if cache_dir is None else str(cache_dir)
     path = cache_path(scenario, cache_dir)
     radio_map = None
-    if use_disk and path.exists():
+    if use_disk and path.exists() and not path.is_dir():
         try:
             radio_map = _load(path, scenario, key, cache_dir_str)
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
@@ -284,9 +335,31 @@ def get_radio_map(
         built = build_radio_map(scenario, progress=progress)
         radio_map = dataclasses.replace(built, cache_dir=cache_dir_str)
         if use_disk:
-            _save_atomic(path, radio_map)
+            _save_or_warn(path, radio_map)
     _MEMORY[key] = radio_map
+    _evict()
     return radio_map
+
+
+def _save_or_warn(path: Path, radio_map: RadioMap) -> None:
+    """Save into the cache; if it cannot be written, warn once per folder and go on."""
+    folder = str(path.parent)
+    if folder in _UNWRITABLE:
+        return
+    if folder not in _CLEANED:
+        _CLEANED.add(folder)
+        remove_stale_temps(path.parent)
+    try:
+        if path.is_dir():
+            raise IsADirectoryError(f"{path} is a directory")
+        _save_atomic(path, radio_map)
+    except OSError as exc:
+        _UNWRITABLE.add(folder)
+        warnings.warn(
+            f"radio map cache {folder!r} cannot be written ({exc}); using the map from memory "
+            "(it is rebuilt in every new process: set MULTIUAV_CACHE_DIR to a writable folder)",
+            RadioMapCacheWarning, stacklevel=3,
+        )
 
 
 def _save_atomic(path: Path, radio_map: RadioMap) -> None:

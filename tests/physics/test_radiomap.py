@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import pickle
 import warnings
 
@@ -216,3 +217,58 @@ def test_index_of_rejects_off_lattice_points(tmp_path):
         radio_map.index_of([[15.0, 20.0, 70.0]])
     with pytest.raises(ValueError, match="not lattice points"):
         radio_map.index_of([[10.0, 20.0, 130.0]])
+
+
+# --------------------------------------------------------------------------- reliability (issue 12)
+
+
+def test_unwritable_cache_warns_once_and_runs_from_memory(tmp_path):
+    scenario = get_scenario("tiny")
+    blocked = tmp_path / "blocked"
+    blocked.mkdir()
+    rm.cache_path(scenario, blocked).mkdir()  # a folder where the file should be
+    with pytest.warns(rm.RadioMapCacheWarning, match="cannot be written") as caught:
+        radio_map = rm.get_radio_map(scenario, cache_dir=blocked)
+        rm._MEMORY.clear()  # a second build in the same folder: no second warning
+        rm.get_radio_map(scenario, cache_dir=blocked)
+    assert len([w for w in caught if issubclass(w.category, rm.RadioMapCacheWarning)]) == 1
+    assert radio_map.rsrp_dbm.shape[1:4] == radio_map.shape
+    not_a_folder = tmp_path / "file"
+    not_a_folder.write_text("x")
+    rm.clear_memory_cache()
+    with pytest.warns(rm.RadioMapCacheWarning, match="cannot be written"):
+        rm.get_radio_map(scenario, cache_dir=not_a_folder / "cache")
+
+
+def test_stale_temporary_files_are_removed_and_modes_follow_the_umask(tmp_path):
+    scenario = get_scenario("tiny")
+    stale = tmp_path / f"radiomap-v1-x.npz.tmp-{2**22 + 1}-abc.npz"  # pid above pid_max
+    stale.write_bytes(b"\0" * 100)
+    mine = tmp_path / f"radiomap-v1-y.npz.tmp-{os.getpid()}-abc.npz"  # a live writer's
+    mine.write_bytes(b"\0")
+    old = os.umask(0o022)
+    try:
+        rm.get_radio_map(scenario, cache_dir=tmp_path)
+    finally:
+        os.umask(old)
+    assert not stale.exists() and mine.exists()
+    assert rm.cache_path(scenario, tmp_path).stat().st_mode & 0o777 == 0o644
+
+
+def test_memory_cache_keeps_the_most_recent_maps(monkeypatch):
+    scenarios = [get_scenario("tiny", {"seed": s}) for s in range(3)]
+    rm.set_max_maps(2)
+    try:
+        first = rm.get_radio_map(scenarios[0], use_disk=False)
+        rm.get_radio_map(scenarios[1], use_disk=False)
+        assert rm.get_radio_map(scenarios[0], use_disk=False) is first  # now most recent
+        rm.get_radio_map(scenarios[2], use_disk=False)  # evicts scenario 1
+        assert set(rm._MEMORY) == {rm.radio_map_key(scenarios[0]),
+                                   rm.radio_map_key(scenarios[2])}
+    finally:
+        rm.set_max_maps(None)
+    monkeypatch.setenv("MULTIUAV_MAX_MAPS", "7")
+    assert rm.max_maps() == 7
+    monkeypatch.setenv("MULTIUAV_MAX_MAPS", "none")
+    with pytest.raises(ValueError, match="MULTIUAV_MAX_MAPS"):
+        rm.max_maps()
