@@ -8,7 +8,12 @@ A grid is a list of :class:`Cell` s. A cell names a *cell function* by its impor
 cell succeeded. The cell's **key** is a hash of the function
 name, the spec, the multiuav version and :data:`GRID_FORMAT`, so a cell is recomputed exactly when
 something that produced it changed. Results live in ``<cache_dir>/<key>/`` — ``result.json``
-(written last: its presence means done) and the listed files — whichever backend computed them:
+(written last: its presence means done; ``file_records`` in it gives each listed file's size and
+sha256) and the listed files — whichever backend computed them. A cached cell whose files are
+missing or do not match their records is recomputed with a warning that names the cell (cells
+cached before the records existed are checked for presence only). A worker holds a lock
+(:class:`multiuav.fileio.FileLock`) on ``<work_dir>/<key>.lock`` while it computes, so two drivers
+sharing a cache never compute one cell in one folder at once.
 
 * ``serial``: in this process, one after the other;
 * ``local`` (default): a pool of ``workers`` spawned processes on this machine;
@@ -42,7 +47,13 @@ from pathlib import Path
 from typing import Any
 
 import multiuav
-from multiuav.fileio import atomic_write_bytes, atomic_write_text
+from multiuav.fileio import (
+    FileLock,
+    atomic_write_bytes,
+    atomic_write_text,
+    check_files,
+    remove_stale_temps,
+)
 
 __all__ = [
     "BACKENDS",
@@ -126,12 +137,18 @@ def load_cell(cache_dir: str | os.PathLike, cell: Cell) -> dict | None:
         return None
     try:
         result = json.loads(path.read_text())
-        missing = [f for f in result.get("files", []) if not (directory / f).is_file()]
-        if missing:
-            raise ValueError(f"missing files {missing}")
-    except (OSError, ValueError) as exc:
-        print(f"warning: cache cell {directory} is corrupt ({exc}); recomputing it",
-              file=sys.stderr)
+        records = result.get("file_records")
+        if records is None:  # cached before the records existed
+            records = {}
+            missing = [f for f in result.get("files", []) if not (directory / f).is_file()]
+            if missing:
+                raise ValueError(f"missing files {missing}")
+        problems = check_files(directory, records)
+        if problems:
+            raise ValueError("; ".join(problems))
+    except (OSError, ValueError, TypeError, AttributeError) as exc:
+        print(f"warning: cache cell {cell.label or cell.key} ({directory}) is corrupt ({exc}); "
+              "recomputing it", file=sys.stderr)
         return None
     return result
 
@@ -140,10 +157,13 @@ def _store(cache_dir: Path, cell: Cell, payload: dict) -> Path:
     """Write a worker's files then ``result.json`` (last, atomically) into the cache."""
     directory = cache_dir / cell.key
     directory.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(directory)
     for name, data in payload["files"].items():
         atomic_write_bytes(directory / name, data)
+    records = {name: {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+               for name, data in payload["files"].items()}
     result = {**payload["result"], "key": cell.key, "fn": cell.fn, "label": cell.label,
-              "spec": cell.spec}
+              "spec": cell.spec, "file_records": records}
     atomic_write_text(directory / RESULT_FILE, json.dumps(result, indent=1))
     return directory
 
@@ -167,14 +187,13 @@ def execute_cell(fn: str, spec: dict, work_dir: str) -> dict:
     try:
         out = Path(work_dir)
         out.mkdir(parents=True, exist_ok=True)
-        lock = _lock(out)
+        lock = FileLock(f"{out}.lock", f"grid cell {out.name} (folder {out})").acquire()
         result = _resolve(fn)(dict(spec), out)
         if not isinstance(result, dict):
             raise TypeError(f"cell function {fn} returned {type(result).__name__}, not a dict")
         files = {name: (out / name).read_bytes() for name in result.get("files", [])}
         json.dumps(result, allow_nan=True)  # must be JSON-able
         shutil.rmtree(out, ignore_errors=True)
-        Path(f"{out}.lock").unlink(missing_ok=True)
         return {"ok": True, "result": result, "files": files, "error": None,
                 "wall_s": time.perf_counter() - started}
     except BaseException as exc:  # reported to the driver, never swallowed
@@ -184,24 +203,7 @@ def execute_cell(fn: str, spec: dict, work_dir: str) -> dict:
                 "wall_s": time.perf_counter() - started}
     finally:
         if lock is not None:
-            lock.close()
-
-
-def _lock(folder: Path):
-    """Hold an exclusive lock on ``<folder>.lock`` while a cell computes in ``folder``, so two
-    drivers sharing a cache never train the same cell in the same folder at once."""
-    fh = open(f"{folder}.lock", "w")  # noqa: SIM115 - held until the cell ends
-    try:
-        import fcntl
-
-        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except ImportError:  # not POSIX: no locking
-        pass
-    except BlockingIOError:
-        fh.close()
-        raise RuntimeError(f"another process is computing this cell right now (lock "
-                           f"{folder}.lock); wait for it or stop it") from None
-    return fh
+            lock.release()
 
 
 def _die_with_parent() -> None:

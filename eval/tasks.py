@@ -96,7 +96,12 @@ def collect(results, name: str) -> list[dict]:
     rows = []
     for r in results:
         if r.ok and name in r.result.get("files", []):
-            rows += read_csv(r.directory / name)
+            try:
+                rows += read_csv(r.directory / name)
+            except (OSError, ValueError, TypeError, csv.Error) as exc:
+                raise ValueError(f"grid cell {r.cell.label or r.cell.key}: cannot read {name} "
+                                 f"in {r.directory} ({exc}); remove that folder to recompute "
+                                 "the cell") from exc
     return rows
 
 

@@ -104,6 +104,22 @@ def test_corrupt_cache_cell_is_recomputed(tmp_path, capsys):
     assert run_grid(cells, tmp_path, backend="serial", progress=False)[0].status == "done"
 
 
+def test_cached_files_that_do_not_match_their_records_are_recomputed(tmp_path, capsys):
+    cells = [Cell("eval.grid:selfcheck_cell", {"seed": 3, "episodes": 2}, "edited cell")]
+    (first,) = run_grid(cells, tmp_path, backend="serial", progress=False)
+    episodes = first.directory / "episodes.csv"
+    good = episodes.read_bytes()
+    records = json.loads((first.directory / "result.json").read_text())["file_records"]
+    assert records["episodes.csv"]["size"] == len(good)
+    lines = good.decode().splitlines(keepends=True)
+    for damaged in ("".join(lines[:-1]), good.decode()[:-7]):  # a row removed; a torn line
+        episodes.write_text(damaged)
+        (again,) = run_grid(cells, tmp_path, backend="serial", progress=False)
+        assert again.status == "done"  # recomputed, not "cached"
+        assert "cache cell edited cell" in capsys.readouterr().err
+        assert episodes.read_bytes() == good
+
+
 def test_key_depends_on_function_and_spec():
     assert cell_key("a:b", {"x": 1}) == cell_key("a:b", {"x": 1})
     assert cell_key("a:b", {"x": 1}) != cell_key("a:b", {"x": 2})
@@ -181,16 +197,15 @@ def test_a_retried_training_cell_resumes_from_its_checkpoint(tmp_path, monkeypat
 
 
 def test_a_cell_being_computed_elsewhere_is_refused(tmp_path):
-    from eval.grid import _lock, execute_cell
+    from eval.grid import execute_cell
+    from multiuav.fileio import FileLock
 
     folder = tmp_path / "work" / "cell"
     folder.mkdir(parents=True)
-    held = _lock(folder)
-    try:
+    with FileLock(f"{folder}.lock"):
         out = execute_cell("eval.grid:noop_cell", {"i": 1}, str(folder))
-    finally:
-        held.close()
-    assert not out["ok"] and "another process is computing this cell" in out["error"]
+    assert not out["ok"] and f"grid cell cell (folder {folder}) is in use by another process " \
+        f"(pid {os.getpid()}" in out["error"]
     assert execute_cell("eval.grid:noop_cell", {"i": 1}, str(folder))["ok"]  # lock released
 
 
