@@ -304,6 +304,11 @@ class CityConfig(_Config):
                 _finite(f"{path}.boxes[{i}][{j}]", v)
             if row[2] <= 0 or row[3] <= 0 or row[4] < 0:
                 _fail(f"{path}.boxes[{i}]", "must have width, depth > 0 and height >= 0", row)
+        if self.path is not None and (not isinstance(self.path, str) or not self.path):
+            _fail(f"{path}.path", "must be a file name (a non-empty string) or null", self.path)
+        if self.path is not None and self.boxes:
+            _fail(f"{path}.boxes", "must be empty when path is set (give boxes either inline or "
+                  "in the file, not both)", self.boxes)
         if self.kind == "raster" and not self.path:
             _fail(f"{path}.path", "must name a height-map file when kind='raster'", self.path)
         if self.kind == "boxes" and self.path is None and not self.boxes:
@@ -379,7 +384,9 @@ class BandConfig(_Config):
     28 GHz fit) or ``"ci28"`` (NYU close-in). Antenna: ``n_rows`` × ``n_cols`` λ/2 panel on a
     TR 38.901 element; ``tilt_deg`` is the electrical down-tilt (positive below the horizon).
     ``beam``: ``"fixed"`` (tilt ``tilt_deg``, φ_scan = 0) or ``"steered"`` (a serving cell points
-    its beam at its UAV in elevation and azimuth, |φ_scan| ≤ ``max_scan_deg``). Fading:
+    its beam at its UAV in elevation and azimuth, |φ_scan| ≤ ``max_scan_deg``; its step cost
+    grows as N² with N UAVs, as every serving beam is evaluated at every UAV: about 12 s per
+    step at N = 4 000 on one core, against milliseconds with ``"fixed"``). Fading:
     Nakagami-m power with ``nakagami_m_los`` / ``nakagami_m_nlos``.
     """
 
@@ -404,6 +411,8 @@ class BandConfig(_Config):
         _positive(f"{path}.carrier_ghz", self.carrier_ghz)
         _positive(f"{path}.bandwidth_hz", self.bandwidth_hz)
         _finite(f"{path}.tx_power_dbm", self.tx_power_dbm)
+        if not -100 <= self.tx_power_dbm <= 100:  # beyond, linear powers overflow to inf / NaN
+            _fail(f"{path}.tx_power_dbm", "must be in [-100, 100] dBm", self.tx_power_dbm)
         _choice(f"{path}.pathloss_model", self.pathloss_model, self.PATHLOSS_MODELS)
         _int_at_least(f"{path}.n_rows", self.n_rows, 1)
         _int_at_least(f"{path}.n_cols", self.n_cols, 1)
@@ -507,7 +516,9 @@ class EpisodeConfig(_Config):
     ``destination_m``: one fixed destination for every UAV and episode, or ``None`` for a
     random destination per UAV (uniform over the lattice). Starts are uniform over lattice
     points whose horizontal Manhattan distance to the destination is in
-    [``start_min_manhattan_m``, ``start_max_manhattan_m``], at a uniform height level.
+    [``start_min_manhattan_m``, ``start_max_manhattan_m``], at a uniform height level. A start
+    never lies above or below the destination: a minimum below one lattice step counts as one
+    step (so ``start_min_manhattan_m = 0`` is valid and never draws the destination itself).
     """
 
     _path: ClassVar[str] = "episode"
@@ -595,6 +606,10 @@ class Scenario(_Config):
         for i, (x, y) in enumerate(self.network.du_xy_m):
             if not (0 <= x <= area.x_max_m and 0 <= y <= area.y_max_m):
                 _fail(f"{path}.network.du_xy_m[{i}]", "must lie inside the area", (x, y))
+        for i, (x, y, w, d, _) in enumerate(self.city.boxes):
+            if x >= area.x_max_m or y >= area.y_max_m or x + w <= 0 or y + d <= 0:
+                _fail(f"{path}.city.boxes[{i}]", "must overlap the area "
+                      f"[0, {area.x_max_m:g}] x [0, {area.y_max_m:g}] m", self.city.boxes[i])
         if self.episode.destination_m is not None:
             x, y, h = self.episode.destination_m
             inside = 0 <= x <= area.x_max_m and 0 <= y <= area.y_max_m

@@ -155,6 +155,13 @@ class City:
         Raises:
             ValueError: naming the file and line of a bad header, a bad row or a bad value.
         """
+        try:
+            return cls._from_csv(path, index_cell_m)
+        except UnicodeDecodeError as exc:
+            raise ValueError(f"{path}: not a UTF-8 text CSV file ({exc})") from None
+
+    @classmethod
+    def _from_csv(cls, path: str | PathLike[str], index_cell_m: float | None) -> City:
         rows: list[list[float]] = []
         # utf-8-sig: spreadsheet exports often start with a byte-order mark.
         with open(path, newline="", encoding="utf-8-sig") as handle:

@@ -72,13 +72,33 @@ def build_city(scenario: Scenario) -> City:
             keep_clear_xy_m=np.asarray(scenario.network.du_xy_m, dtype=float),
             clearance_m=cfg.du_clearance_m,
         )
+    area = scenario.area
     if cfg.kind == "boxes":
-        if cfg.path is not None:
-            return City.from_csv(cfg.path)
-        return City.from_boxes(np.asarray(cfg.boxes, dtype=float))
+        if cfg.path is None:
+            return City.from_boxes(np.asarray(cfg.boxes, dtype=float))
+        city = City.from_csv(cfg.path)
+        xywdh = city.to_xywdh()
+        outside = (xywdh[:, 0] >= area.x_max_m) | (xywdh[:, 1] >= area.y_max_m) | (
+            xywdh[:, 0] + xywdh[:, 2] <= 0) | (xywdh[:, 1] + xywdh[:, 3] <= 0)
+        if np.any(outside):
+            raise ValueError(f"scenario.city.path {cfg.path!r}: box {int(np.argmax(outside))} "
+                             f"({xywdh[np.argmax(outside)].tolist()}) lies wholly outside the "
+                             f"{area.x_max_m:g} x {area.y_max_m:g} m area")
+        return city
     # raster
     path = Path(cfg.path)  # type: ignore[arg-type]
-    heights = np.load(path) if path.suffix == ".npy" else np.loadtxt(path, delimiter=",", ndmin=2)
+    try:
+        heights = (np.load(path, allow_pickle=False) if path.suffix == ".npy"
+                   else np.loadtxt(path, delimiter=",", ndmin=2))
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
+        raise ValueError(f"scenario.city.path {str(path)!r}: not a height map (.npy or CSV of "
+                         f"heights): {exc}") from None
+    want = (round(area.y_max_m / cfg.raster_cell_m), round(area.x_max_m / cfg.raster_cell_m))
+    if np.shape(heights) != want:
+        raise ValueError(f"scenario.city.path {str(path)!r}: the height map has shape "
+                         f"{np.shape(heights)} (rows = y, columns = x) but the "
+                         f"{area.x_max_m:g} x {area.y_max_m:g} m area with raster_cell_m="
+                         f"{cfg.raster_cell_m:g} needs {want}")
     return City.from_height_raster(heights, cfg.raster_cell_m)
 
 

@@ -265,7 +265,8 @@ class Simulator:
         """Uniform over lattice points at Manhattan distance [min, max] of the destination
         (horizontal), at a uniform height level (MODEL §9). Rejection sampling, vectorised."""
         ep = self.scenario.episode
-        lo = int(np.ceil(ep.start_min_manhattan_m / self.step_m - 1e-9))
+        # at least one step: a start above or below the destination could be the destination
+        lo = max(1, int(np.ceil(ep.start_min_manhattan_m / self.step_m - 1e-9)))
         hi = int(np.floor(ep.start_max_manhattan_m / self.step_m + 1e-9))
         n = len(dest)
         pos = np.zeros((n, 3), dtype=np.int64)
