@@ -12,8 +12,8 @@ cache folder works for every user the umask lets in); a file that is corrupt, tr
 another format version or of another key is reported with a warning and rebuilt. A cache that
 cannot be written (read-only folder, full disk, a folder where the file should be) gives one
 :class:`RadioMapCacheWarning` per folder and process; the map is then used from memory.
-Temporary files that killed processes left in the cache folder are removed on the first save
-into it.
+Temporary files that killed processes left in the cache folder are removed when a process first
+uses it.
 
 Within one process every env of a scenario shares one :class:`RadioMap` (read-only arrays); a
 pickled map carries the scenario, not the arrays, and is re-fetched from the cache when
@@ -321,6 +321,9 @@ def get_radio_map(
         return _MEMORY[key]
     cache_dir_str = None if cache_dir is None else str(cache_dir)
     path = cache_path(scenario, cache_dir)
+    if use_disk and str(path.parent) not in _CLEANED:
+        _CLEANED.add(str(path.parent))
+        remove_stale_temps(path.parent)
     radio_map = None
     if use_disk and path.exists() and not path.is_dir():
         try:
@@ -346,9 +349,6 @@ def _save_or_warn(path: Path, radio_map: RadioMap) -> None:
     folder = str(path.parent)
     if folder in _UNWRITABLE:
         return
-    if folder not in _CLEANED:
-        _CLEANED.add(folder)
-        remove_stale_temps(path.parent)
     try:
         if path.is_dir():
             raise IsADirectoryError(f"{path} is a directory")

@@ -69,11 +69,11 @@ def reference(tmp_path_factory) -> Path:
     return train(short("ref"), runs_dir=tmp_path_factory.mktemp("ref"), progress=False)
 
 
-# begin@1: killed before any checkpoint (the run starts again from nothing); files@2: in the
-# middle of the second checkpoint's files; rename@2: complete but unpublished folder;
-# published@2: published, the run folder's copies not yet refreshed; manifest@3: in the final
-# checkpoint, after the training finished.
-@pytest.mark.parametrize("fault", ["begin@1", "files@2", "rename@2", "published@2",
+# files@1: killed while writing the first checkpoint (the run starts again from nothing);
+# files@2: in the middle of the second checkpoint's files; rename@2: complete but unpublished
+# folder; published@2: published, the run folder's copies not yet refreshed; manifest@3: in the
+# final checkpoint, after the training finished.
+@pytest.mark.parametrize("fault", ["files@1", "files@2", "rename@2", "published@2",
                                    "manifest@3"])
 def test_kill_during_checkpoint_then_resume_reproduces_the_run(tmp_path, reference, fault):
     config = short("killed")
@@ -81,8 +81,8 @@ def test_kill_during_checkpoint_then_resume_reproduces_the_run(tmp_path, referen
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == -signal.SIGKILL, err
     run_dir = tmp_path / "killed"
-    assert list((run_dir / "checkpoints").glob("*.tmp-*")) or fault in ("begin@1",
-                                                                         "published@2")
+    partial = list((run_dir / "checkpoints").glob("*.tmp-*"))
+    assert partial or fault == "published@2"
     train(config, runs_dir=tmp_path, resume=True, progress=False)
     assert same_params(reference, run_dir)
     assert evals(reference) == evals(run_dir)
