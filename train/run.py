@@ -1,12 +1,14 @@
 """One training run: parameter-shared Double DQN over the multiuav bridge, with its run folder.
 
 ``runs/<name>/`` holds ``config.json`` (the TrainConfig), ``scenario.json``, ``meta.json``
-(package version, git commit, library versions), ``model.zip`` (latest checkpoint),
-``replay_buffer.pkl`` (for resuming), ``best_model.zip`` (best greedy evaluation so far),
-``eval.csv`` (every evaluation), ``progress.csv`` and TensorBoard event files (SB3 logger:
-episode return, arrival rate, % radio failures, switches per episode, loss, ε).
-Every file is written atomically. ``train(config, resume=True)`` continues an interrupted run
-from its last checkpoint (same config required).
+(package version, git commit, library versions), ``model.zip`` (latest checkpoint's model),
+``best_model.zip`` (best greedy evaluation so far), ``eval.csv`` (every evaluation),
+``progress.csv`` and TensorBoard event files (SB3 logger: episode return, arrival rate, % radio
+failures, switches per episode, loss, ε), ``checkpoints/<step>/`` (:mod:`train.checkpoint`: the
+two newest complete checkpoints) and ``.lock`` while a process trains in it. Every file is
+written atomically. ``train(config, resume=True)`` continues an interrupted run from its last
+complete checkpoint exactly as the uninterrupted run would have gone on (same config, scenario
+and package version required unless ``force``).
 """
 
 from __future__ import annotations
