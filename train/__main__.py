@@ -44,7 +44,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="continue the run in its folder")
     parser.add_argument("--force", action="store_true",
                         help="with --resume: continue even if the config, scenario or package "
-                             "version changed since the run started")
+                             "version changed since the run started (the saved model keeps its "
+                             "hyperparameters; total_timesteps and evaluation settings apply)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--list", action="store_true", help="list the shipped configs")
     argv = list(sys.argv[1:] if argv is None else argv)

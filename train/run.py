@@ -24,6 +24,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -204,9 +205,12 @@ def train(config: TrainConfig, runs_dir: str | os.PathLike = "runs", resume: boo
 
     ``resume``: continue from the last complete checkpoint of ``<runs_dir>/<config.name>`` (or
     start it again if it has none); it refuses if the folder's config, scenario JSON or package
-    version differ, unless ``force``. Without ``resume`` a folder that holds a run is refused.
-    A finished run is left as it is. The run folder is locked while training (a second process
-    gets :class:`multiuav.fileio.LockedError`). ``handle_sigint``: the first Ctrl-C finishes the
+    version differ, unless ``force``. A forced resume continues the saved model, optimizer and
+    replay buffer with their saved hyperparameters; of the new config, ``total_timesteps`` and
+    the evaluation settings take effect (and it is saved as ``config.json``). Without
+    ``resume`` a folder that holds a run is refused. A finished run is left as it is.
+    The run folder is locked while training (a second process gets
+    :class:`multiuav.fileio.LockedError`). ``handle_sigint``: the first Ctrl-C finishes the
     current rollout, writes a checkpoint and raises :class:`TrainingInterrupted` (the second
     aborts at once; the last checkpoint is kept).
     """
@@ -240,10 +244,8 @@ def _train_locked(config, run, env_fn, scenario_json, resume, progress, force, h
 
     run_dir = run.path
     checkpoint = run.latest()
-    started_before = (run_dir / "config.json").is_file() or checkpoint is not None
-    if checkpoint is None and (run_dir / "model.zip").is_file():
-        raise ValueError(f"run directory {run_dir} holds a model.zip but no complete checkpoint "
-                         "(an older run layout, or files copied by hand); choose another --name")
+    started_before = checkpoint is not None or any(
+        (run_dir / name).is_file() for name in ("config.json", "model.zip"))
     if started_before and not resume:
         raise ValueError(f"run directory {run_dir} already holds a run; pass --resume to "
                          "continue it or choose another --name")
@@ -253,7 +255,12 @@ def _train_locked(config, run, env_fn, scenario_json, resume, progress, force, h
             raise ValueError(f"cannot resume {run_dir}: " + "; ".join(differences)
                              + " (use another --name, or --force to continue it anyway)")
     if checkpoint is None:  # a fresh start: remove what an attempt without checkpoint left
-        for stale in ("progress.csv", "eval.csv", "best_model.zip", "meta.json"):
+        if (run_dir / "model.zip").is_file():
+            warnings.warn(f"run directory {run_dir} has a model.zip but no complete checkpoint "
+                          "(killed before its first one, or an older run layout): training it "
+                          "again from the start", stacklevel=3)
+        for stale in ("progress.csv", "eval.csv", "model.zip", "best_model.zip",
+                      "replay_buffer.pkl", "meta.json"):
             (run_dir / stale).unlink(missing_ok=True)
         for events in run_dir.glob("events.out.tfevents.*"):
             events.unlink()

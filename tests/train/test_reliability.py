@@ -214,7 +214,9 @@ def test_a_run_without_checkpoint_restarts_and_names_cannot_escape(tmp_path):
     with pytest.raises(ValueError, match="differs"):  # config.json says 1200 steps
         train(short("fresh", total_timesteps=400), runs_dir=tmp_path, resume=True,
               progress=False)
-    train(short("fresh"), runs_dir=tmp_path, resume=True, progress=False)
+    (run_dir / "model.zip").write_bytes(b"an old layout's model")  # and no checkpoints/
+    with pytest.warns(UserWarning, match="no complete checkpoint.*from the start"):
+        train(short("fresh"), runs_dir=tmp_path, resume=True, progress=False)
     assert [int(float(r["timesteps"])) for r in evals(run_dir)] == [400, 800, 1200]
     assert not list(run_dir.glob("*.tmp-*"))
     with pytest.raises(ValueError, match="plain folder name"):
