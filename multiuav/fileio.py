@@ -108,11 +108,14 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def remove_stale_temps(directory: str | os.PathLike) -> list[Path]:
+def remove_stale_temps(directory: str | os.PathLike, min_age_s: float = 0.0) -> list[Path]:
     """Remove the temporary files (:func:`atomic_write`) and folders (``*.tmp-<pid>-*``) in
     ``directory`` whose process is no longer running; return what was removed. Files of live
-    processes (this one included) are kept; errors (another user's files) are ignored."""
+    processes (this one included) are kept; errors (another user's files) are ignored.
+    ``min_age_s``: keep entries modified more recently (a folder shared between machines: a pid
+    that is not running here may be running on another one)."""
     import shutil
+    import time
 
     removed = []
     try:
@@ -124,6 +127,8 @@ def remove_stale_temps(directory: str | os.PathLike) -> list[Path]:
         if match is None or _alive(int(match.group(1))):
             continue
         try:
+            if min_age_s > 0 and time.time() - entry.lstat().st_mtime < min_age_s:
+                continue
             if entry.is_dir() and not entry.is_symlink():
                 shutil.rmtree(entry)
             else:

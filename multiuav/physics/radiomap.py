@@ -13,7 +13,7 @@ another format version or of another key is reported with a warning and rebuilt.
 cannot be written (read-only folder, full disk, a folder where the file should be) gives one
 :class:`RadioMapCacheWarning` per folder and process; the map is then used from memory.
 Temporary files that killed processes left in the cache folder are removed when a process first
-uses it.
+uses it (once they are 10 minutes old: the folder may be shared by machines).
 
 Within one process every env of a scenario shares one :class:`RadioMap` (read-only arrays); a
 pickled map carries the scenario, not the arrays, and is re-fetched from the cache when
@@ -262,6 +262,9 @@ _DEFAULT_MAX_MAPS = 4
 _max_maps: int | None = None
 _UNWRITABLE: set[str] = set()  # cache folders already reported as not writable
 _CLEANED: set[str] = set()  # cache folders whose stale temporary files were removed
+#: A temporary file of a process not running here is removed once it is this old (the cache may
+#: be shared by machines, and a pid not running here may be writing on another machine).
+_STALE_TEMP_AGE_S = 600.0
 
 
 def clear_memory_cache() -> None:
@@ -323,7 +326,7 @@ def get_radio_map(
     path = cache_path(scenario, cache_dir)
     if use_disk and str(path.parent) not in _CLEANED:
         _CLEANED.add(str(path.parent))
-        remove_stale_temps(path.parent)
+        remove_stale_temps(path.parent, min_age_s=_STALE_TEMP_AGE_S)
     radio_map = None
     if use_disk and path.exists() and not path.is_dir():
         try:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import time
 import warnings
 
 import numpy as np
@@ -246,12 +247,16 @@ def test_stale_temporary_files_are_removed_and_modes_follow_the_umask(tmp_path):
     stale.write_bytes(b"\0" * 100)
     mine = tmp_path / f"radiomap-v1-y.npz.tmp-{os.getpid()}-abc.npz"  # a live writer's
     mine.write_bytes(b"\0")
+    fresh = tmp_path / f"radiomap-v1-z.npz.tmp-{2**22 + 1}-abc.npz"  # maybe another machine's
+    fresh.write_bytes(b"\0")
+    an_hour_ago = time.time() - 3600
+    os.utime(stale, (an_hour_ago, an_hour_ago))
     old = os.umask(0o022)
     try:
         rm.get_radio_map(scenario, cache_dir=tmp_path)
     finally:
         os.umask(old)
-    assert not stale.exists() and mine.exists()
+    assert not stale.exists() and mine.exists() and fresh.exists()
     assert rm.cache_path(scenario, tmp_path).stat().st_mode & 0o777 == 0o644
 
 
