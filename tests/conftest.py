@@ -3,29 +3,24 @@
 from __future__ import annotations
 
 import json
-import os
+from functools import cache
 from pathlib import Path
 
 import pytest
 
+#: The published test vectors of docs/MODEL.md §13, kept in the repository.
+TEST_VECTORS = Path(__file__).resolve().parent / "data" / "test_vectors.json"
 
-def find_shared_dir() -> Path:
-    """``shared/`` beside the repository (``$MULTIUAV_SHARED_DIR`` overrides)."""
-    if os.environ.get("MULTIUAV_SHARED_DIR"):
-        return Path(os.environ["MULTIUAV_SHARED_DIR"])
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        candidate = parent / "shared" / "test_vectors.json"
-        if candidate.is_file():
-            return candidate.parent
-    raise FileNotFoundError(
-        "shared/test_vectors.json not found beside the repository; set MULTIUAV_SHARED_DIR"
-    )
+
+@cache
+def load_vectors() -> dict:
+    """``tests/data/test_vectors.json`` as a dict (keys: docs/MODEL.md §13)."""
+    return json.loads(TEST_VECTORS.read_text())
 
 
 @pytest.fixture(scope="session")
 def vectors() -> dict:
-    return json.loads((find_shared_dir() / "test_vectors.json").read_text())
+    return load_vectors()
 
 
 @pytest.fixture(autouse=True)

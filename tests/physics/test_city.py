@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import json
 import math
-import os
-from functools import cache
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +16,7 @@ from multiuav.physics.city import (
     generate_p1410_city,
     p1410_los_probability,
 )
+from tests.conftest import load_vectors
 
 URBAN = P1410_PARAMETER_SETS["urban"]
 AREA_M = 2000.0
@@ -31,26 +28,6 @@ DU_HEIGHT_M = 25.0
 
 # ------------------------------------------------------------------------------------------------
 # helpers
-
-
-def _shared_dir() -> Path:
-    """The shared/ folder with MODEL.md and test_vectors.json: $MULTIUAV_SHARED_DIR, else the
-    first ``shared/`` found beside this file or one of its parent folders (the repository and
-    shared/ are siblings, locally and in CI)."""
-    if os.environ.get("MULTIUAV_SHARED_DIR"):
-        return Path(os.environ["MULTIUAV_SHARED_DIR"])
-    for parent in Path(__file__).resolve().parents:
-        if (parent / "shared" / "test_vectors.json").is_file():
-            return parent / "shared"
-    raise FileNotFoundError(
-        "shared/test_vectors.json not found above "
-        f"{Path(__file__).resolve().parent}; set MULTIUAV_SHARED_DIR"
-    )
-
-
-@cache
-def _test_vectors() -> dict:
-    return json.loads((_shared_dir() / "test_vectors.json").read_text())
 
 
 def reference_los(boxes: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
@@ -119,9 +96,9 @@ def test_parameter_sets_are_the_p1410_ones():
     }
 
 
-def test_p1410_closed_form_matches_shared_vectors():
-    # The shared vectors use the heights the generator draws: Rayleigh(15 m) cut at 50 m.
-    for case in _test_vectors()["p1410"]:
+def test_p1410_closed_form_matches_test_vectors():
+    # The test vectors use the heights the generator draws: Rayleigh(15 m) cut at 50 m.
+    for case in load_vectors()["p1410"]:
         p = p1410_los_probability(case["r"], 25.0, case["h_rx"], *URBAN, max_height_m=50.0)
         assert p == pytest.approx(case["p1410"], abs=1e-9), case
 
@@ -207,7 +184,7 @@ def test_hand_built_los_case(name, reverse, index_cell_m):
 
 
 def test_every_shared_unit_check_has_a_hand_built_case():
-    assert set(_test_vectors()["is_los_unit_checks"]) <= set(LOS_CASES)
+    assert set(load_vectors()["is_los_unit_checks"]) <= set(LOS_CASES)
 
 
 def test_empty_city_is_all_los():
