@@ -17,9 +17,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from multiuav.config import BAND_NAMES
+from multiuav.envs.parallel import RATE_INFO_KEYS
 from multiuav.physics.radiomap import radio_map_key
 
 __all__ = ["EpisodeRecord", "StepRecord", "rollout"]
+
+MMWAVE = BAND_NAMES.index("mmwave")
+RATE_SUB6, RATE_MMWAVE = RATE_INFO_KEYS
 
 
 @dataclass(frozen=True)
@@ -103,22 +108,22 @@ def rollout(
                                         deterministic=deterministic)
             obs, rew, _, _, infos = env.step(dict(zip(live, np.asarray(actions).tolist(),
                                                       strict=True)))
-            cells = [tuple(infos[a]["serving_cell"]) for a in live]
+            cells = [(infos[a]["serving_du"], infos[a]["serving_sector"]) for a in live]
             load = Counter(cells)  # n_k: UAVs each serving cell time-shares among this step
             for a, cell in zip(live, cells, strict=True):
                 info = infos[a]
                 load_sum[a] += load[cell]
                 ret[a] += rew[a]
                 rate_sum[a] += info["rate_bps"]
-                on_mmwave[a] += info["band"] == "mmwave"
+                on_mmwave[a] += info["band"] == MMWAVE
                 n_steps[a] += 1
                 last[a] = info
                 if trace:
                     x, y, h = info["position_m"]
                     steps_out.append(StepRecord(
-                        policy_name, seed, a, n_steps[a], x, y, h, info["band"],
-                        info["rate_bps"], info["rates_bps"]["sub6"],
-                        info["rates_bps"]["mmwave"], info["failure"], info["switched"],
+                        policy_name, seed, a, n_steps[a], x, y, h, BAND_NAMES[info["band"]],
+                        info["rate_bps"], info[RATE_SUB6], info[RATE_MMWAVE],
+                        info["failure"], info["switched"],
                         int(cell[0]), int(cell[1]), load[cell]))
         for a in agents:
             info, n = last[a], n_steps[a]

@@ -208,6 +208,8 @@ def bound_eval(spec: dict, out_dir: Path) -> dict:
     Spec as :func:`scripted_eval` (its ``band_policy`` is ignored).
     """
     from eval.rollouts import EpisodeRecord
+    from multiuav.config import BAND_NAMES
+    from multiuav.envs.parallel import RATE_INFO_KEYS
     from multiuav.physics.radiomap import radio_map_key
     from multiuav.policies import ShortestPathPolicy
 
@@ -229,7 +231,7 @@ def bound_eval(spec: dict, out_dir: Path) -> dict:
             actions, _ = policy.predict(obs["uav_0"][None])
             obs, _, _, _, infos = env.step({"uav_0": int(actions[0])})
             info = infos["uav_0"]
-            rates = info["rates_bps"]
+            rates = dict(zip(BAND_NAMES, (info[k] for k in RATE_INFO_KEYS), strict=True))
             other = "mmwave" if band == "sub6" else "sub6"
             if rates[band] < thresholds[band] and rates[other] >= thresholds[other]:
                 band, switches = other, switches + 1

@@ -1,16 +1,22 @@
 """multiuav: dual-band (sub-6 GHz / 28 GHz) cellular-connected UAVs, N of them, for RL research.
 
 >>> import multiuav
->>> env = multiuav.parallel_env("tiny", n_uavs=2)   # PettingZoo ParallelEnv (multiuav_v0)
+>>> env = multiuav.parallel_env("tiny", n_uavs=2)   # PettingZoo ParallelEnv (multiuav_v1)
 >>> aec = multiuav.env("tiny", n_uavs=2)            # the AEC form
 >>> import gymnasium as gym
->>> single = gym.make("multiuav/SingleUAV-v0", scenario="tiny")
+>>> single = gym.make("multiuav/SingleUAV-v1", scenario="tiny")
 
 Layout: ``multiuav.physics`` (pure numpy radio model), ``multiuav.sim`` (the simulator core),
-``multiuav.envs`` (PettingZoo / Gymnasium views), ``multiuav.scenarios`` (presets).
+``multiuav.envs`` (PettingZoo / Gymnasium views), ``multiuav.scenarios`` (presets),
+``multiuav.policies`` (scripted baselines), ``multiuav.maps`` (radio-map figures). The
+subpackages load on first use (``multiuav.envs.MultiUAVParallelEnv`` works after ``import
+multiuav``). The env's manual: ``help(multiuav.envs.MultiUAVParallelEnv)``; the model:
+docs/MODEL.md.
 """
 
 from __future__ import annotations
+
+import importlib
 
 import gymnasium
 
@@ -24,7 +30,11 @@ __all__ = ["ConfigError", "Scenario", "__version__", "env", "get_scenario", "lis
 
 def parallel_env(scenario="paper", n_uavs=1, band_policy="smart", threshold=None,
                  render_mode=None, **kwargs):
-    """The PettingZoo ``ParallelEnv`` ``multiuav_v0`` (manual: ``multiuav.envs.parallel``)."""
+    """The PettingZoo ``ParallelEnv`` ``multiuav_v1``: a :class:`multiuav.envs.MultiUAVParallelEnv`.
+
+    Its manual (spaces, reward, every info key, arguments) is that class's docstring:
+    ``help(multiuav.envs.MultiUAVParallelEnv)``, or ``help(env)`` on the returned env.
+    """
     from multiuav.envs.parallel import MultiUAVParallelEnv
 
     return MultiUAVParallelEnv(scenario, n_uavs=n_uavs, band_policy=band_policy,
@@ -40,5 +50,15 @@ def env(scenario="paper", n_uavs=1, band_policy="smart", threshold=None, render_
                                         **kwargs))
 
 
-if "multiuav/SingleUAV-v0" not in gymnasium.registry:
-    gymnasium.register(id="multiuav/SingleUAV-v0", entry_point="multiuav.envs.single:SingleUAVEnv")
+_SUBPACKAGES = ("envs", "maps", "physics", "policies", "sim")
+
+
+def __getattr__(name: str):
+    """Load a subpackage on first attribute access (``multiuav.envs`` after ``import multiuav``)."""
+    if name in _SUBPACKAGES:
+        return importlib.import_module(f"multiuav.{name}")
+    raise AttributeError(f"module 'multiuav' has no attribute {name!r}")
+
+
+if "multiuav/SingleUAV-v1" not in gymnasium.registry:
+    gymnasium.register(id="multiuav/SingleUAV-v1", entry_point="multiuav.envs.single:SingleUAVEnv")

@@ -1,87 +1,8 @@
-"""``multiuav_v0``: N cellular-connected UAVs flying over one city, sharing dual-band DUs.
+"""``multiuav_v1``: the PettingZoo ParallelEnv of N UAVs sharing dual-band DUs.
 
-Description
-    N UAV-UEs fly from their starts to their destinations over a city served by ground DUs
-    (3 sectors each) transmitting on 2 GHz (sub-6) and 28 GHz (mmWave). Every step each UAV
-    moves 10 m (one lattice step) and, depending on the band policy, may switch band. A step
-    whose rate is below the band's threshold is a *radio failure*. UAVs share the DUs: time
-    sharing on a cell and the bands of the other cells couple them (MODEL.md §8). With
-    ``n_uavs=1`` this is exactly the paper (Fontanesi et al., VTC 2021-Fall).
-
-Agents
-    ``uav_0`` … ``uav_{N-1}``; one shared observation space and one shared action space
-    (parameter sharing needs it).
-
-Action space
-    ``band_policy="smart"``: ``Discrete(12)``, move = a mod 6, switch = a div 6.
-    ``blind`` / ``optimal`` / ``sub6`` / ``mmwave``: ``Discrete(6)``, the move only; the band
-    follows the policy (blind: switch for the next step after a failure; optimal: each step the
-    band with the higher instantaneous rate at the new position, others' bands held fixed;
-    sub6 / mmwave: never switch). Moves: 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down. A move that
-    would leave the area or the height band leaves the UAV in place (``blocked_move`` in info).
-
-Observation space
-    float32 ``Box`` of normalised features (see :mod:`multiuav.envs.codec` for the table and
-    bounds). Default, the paper's state: (x, y, h, band) for smart, (x, y, h) otherwise, all in
-    [0, 1]; the destination (3 more, [0, 1]) is added when destinations vary (``paper-multi``).
-    Optional: ``rate`` (last step's R / R_TH, capped at 4, scaled to [0, 1]), ``time`` (moves
-    left / K), ``neighbours`` (nearest flying UAVs' relative positions and bands).
-
-Rewards
-    r = λ1 F1 + λ2 F2 + λ3 F3 (+ λ4 F4 + λ5 F5) with λ = (0.1, 0.8, 0.1) (``scenario.reward``):
-    F1 = −1 per move, F2 = −min(R_TH / R, 5), F3 = −1 on a band switch; F4 = Manhattan progress
-    towards the destination (potential-based shaping) and F5 = +1 on arrival (penalty method
-    for the paper's constraint q_K = q_F), weights ``reward.progress`` / ``reward.arrival``
-    (0 = off: the paper's reward; see :mod:`multiuav.sim.reward`). The terms are in
-    ``info["reward_terms"]``.
-
-Starting state
-    ``paper``: destination (1500, 1500, 100); start uniform over lattice points at horizontal
-    Manhattan distance 300–1000 m of it, at a uniform height in {60, …, 120} m; band sub-6.
-    ``reset(options={"start": {agent: (x, y, h)}, "destination": {agent: (x, y, h)},
-    "band": {agent: "sub6" | "mmwave"}})`` sets them (lattice points in metres).
-
-Seeding
-    ``reset(seed=s)`` makes the episode a pure function of s (starts, destinations, fading).
-    A reset without a seed draws the next episode seed from a generator seeded by the last
-    explicit seed; drawn seeds are ≥ 2**32, so evaluation seeds below 2**32 stay disjoint from
-    every episode a trainer plays.
-
-Episode end
-    An agent *terminates* when it reaches its destination and *truncates* after K = 200 moves
-    (``scenario.episode.max_moves``). Finished agents leave ``env.agents`` and stop
-    transmitting.
-
-Info (per agent, every step)
-    ``rate_bps``, ``sinr_db``, ``band`` ("sub6"/"mmwave"), ``serving_cell`` (du, sector),
-    ``los`` (to the serving DU), ``failure``, ``switched``, ``blocked_move``, ``reward_terms``
-    ({"time", "rate", "switch"}), ``rates_bps`` ({"sub6", "mmwave"}: the rate on each band
-    with the others' bands held fixed), ``position_m``, ``destination_m``, ``arrived``,
-    ``n_switches``, ``n_failures``. At reset the same keys describe the start position
-    (``failure`` there is informational, never counted).
-
-Arguments
-    ``scenario``: preset name or :class:`~multiuav.config.Scenario` (default ``"paper"``);
-    ``n_uavs`` (1); ``band_policy`` ("smart"); ``threshold``: name of the threshold set
-    (default: the scenario's, ``T3`` for the presets); ``render_mode``: None, "rgb_array",
-    "human"; ``obs_features``: tuple of feature names (default: the paper's state, see above);
-    ``n_neighbours`` (2, used with the ``neighbours`` feature); ``cache_dir``: radio-map cache;
-    ``**overrides``: nested scenario overrides, e.g. ``channel={"fading": False}``.
-
-    >>> import multiuav
-    >>> env = multiuav.parallel_env("tiny", n_uavs=2, band_policy="blind")
-    >>> obs, infos = env.reset(seed=0)
-    >>> sorted(obs), obs["uav_0"].shape, int(env.action_space("uav_0").n)
-    (['uav_0', 'uav_1'], (3,), 6)
-
-Bad input
-    A missing action for a live agent, an action for an agent that is not live or unknown, a
-    non-integer or out-of-range action, a bad reset option → ``ValueError`` naming the agent
-    and the value. An unknown top-level reset-option key is warned about (PettingZoo's own
-    ``parallel_api_test`` passes ``{"options": 1}``).
-
-Version history
-    v0: initial release (MODEL.md of 2026-12).
+The manual (spaces, actions, reward, infos, arguments, version history) is the docstring of
+:class:`MultiUAVParallelEnv`: ``help(multiuav.envs.MultiUAVParallelEnv)`` or
+``help(multiuav.parallel_env("tiny"))``.
 """
 
 from __future__ import annotations
@@ -100,14 +21,148 @@ from multiuav.scenarios import get_scenario
 from multiuav.sim.core import SimState, Simulator, StepResult
 from multiuav.sim.reward import REWARD_TERMS
 
-__all__ = ["RESET_OPTIONS", "MultiUAVParallelEnv"]
+__all__ = ["INFO_KEYS", "RATE_INFO_KEYS", "RESET_OPTIONS", "REWARD_INFO_KEYS",
+           "MultiUAVParallelEnv"]
 
 RESET_OPTIONS = ("start", "destination", "band")
+#: Info keys of the unweighted reward terms, in the order of ``multiuav.sim.reward.REWARD_TERMS``.
+REWARD_INFO_KEYS: tuple[str, ...] = tuple(f"reward_{term}" for term in REWARD_TERMS)
+#: Info keys of the rate on each band, in the order of ``BAND_NAMES``.
+RATE_INFO_KEYS: tuple[str, ...] = tuple(f"rate_bps_{band}" for band in BAND_NAMES)
+#: Every key of an agent's info, in order (the same at reset and at every step).
+INFO_KEYS: tuple[str, ...] = (
+    "rate_bps", "sinr_db", "band", "serving_du", "serving_sector", "los", "failure", "switched",
+    "blocked_move", *REWARD_INFO_KEYS, *RATE_INFO_KEYS, "position_m", "destination_m",
+    "arrived", "n_switches", "n_failures",
+)
 
 
 class MultiUAVParallelEnv(ParallelEnv):
+    """N cellular-connected UAVs flying over one city, sharing dual-band DUs (``multiuav_v1``).
+
+    Description
+        N UAV-UEs fly from their starts to their destinations over a city served by ground DUs
+        (3 sectors each) transmitting on 2 GHz (sub-6) and 28 GHz (mmWave). Every step each UAV
+        moves 10 m (one lattice step) and, depending on the band policy, may switch band. A step
+        whose rate is below the band's threshold is a *radio failure*. UAVs share the DUs: time
+        sharing on a cell and the bands of the other cells couple them (docs/MODEL.md §8). With
+        ``n_uavs=1`` this is exactly the paper (Fontanesi et al., VTC 2021-Fall).
+
+    Agents
+        ``uav_0`` … ``uav_{N-1}``; one shared observation space and one shared action space
+        (parameter sharing needs it).
+
+    Action space
+        ``band_policy="smart"``: ``Discrete(12)``, move = a mod 6, switch = a div 6.
+        ``blind`` / ``optimal`` / ``sub6`` / ``mmwave``: ``Discrete(6)``, the move only; the band
+        follows the policy (blind: switch for the next step after a failure; optimal: each step
+        the band with the higher instantaneous rate at the new position, others' bands held
+        fixed; sub6 / mmwave: never switch). Moves: 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down. A move
+        that would leave the area or the height band leaves the UAV in place (``blocked_move``
+        in info).
+
+    Observation space
+        float32 ``Box`` of normalised features (see :mod:`multiuav.envs.codec` for the table and
+        bounds). Default, the paper's state: (x, y, h, band) for smart, (x, y, h) otherwise, all in
+        [0, 1]; the destination (3 more, [0, 1]) is added when destinations vary (``paper-multi``).
+        Optional: ``rate`` (last step's R / R_TH, capped at 4, scaled to [0, 1]), ``time`` (moves
+        left / K), ``neighbours`` (nearest flying UAVs' relative positions and bands).
+
+    Rewards
+        r = λ1 F1 + λ2 F2 + λ3 F3 + λ4 F4 + λ5 F5, weights ``scenario.reward`` = (time, rate,
+        switch, progress, arrival), the paper's (0.1, 0.8, 0.1, 0, 0) by default:
+        F1 = −1 per move, F2 = −min(R_TH / R, 5), F3 = −1 on a band switch, F4 = Manhattan progress
+        towards the destination in lattice steps (potential-based shaping), F5 = +1 on arrival
+        (penalty method for the paper's constraint q_K = q_F); F4 and F5 are off (weight 0) in the
+        paper's reward (see :mod:`multiuav.sim.reward`). Each unweighted term is an info key
+        ``reward_<term>`` (below).
+
+    Starting state
+        ``paper``: destination (1500, 1500, 100); start uniform over lattice points at horizontal
+        Manhattan distance 300–1000 m of it, at a uniform height in {60, …, 120} m; band sub-6.
+        ``reset(options={"start": {agent: (x, y, h)}, "destination": {agent: (x, y, h)},
+        "band": {agent: "sub6" | "mmwave"}})`` sets them (lattice points in metres).
+
+    Seeding
+        ``reset(seed=s)`` makes the episode a pure function of s (starts, destinations, fading).
+        A reset without a seed draws the next episode seed from a generator seeded by the last
+        explicit seed; drawn seeds are ≥ 2**32, so evaluation seeds below 2**32 stay disjoint from
+        every episode a trainer plays.
+
+    Episode end
+        An agent *terminates* when it reaches its destination and *truncates* after K = 200 moves
+        (``scenario.episode.max_moves``). Finished agents leave ``env.agents`` and stop
+        transmitting.
+
+    Info (per agent, every step; keys in :data:`INFO_KEYS`)
+        Every value is a number (int, float or bool) or a tuple of floats, so that array-based
+        clients (TorchRL's ``PettingZooWrapper``, BenchMARL) can build a tensor spec of each.
+
+        ==================== ======= =====================================================
+        key                  type    meaning
+        ==================== ======= =====================================================
+        ``rate_bps``         float   rate R this step on the current band, bit/s
+        ``sinr_db``          float   SINR on the current band, dB
+        ``band``             int     current band, an index into ``multiuav.config.BAND_NAMES``
+                                     (0 ``"sub6"``, 1 ``"mmwave"``)
+        ``serving_du``       int     DU of the serving cell (index into ``network.du_xy_m``)
+        ``serving_sector``   int     sector of the serving cell on that DU (0, 1, 2)
+        ``los``              bool    line of sight to the serving DU
+        ``failure``          bool    radio failure this step: R < R_TH of the current band
+        ``switched``         bool    the band changed this step
+        ``blocked_move``     bool    the move would have left the area or height band
+        ``reward_time``      float   F1, unweighted (one key ``reward_<term>`` per term of
+        ``reward_rate``      float   F2   ``multiuav.sim.reward.REWARD_TERMS``, in that order;
+        ``reward_switch``    float   F3   :data:`REWARD_INFO_KEYS`)
+        ``reward_progress``  float   F4
+        ``reward_arrival``   float   F5
+        ``rate_bps_sub6``    float   rate on sub-6 at this position, the other UAVs' bands held
+        ``rate_bps_mmwave``  float   fixed, bit/s (:data:`RATE_INFO_KEYS`, order of BAND_NAMES)
+        ``position_m``       tuple   (x, y, h) after the move, metres (3 floats)
+        ``destination_m``    tuple   (x, y, h) of the agent's destination, metres (3 floats)
+        ``arrived``          bool    the agent is at its destination
+        ``n_switches``       int     band switches so far this episode
+        ``n_failures``       int     radio failures so far this episode
+        ==================== ======= =====================================================
+
+        At reset the same keys describe the start position (``failure`` there is informational,
+        never counted; the reward terms are 0).
+
+    Arguments
+        ``scenario``: preset name or :class:`~multiuav.config.Scenario` (default ``"paper"``);
+        ``n_uavs`` (1); ``band_policy`` ("smart"); ``threshold``: name of the threshold set
+        (default: the scenario's, ``T3`` for the presets); ``render_mode``: None, "rgb_array",
+        "human"; ``obs_features``: tuple of feature names (default: the paper's state, see above);
+        ``n_neighbours`` (2, used with the ``neighbours`` feature); ``cache_dir``: radio-map cache;
+        ``**overrides``: nested scenario overrides, e.g. ``channel={"fading": False}``.
+
+        >>> import multiuav
+        >>> env = multiuav.parallel_env("tiny", n_uavs=2, band_policy="blind")
+        >>> obs, infos = env.reset(seed=0)
+        >>> sorted(obs), obs["uav_0"].shape, int(env.action_space("uav_0").n)
+        (['uav_0', 'uav_1'], (3,), 6)
+        >>> from multiuav.config import BAND_NAMES
+        >>> info = infos["uav_0"]
+        >>> BAND_NAMES[info["band"]], sorted(k for k in info if k.startswith("rate_bps_"))
+        ('sub6', ['rate_bps_mmwave', 'rate_bps_sub6'])
+
+    Bad input
+        A missing action for a live agent, an action for an agent that is not live or unknown, a
+        non-integer or out-of-range action, a bad reset option → ``ValueError`` naming the agent
+        and the value. An unknown top-level reset-option key is warned about (PettingZoo's own
+        ``parallel_api_test`` passes ``{"options": 1}``).
+
+    Version history
+        v1 (multiuav 0.2.0): every info value is numeric. ``band`` is an index into
+        ``BAND_NAMES`` (was the name); ``serving_cell`` (du, sector) became ``serving_du`` and
+        ``serving_sector``; the dicts ``reward_terms`` and ``rates_bps`` became the flat keys
+        ``reward_<term>`` and ``rate_bps_<band>``. The Gymnasium id is ``multiuav/SingleUAV-v1``.
+        Dynamics, spaces and rewards are unchanged.
+        v0 (multiuav 0.1.0): initial release.
+    """
+
     metadata: ClassVar[dict] = {
-        "name": "multiuav_v0",
+        "name": "multiuav_v1",
         "render_modes": ["rgb_array", "human"],
         "render_fps": 10,
         "is_parallelizable": True,
@@ -330,17 +385,16 @@ class MultiUAVParallelEnv(ParallelEnv):
         n_sw, n_fail = state.n_switches.tolist(), state.n_failures.tolist()
         infos = {}
         for a, i in zip(live, slots, strict=True):
-            t = terms[i]
-            infos[a] = {
-                "rate_bps": rate[i], "sinr_db": sinr[i], "band": BAND_NAMES[band[i]],
-                "serving_cell": (cell[i] // n_sec, cell[i] % n_sec), "los": los[i],
-                "failure": fail[i], "switched": sw[i], "blocked_move": blocked[i],
-                "reward_terms": {"time": t[0], "rate": t[1], "switch": t[2], "progress": t[3],
-                                 "arrival": t[4]},
-                "rates_bps": {"sub6": rates[i][0], "mmwave": rates[i][1]},
-                "position_m": pos[i], "destination_m": dest[i],
-                "arrived": arrived[i], "n_switches": n_sw[i], "n_failures": n_fail[i],
+            info = {
+                "rate_bps": rate[i], "sinr_db": sinr[i], "band": band[i],
+                "serving_du": cell[i] // n_sec, "serving_sector": cell[i] % n_sec,
+                "los": los[i], "failure": fail[i], "switched": sw[i], "blocked_move": blocked[i],
             }
+            info.update(zip(REWARD_INFO_KEYS, terms[i], strict=True))
+            info.update(zip(RATE_INFO_KEYS, rates[i], strict=True))
+            info.update(position_m=pos[i], destination_m=dest[i], arrived=arrived[i],
+                        n_switches=n_sw[i], n_failures=n_fail[i])
+            infos[a] = info
         return infos
 
     def _reset_infos(self, state: SimState) -> dict:

@@ -1,9 +1,4 @@
-"""``multiuav/SingleUAV-v0``: the Gymnasium single-UAV view of the same simulator core.
-
-A thin view over :class:`~multiuav.envs.parallel.MultiUAVParallelEnv` with ``n_uavs=1``: the
-same episode for the same seed, the same spaces, reward and info (see that module's docstring,
-which is the manual). ``step`` returns ``(obs, reward, terminated, truncated, info)``.
-"""
+"""``multiuav/SingleUAV-v1``: the Gymnasium single-UAV view of the same simulator core."""
 
 from __future__ import annotations
 
@@ -17,6 +12,16 @@ __all__ = ["SingleUAVEnv"]
 
 
 class SingleUAVEnv(gym.Env):
+    """``multiuav/SingleUAV-v1``: one UAV, the Gymnasium API.
+
+    A thin view over :class:`~multiuav.envs.parallel.MultiUAVParallelEnv` with ``n_uavs=1``: the
+    same episode for the same seed, the same spaces, reward and info keys (that class's
+    docstring is the manual). ``step`` returns ``(obs, reward, terminated, truncated, info)``;
+    ``reset(options=...)`` takes the parallel env's options for the one agent (``{"start": (x,
+    y, h)}``, not ``{"start": {"uav_0": ...}}``). Version history: v1 = the parallel env's v1
+    (numeric infos), v0 (0.1.0) had string/dict infos.
+    """
+
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
 
     def __init__(self, scenario="paper", band_policy: str = "smart", threshold=None,

@@ -53,7 +53,7 @@ GYM_WARNING_ALLOW_LIST: tuple[str, ...] = ()
 def test_gymnasium_check_env_no_unexpected_warnings():
     from gymnasium.utils.env_checker import check_env
 
-    env = gym.make("multiuav/SingleUAV-v0", scenario="tiny").unwrapped
+    env = gym.make("multiuav/SingleUAV-v1", scenario="tiny").unwrapped
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env, skip_render_check=True)
@@ -134,7 +134,7 @@ def test_pickle_mid_episode_continues_identically():
 
 def test_parallel_and_single_view_give_the_same_episode():
     par = multiuav.parallel_env("tiny", band_policy="smart")
-    single = gym.make("multiuav/SingleUAV-v0", scenario="tiny", band_policy="smart")
+    single = gym.make("multiuav/SingleUAV-v1", scenario="tiny", band_policy="smart")
     obs_p, info_p = par.reset(seed=11)
     obs_s, info_s = single.reset(seed=11)
     _assert_same(obs_p["uav_0"], obs_s)

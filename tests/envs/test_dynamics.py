@@ -8,6 +8,9 @@ import numpy as np
 import pytest
 
 import multiuav
+from multiuav.config import BAND_NAMES
+from multiuav.envs.parallel import INFO_KEYS, RATE_INFO_KEYS, REWARD_INFO_KEYS
+from multiuav.sim.reward import REWARD_TERMS
 
 TINY_DEST = (320.0, 320.0, 70.0)
 
@@ -40,8 +43,8 @@ def test_smart_switches_exactly_when_asked():
         info = infos["uav_0"]
         assert info["switched"] == ask
         band = {"sub6": "mmwave", "mmwave": "sub6"}[band] if ask else band
-        assert info["band"] == band
-        assert info["reward_terms"]["switch"] == (-1.0 if ask else 0.0)
+        assert BAND_NAMES[info["band"]] == band
+        assert info["reward_switch"] == (-1.0 if ask else 0.0)
 
 
 def test_blind_switches_the_step_after_a_failure():
@@ -60,19 +63,19 @@ def test_optimal_takes_the_better_band_every_step():
     steps = _run(env, _back_and_forth, seed=3)
     for _, _, _, _, infos in steps:
         info = infos["uav_0"]
-        rates = info["rates_bps"]
-        assert info["rate_bps"] == pytest.approx(max(rates.values()))
-        if rates["sub6"] != rates["mmwave"]:
-            assert info["band"] == max(rates, key=rates.get)
+        rates = [info[k] for k in RATE_INFO_KEYS]
+        assert info["rate_bps"] == pytest.approx(max(rates))
+        if rates[0] != rates[1]:
+            assert info["band"] == int(np.argmax(rates))
 
 
 @pytest.mark.parametrize("policy", ["sub6", "mmwave"])
 def test_single_band_policies_never_switch(policy):
     env = _env(policy)
     _obs, infos = env.reset(seed=4)
-    assert infos["uav_0"]["band"] == policy
+    assert infos["uav_0"]["band"] == BAND_NAMES.index(policy)
     for _, _, _, _, infos in _run(env, _back_and_forth, seed=4):
-        assert infos["uav_0"]["band"] == policy and not infos["uav_0"]["switched"]
+        assert BAND_NAMES[infos["uav_0"]["band"]] == policy and not infos["uav_0"]["switched"]
 
 
 def test_blocked_moves_leave_the_uav_in_place():
@@ -114,12 +117,11 @@ def test_reward_is_the_weighted_sum_of_its_terms():
     while env.agents:
         _, rew, _, _, infos = env.step({a: int(rng.integers(12)) for a in env.agents})
         for a, r in rew.items():
-            t = infos[a]["reward_terms"]
+            t = {term: infos[a][f"reward_{term}"] for term in REWARD_TERMS}
             assert r == pytest.approx(w.time * t["time"] + w.rate * t["rate"]
                                       + w.switch * t["switch"] + w.progress * t["progress"]
                                       + w.arrival * t["arrival"])
-            rate, thr = infos[a]["rate_bps"], env.scenario.threshold_bps[
-                0 if infos[a]["band"] == "sub6" else 1]
+            rate, thr = infos[a]["rate_bps"], env.scenario.threshold_bps[infos[a]["band"]]
             assert t["rate"] == pytest.approx(-min(thr / rate, 5.0) if rate > 0 else -5.0)
             assert t["time"] == -1.0 and t["switch"] in (0.0, -1.0) and t["rate"] < 0
             assert t["progress"] in (-1.0, 0.0, 1.0)
@@ -129,7 +131,7 @@ def test_reward_is_the_weighted_sum_of_its_terms():
 def test_failure_uses_the_current_bands_threshold():
     env = _env("smart", threshold="T1")
     steps = _run(env, lambda a, i: 6 * (i["position_m"][1] > 200) + 2, seed=6)
-    thr = dict(zip(("sub6", "mmwave"), env.scenario.threshold_bps, strict=True))
+    thr = env.scenario.threshold_bps
     for _, _, _, _, infos in steps:
         i = infos["uav_0"]
         assert i["failure"] == (i["rate_bps"] < thr[i["band"]])
@@ -263,7 +265,7 @@ def test_progress_shaping_sums_to_the_start_distance_on_arrival():
     total, path = 0.0, [0, 1] + [0] * 12 + [2] * 7 + [4]  # one detour, then straight
     for move in path:
         _, _, term, _, infos = env.step({"uav_0": move})
-        total += infos["uav_0"]["reward_terms"]["progress"]
+        total += infos["uav_0"]["reward_progress"]
     assert term["uav_0"]
     steps = sum(abs(a - b) for a, b in zip(start, dest, strict=True)) / 10
     assert total == steps == 20
@@ -273,8 +275,9 @@ def test_default_reward_has_no_shaping():
     env = _env("sub6")
     env.reset(seed=0)
     _, rew, _, _, infos = env.step({"uav_0": 0})
-    t = infos["uav_0"]["reward_terms"]
-    assert rew["uav_0"] == pytest.approx(0.1 * t["time"] + 0.8 * t["rate"] + 0.1 * t["switch"])
+    t = infos["uav_0"]
+    assert rew["uav_0"] == pytest.approx(0.1 * t["reward_time"] + 0.8 * t["reward_rate"]
+                                         + 0.1 * t["reward_switch"])
 
 
 def test_offset_feature_is_the_normalised_destination_offset():
@@ -286,3 +289,26 @@ def test_offset_feature_is_the_normalised_destination_offset():
         pos, dest = np.array(infos[a]["position_m"]), np.array(infos[a]["destination_m"])
         np.testing.assert_allclose(obs[a][3:], (dest - pos) / [400, 400, 20], atol=1e-6)
         assert space.contains(obs[a])
+
+
+def test_every_info_value_is_numeric():
+    # The v1 contract: array-based clients (TorchRL, BenchMARL) build a tensor spec of every
+    # info value, so there are no strings, dicts or nested tuples; the keys are INFO_KEYS.
+    env = _env("optimal", n_uavs=3)
+    _obs, infos = env.reset(seed=7)
+    seen = [infos]
+    rng = np.random.default_rng(0)
+    while env.agents:
+        *_, infos = env.step({a: int(rng.integers(6)) for a in env.agents})
+        seen.append(infos)
+    assert tuple(f"reward_{t}" for t in REWARD_TERMS) == REWARD_INFO_KEYS
+    assert RATE_INFO_KEYS == ("rate_bps_sub6", "rate_bps_mmwave")
+    for infos in seen:
+        for info in infos.values():
+            assert tuple(info) == INFO_KEYS
+            for key, value in info.items():
+                arr = np.asarray(value)
+                assert arr.dtype.kind in "biuf", (key, value)
+                assert arr.shape in ((), (3,)), (key, value)
+            assert 0 <= info["band"] < len(BAND_NAMES)
+            assert 0 <= info["serving_du"] < 2 and 0 <= info["serving_sector"] < 3

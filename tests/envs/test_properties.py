@@ -8,6 +8,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import multiuav
+from multiuav.config import BAND_NAMES
+from multiuav.envs.parallel import RATE_INFO_KEYS
 
 ENVS: dict = {}
 
@@ -37,7 +39,7 @@ def test_random_episodes_keep_the_invariants(preset, n_uavs, policy, coupling, f
     env = _env(preset, n_uavs, policy, coupling, features)
     scenario = env.scenario
     area = scenario.area
-    thresholds = dict(zip(("sub6", "mmwave"), scenario.threshold_bps, strict=True))
+    thresholds = scenario.threshold_bps
     rng = np.random.default_rng(seed)
     obs, infos = env.reset(seed=seed)
     space = env.observation_space(env.possible_agents[0])
@@ -60,7 +62,7 @@ def test_random_episodes_keep_the_invariants(preset, n_uavs, policy, coupling, f
             assert area.h_min_m <= h <= area.h_max_m
             assert all(abs(v / area.step_m - round(v / area.step_m)) < 1e-9
                        for v in (x, y, h - area.h_min_m))
-            assert info["rate_bps"] >= 0 and min(info["rates_bps"].values()) >= 0
+            assert info["rate_bps"] >= 0 and min(info[k] for k in RATE_INFO_KEYS) >= 0
             assert info["failure"] == (info["rate_bps"] < thresholds[info["band"]])
             changed = info["band"] != bands[a]
             changes[a] += changed
@@ -68,7 +70,7 @@ def test_random_episodes_keep_the_invariants(preset, n_uavs, policy, coupling, f
             assert info["switched"] == changed
             assert info["n_switches"] == changes[a]
             if policy in ("sub6", "mmwave"):
-                assert info["band"] == policy
+                assert BAND_NAMES[info["band"]] == policy
             assert not (term[a] and trunc[a])
             assert term[a] == info["arrived"]
             if term[a] or trunc[a]:

@@ -204,15 +204,14 @@ def test_rollout_cell_load_is_the_simulators_time_share():
 
     env = env_fn()
     policy = ShortestPathPolicy(env.scenario, env.obs_codec.features)
-    bandwidth = {"sub6": env.scenario.bands.sub6.bandwidth_hz,
-                 "mmwave": env.scenario.bands.mmwave.bandwidth_hz}
+    bandwidth = (env.scenario.bands.sub6.bandwidth_hz, env.scenario.bands.mmwave.bandwidth_hz)
     obs, _ = env.reset(seed=11)
     expected, checked = [], 0
     while env.agents:
         live = list(env.agents)
         actions, _ = policy.predict(np.stack([obs[a] for a in live]))
         obs, _, _, _, infos = env.step(dict(zip(live, actions.tolist(), strict=True)))
-        cells = [tuple(infos[a]["serving_cell"]) for a in live]
+        cells = [(infos[a]["serving_du"], infos[a]["serving_sector"]) for a in live]
         for a, cell in zip(live, cells, strict=True):
             load = cells.count(cell)
             info = infos[a]

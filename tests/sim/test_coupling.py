@@ -35,12 +35,13 @@ def test_two_uavs_on_one_cell_each_get_half_the_time(coupling):
     _, infos = env.reset(seed=0, options={"start": {"uav_0": p, "uav_1": q}})
     for agent, point in (("uav_0", p), ("uav_1", q)):
         rsrp, k = _rsrp_mw(env, point, "sub6")
-        assert infos[agent]["serving_cell"] == (k // 3, k % 3)
+        assert (infos[agent]["serving_du"], infos[agent]["serving_sector"]) == (k // 3, k % 3)
         # Every other cell is idle and the whole network is on sub-6: a = 1 for all of them.
         sinr = rsrp[k] / (NOISE_MW["sub6"] + rsrp.sum() - rsrp[k])
         assert infos[agent]["rate_bps"] == pytest.approx(0.5 * B["sub6"] * np.log2(1 + sinr),
                                                          rel=1e-6)
-    assert infos["uav_0"]["serving_cell"] == infos["uav_1"]["serving_cell"]
+    for key in ("serving_du", "serving_sector"):
+        assert infos["uav_0"][key] == infos["uav_1"][key]
 
 
 def test_idle_cells_follow_the_band_mix_and_busy_cells_their_uavs_band():
@@ -155,11 +156,11 @@ def test_n1_reduces_to_the_paper_with_the_same_fading_draws(coupling, policy):
             g = env.state.fading[t][b, 0]
             sinr = g[k] * rsrp[k] / (NOISE_MW[name] + (g * rsrp).sum() - g[k] * rsrp[k])
             rate = B[name] * np.log2(1 + sinr)
-            assert info["rates_bps"][name] == pytest.approx(rate, rel=1e-5)
-            if info["band"] == name:
+            assert info[f"rate_bps_{name}"] == pytest.approx(rate, rel=1e-5)
+            if info["band"] == b:
                 assert info["rate_bps"] == pytest.approx(rate, rel=1e-5)
                 assert info["sinr_db"] == pytest.approx(10 * np.log10(sinr), abs=1e-4)
-                assert info["serving_cell"] == (k // 3, k % 3)
+                assert (info["serving_du"], info["serving_sector"]) == (k // 3, k % 3)
         checked += 1
     assert checked > 20
 
@@ -173,7 +174,7 @@ def test_steered_mmwave_single_uav_matches_link_budget():
         _, _, _, _, infos = env.step({"uav_0": int(rng.integers(6))})
         info = infos["uav_0"]
         lb = link_budget(env.scenario, np.array(info["position_m"]))
-        assert info["rates_bps"]["mmwave"] == pytest.approx(float(lb.mmwave.rate_bps), rel=1e-5)
+        assert info["rate_bps_mmwave"] == pytest.approx(float(lb.mmwave.rate_bps), rel=1e-5)
 
 
 def test_steered_beams_couple_uavs_through_beam_direction():
