@@ -47,6 +47,7 @@ from eval.metrics import (
     summary_table,
 )
 from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
+from multiuav.extras import missing_extra_message
 from multiuav.fileio import atomic_write_text, save_figure
 
 __all__ = ["FEATURE_SETS", "STUDY_PROFILES", "StudyProfile", "build_cells", "main", "study"]
@@ -383,6 +384,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     profile = STUDY_PROFILES[args.profile or "full"]
     out = args.out or f"results/multi-{profile.name}"
+    message = missing_extra_message("train", "python -m eval.multi (its cells train DDQN)")
+    if message is not None:
+        print(f"error: {message}", file=sys.stderr)
+        return 2
     try:
         command = " ".join(["python -m eval.multi",
                             *map(shlex.quote, sys.argv[1:] if argv is None else argv)])

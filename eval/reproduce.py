@@ -46,6 +46,7 @@ from eval.metrics import (
     summary_table,
 )
 from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
+from multiuav.extras import missing_extra_message
 from multiuav.fileio import atomic_write_text, save_figure
 
 __all__ = ["PROFILES", "Profile", "build_cells", "claims", "main", "reproduce"]
@@ -498,6 +499,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"--seeds must be >= 1, got {args.seeds}")
         profile = replace(profile, seeds=args.seeds)
     out = args.out or f"results/reproduce-{profile.name}"
+    message = missing_extra_message("train", "python -m eval.reproduce (its cells train DDQN)")
+    if message is not None:
+        print(f"error: {message}", file=sys.stderr)
+        return 2
     try:
         command = " ".join(["python -m eval.reproduce",
                             *map(shlex.quote, sys.argv[1:] if argv is None else argv)])

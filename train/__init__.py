@@ -10,14 +10,9 @@
 
 from __future__ import annotations
 
-from train.bridge import (
-    MultiAgentVecEnv,
-    SlotPaddingWrapper,
-    SlotReplayBuffer,
-    copy_seed,
-    make_vec_env,
-)
-from train.double_dqn import DoubleDQN
+import importlib
+
+from multiuav.extras import require_extra
 
 __all__ = [
     "DoubleDQN",
@@ -27,3 +22,16 @@ __all__ = [
     "copy_seed",
     "make_vec_env",
 ]
+
+_HOME = {"DoubleDQN": "train.double_dqn", **dict.fromkeys(
+    ("MultiAgentVecEnv", "SlotPaddingWrapper", "SlotReplayBuffer", "copy_seed", "make_vec_env"),
+    "train.bridge")}
+
+
+def __getattr__(name: str):
+    # Loaded on first use, so that ``python -m train`` and ``train.config`` work without the
+    # ``train`` extra and can say which extra is missing (multiuav.extras).
+    if name not in _HOME:
+        raise AttributeError(f"module 'train' has no attribute {name!r}")
+    require_extra("train", "train." + name)
+    return getattr(importlib.import_module(_HOME[name]), name)

@@ -12,6 +12,7 @@ import argparse
 import json
 import sys
 
+from multiuav.extras import missing_extra_message
 from train.config import CONFIG_DIR, TrainConfig
 
 
@@ -44,6 +45,10 @@ def main(argv: list[str] | None = None) -> int:
         for path in sorted(CONFIG_DIR.glob("*.json")):
             print(path.stem)
         return 0
+    message = missing_extra_message("train", "python -m train")
+    if message is not None:
+        print(f"error: {message}", file=sys.stderr)
+        return 2
     try:
         config = TrainConfig.from_file(args.config)
         changes = _parse_set(args.set)
