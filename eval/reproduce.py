@@ -349,7 +349,7 @@ def _combine(parts: list[str]) -> str:
 
 
 def claims_markdown(found: list[Claim], label: str) -> str:
-    lines = [f"Claims of the paper (MODEL §12) measured here ({label}).", "",
+    lines = [f"Claims of the paper (docs/MODEL.md §12) measured here ({label}).", "",
              "| figure | claim | verdict | evidence (95 % CIs) |", "|---|---|---|---|"]
     lines += [f"| {c.figure} | {c.text} | **{c.verdict}** | {c.evidence} |" for c in found]
     lines += ["", claims.__doc__.split("Verdict rule:")[1].strip().replace("\n    ", " ")]
