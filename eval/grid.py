@@ -217,28 +217,98 @@ def _die_with_parent() -> None:
             pass
 
 
+def cell_weight(cell: Cell) -> float:
+    """Relative work of a cell within its kind (its cell function), for the ETA: the training
+    budget (``spec["train"]["total_timesteps"]``) for training cells, else 1."""
+    train = cell.spec.get("train")
+    if isinstance(train, dict) and isinstance(train.get("total_timesteps"), int | float):
+        return max(float(train["total_timesteps"]), 1.0)
+    return 1.0
+
+
 class _Progress:
-    def __init__(self, total: int, cached: int, enabled: bool, desc: str) -> None:
-        self.counts = {"done": 0, "running": 0, "failed": 0, "cached": cached}
+    """The grid's progress bar: cells to compute (cached ones are counted apart, so they never
+    distort the rate), running / failed / cached, and an ETA from the cells that finished.
+
+    ETA: seconds per unit of :func:`cell_weight`, learned per cell function from the finished
+    cells (a kind not seen yet: the mean wall time of every finished cell), summed over the
+    cells left (running ones less the time they have run) and divided by the workers in use.
+    Before the first cell finishes it reads "ETA after the first cell".
+    """
+
+    def __init__(self, cells: Sequence[Cell], todo: Sequence[int], cached: int, enabled: bool,
+                 desc: str, workers: int) -> None:
+        self.cells, self.workers = cells, workers
+        self.left = set(todo)
+        self.counts = {"running": 0, "failed": 0, "cached": cached}
+        self.started_at: dict[int, float] = {}
+        self.spent: dict[str, list] = {}  # fn -> [wall s, weight, count] of finished cells
         self.bar = None
+        self.enabled = enabled
         if enabled:
             from tqdm.auto import tqdm
 
-            self.bar = tqdm(total=total, initial=cached, desc=desc, unit="cell",
-                            dynamic_ncols=True)
-            self._show()
+            print(f"{desc}: {len(cells)} cells, {cached} cached, {len(todo)} to compute"
+                  + (f" on {workers} worker(s)" if todo else ""), file=sys.stderr, flush=True)
+            if todo:
+                self.bar = tqdm(total=len(todo), desc=desc, unit="cell", dynamic_ncols=True,
+                                bar_format="{desc}: {n_fmt}/{total_fmt} cells |{bar}| "
+                                           "{elapsed} elapsed, {postfix}")
+                self._show()
+
+    def eta_s(self, now: float | None = None) -> float | None:
+        """Seconds of wall time left (None before the first cell finished)."""
+        if not self.spent or not self.left:
+            return None if self.left else 0.0
+        now = time.perf_counter() if now is None else now
+        wall_all = sum(v[0] for v in self.spent.values())
+        n_done = sum(v[2] for v in self.spent.values())
+        total = 0.0
+        for i in self.left:
+            cell = self.cells[i]
+            seen = self.spent.get(cell.fn)
+            need = (seen[0] / seen[1] * cell_weight(cell)) if seen else wall_all / n_done
+            if i in self.started_at:
+                need = max(need - (now - self.started_at[i]), 0.0)
+            total += need
+        return total / max(1, min(self.workers, len(self.left)))
 
     def _show(self) -> None:
-        if self.bar is not None:
-            self.bar.set_postfix(self.counts, refresh=True)
+        if self.bar is None:
+            return
+        eta = self.eta_s()
+        text = ("ETA after the first cell" if eta is None else
+                f"ETA {int(eta // 60)} min {int(eta % 60):02d} s")
+        counts = ", ".join(f"{k} {v}" for k, v in self.counts.items())
+        self.bar.set_postfix_str(f"{text}; {counts}", refresh=True)
 
-    def running(self, delta: int) -> None:
-        self.counts["running"] += delta
+    def tick(self) -> None:
+        """Refresh the clock and the ETA while cells run (called about once a second)."""
         self._show()
 
-    def finished(self, status: str) -> None:
-        self.counts[status] += 1
+    def started(self, i: int) -> None:
+        self.started_at[i] = time.perf_counter()
+        self.counts["running"] += 1
+        self._show()
+
+    def retry(self, i: int) -> None:
+        self.started_at.pop(i, None)
         self.counts["running"] -= 1
+        self._show()
+
+    def finished(self, i: int, status: str, wall_s: float) -> None:
+        self.left.discard(i)
+        began = self.started_at.pop(i, None)
+        self.counts["running"] -= 1
+        if status == "failed":
+            self.counts["failed"] += 1
+        else:
+            cell = self.cells[i]
+            wall = wall_s if wall_s > 0 else (time.perf_counter() - began if began else 0.0)
+            seen = self.spent.setdefault(cell.fn, [0.0, 0.0, 0])
+            seen[0] += wall
+            seen[1] += cell_weight(cell)
+            seen[2] += 1
         if self.bar is not None:
             self.bar.update(1)
         self._show()
@@ -283,7 +353,8 @@ def run_grid(cells: Sequence[Cell], cache_dir: str | os.PathLike, backend: str =
             results[i] = CellResult(cell, "cached", cached, directory=cache / cell.key)
         else:
             todo.append(i)
-    bar = _Progress(len(cells), len(cells) - len(todo), progress, desc)
+    bar = _Progress(cells, todo, len(cells) - len(todo), progress, desc,
+                    1 if backend == "serial" else workers)
     attempts = dict.fromkeys(todo, 0)
 
     def settle(i: int, out: dict) -> bool:
@@ -294,14 +365,14 @@ def run_grid(cells: Sequence[Cell], cache_dir: str | os.PathLike, backend: str =
             directory = _store(cache, cell, out)
             results[i] = CellResult(cell, "done", load_cell(cache, cell), None, attempts[i],
                                     out["wall_s"], directory)
-            bar.finished("done")
+            bar.finished(i, "done", out["wall_s"])
             return False
         if attempts[i] <= retries:
             print(f"\ngrid: {cell.label or cell.key} failed (attempt {attempts[i]}), retrying:\n"
                   f"{out['error'].strip().splitlines()[-1]}", file=sys.stderr)
             return True
         results[i] = CellResult(cell, "failed", None, out["error"], attempts[i], out["wall_s"])
-        bar.finished("failed")
+        bar.finished(i, "failed", out["wall_s"])
         return False
 
     def scratch(i: int) -> str:
@@ -331,11 +402,11 @@ def _run_serial(cells, todo, settle, scratch, bar) -> None:
     for i in todo:
         again = True
         while again:
-            bar.running(1)
+            bar.started(i)
             out = execute_cell(cells[i].fn, cells[i].spec, scratch(i))
             again = settle(i, out)
             if again:
-                bar.running(-1)
+                bar.retry(i)
 
 
 def _run_local(cells, todo, settle, scratch, bar, workers) -> None:
@@ -357,11 +428,12 @@ def _run_local(cells, todo, settle, scratch, bar, workers) -> None:
                     i = queue.pop(0)
                     futures[pool.submit(execute_cell, cells[i].fn, cells[i].spec,
                                         scratch(i))] = i
-                    bar.running(1)
+                    bar.started(i)
 
             submit()
             while futures:
-                finished, _ = wait(futures, return_when=FIRST_COMPLETED)
+                finished, _ = wait(futures, timeout=1.0, return_when=FIRST_COMPLETED)
+                bar.tick()
                 for future in finished:
                     i = futures.pop(future)
                     try:
@@ -372,7 +444,7 @@ def _run_local(cells, todo, settle, scratch, bar, workers) -> None:
                                "error": "the worker process died (BrokenProcessPool: killed, "
                                         "out of memory or crashed)"}
                     if settle(i, out):
-                        bar.running(-1)
+                        bar.retry(i)
                         queue.insert(0, i)
                 if not broken:  # a broken pool takes nothing more: a new one is started
                     submit()
@@ -402,11 +474,12 @@ def _run_ray(cells, todo, settle, scratch, bar, workers, address) -> None:
             while queue and len(refs) < slots:
                 i = queue.pop(0)
                 refs[remote.remote(cells[i].fn, cells[i].spec, scratch(i))] = i
-                bar.running(1)
+                bar.started(i)
 
         submit()
         while refs:
-            ready, _ = ray.wait(list(refs), num_returns=1)
+            ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
+            bar.tick()
             for ref in ready:
                 i = refs.pop(ref)
                 try:
@@ -415,7 +488,7 @@ def _run_ray(cells, todo, settle, scratch, bar, workers, address) -> None:
                     out = {"ok": False, "files": {}, "result": None, "wall_s": 0.0,
                            "error": f"Ray task failed: {type(exc).__name__}: {exc}"}
                 if settle(i, out):
-                    bar.running(-1)
+                    bar.retry(i)
                     queue.insert(0, i)
             submit()
     finally:

@@ -28,6 +28,7 @@ import csv
 import io
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -100,11 +101,50 @@ def collect(results, name: str) -> list[dict]:
     return rows
 
 
+def _cell_scenario(spec: dict):
+    """The scenario a cell's spec runs on (scripted cells: ``scenario`` / ``overrides``;
+    training cells: the training config's ``scenario`` / ``scenario_overrides``)."""
+    train = spec.get("train") if isinstance(spec.get("train"), dict) else {}
+    name = spec.get("scenario", train.get("scenario", "paper"))
+    overrides = spec.get("overrides", train.get("scenario_overrides", {}))
+    return multiuav.get_scenario(name, overrides)
+
+
+def warm_radio_maps(cells, cache_dir, progress: bool = True) -> None:
+    """Build, in this process and before any worker starts, each radio map that the cells still
+    to compute need and that is not on disk yet, saying so; the workers then load it instead of
+    each building it at once. Radio maps depend on the physics only, so one map usually serves
+    the whole grid."""
+    from eval.grid import load_cell
+    from multiuav.physics.radiomap import cache_path, get_radio_map, radio_map_key
+
+    seen = set()
+    for cell in cells:
+        if load_cell(cache_dir, cell) is not None:
+            continue
+        scenario = _cell_scenario(cell.spec)
+        key = radio_map_key(scenario)
+        if key in seen or cache_path(scenario).exists():
+            seen.add(key)
+            continue
+        seen.add(key)
+        if progress:
+            print(f"radio map of {scenario.name!r} ({key[:12]}): not cached, building it "
+                  "first (seconds; once per physics setting)", file=sys.stderr, flush=True)
+        started = time.perf_counter()
+        get_radio_map(scenario, progress=progress)
+        if progress:
+            print(f"radio map built in {time.perf_counter() - started:.1f} s", file=sys.stderr,
+                  flush=True)
+
+
 def run_cells(cells, cache_dir, desc: str, **grid_kwargs):
     """Run (or load) a grid of these cells; raise :class:`eval.grid.GridFailed` if any cell
-    failed; return ``(results, episode rows, step rows)``."""
+    failed; return ``(results, episode rows, step rows)``. Radio maps the grid needs are built
+    first (:func:`warm_radio_maps`)."""
     from eval.grid import GridFailed, run_grid
 
+    warm_radio_maps(cells, cache_dir, progress=grid_kwargs.get("progress", True))
     results = run_grid(cells, cache_dir, desc=desc, **grid_kwargs)
     failed = [r for r in results if not r.ok]
     if failed:

@@ -231,3 +231,27 @@ def test_workers_die_with_a_killed_driver(tmp_path):
     finally:
         if driver.poll() is None:
             driver.kill()
+
+
+def test_eta_learns_per_cell_kind_and_ignores_cached_cells():
+    from eval.grid import _Progress, cell_weight
+
+    train = [Cell("eval.tasks:train_eval", {"train": {"total_timesteps": 1000 * (k + 1)}},
+                  f"t{k}") for k in range(3)]
+    scripted = [Cell("eval.tasks:scripted_eval", {"seed": k}, f"s{k}") for k in range(4)]
+    cells = train + scripted
+    assert [cell_weight(c) for c in cells] == [1000.0, 2000.0, 3000.0, 1.0, 1.0, 1.0, 1.0]
+    # 5 cached cells elsewhere in the grid change nothing: only the cells to compute count.
+    bar = _Progress(cells, range(len(cells)), cached=5, enabled=False, desc="t", workers=2)
+    assert bar.eta_s() is None  # nothing finished yet: no rate to go by
+    bar.started(0)
+    bar.finished(0, "done", 10.0)  # 10 s per 1000 slot-steps
+    # Left: trainings of 2000 and 3000 (20 + 30 s); scripted cells not seen yet: the mean
+    # wall time of the finished cells (10 s each); over 2 workers.
+    assert bar.eta_s() == pytest.approx((20 + 30 + 4 * 10) / 2)
+    bar.started(3)
+    bar.finished(3, "done", 1.0)
+    assert bar.eta_s() == pytest.approx((20 + 30 + 3 * 1) / 2)
+    t0 = bar.started_at.setdefault(1, 0.0)
+    bar.counts["running"] += 1
+    assert bar.eta_s(now=t0 + 5.0) == pytest.approx((15 + 30 + 3) / 2)  # 5 s already run
