@@ -16,11 +16,11 @@ $(STAMP): pyproject.toml constraints.txt
 venv: $(STAMP)
 
 test: $(STAMP)
-	$(VENV)/bin/ruff check $(wildcard multiuav train eval tests benchmarks)
+	$(VENV)/bin/ruff check $(wildcard multiuav train eval tests benchmarks examples)
 	$(PY) -m pytest -n 2 tests
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check $(wildcard multiuav train eval tests benchmarks)
+	$(VENV)/bin/ruff check $(wildcard multiuav train eval tests benchmarks examples)
 
 # The quick reproduction (reduced budgets, a few minutes on 2 cores): every figure and table.
 run: $(STAMP)

@@ -253,7 +253,7 @@ class _Progress:
             if todo:
                 self.bar = tqdm(total=len(todo), desc=desc, unit="cell", dynamic_ncols=True,
                                 bar_format="{desc}: {n_fmt}/{total_fmt} cells |{bar}| "
-                                           "{elapsed} elapsed, {postfix}")
+                                           "{elapsed} elapsed{postfix}")
                 self._show()
 
     def eta_s(self, now: float | None = None) -> float | None:

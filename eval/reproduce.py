@@ -195,14 +195,7 @@ def _d(est: Estimate, unit: str = " points") -> str:
 
 def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
            thresholds: Sequence[str] = ("T1", "T2", "T3")) -> list[Claim]:
-    """Each claim of MODEL §12 measured on the records, with a verdict.
-
-    Verdict rule: Fig. 1a is judged by the thresholds stated in its evidence. A claimed order
-    'a < b' holds when the 95 % CI of a − b lies below 0, does not hold when it lies above 0,
-    and is mixed when it straddles 0 (not resolved at this sample size). 'a ≈ b' holds when the
-    CI of a − b lies within ±3 points (of % failures) and does not hold when it lies entirely
-    outside that band. Composite claims hold when every part holds.
-    """
+    """Each claim of MODEL §12 measured on the records, with a verdict (rule: :data:`RULE`)."""
     out = []
     t_lo, t_hi = thresholds[0], thresholds[-1]
     grouped = group_by(episodes, ("method", "threshold"))
@@ -227,6 +220,9 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
         parts = ["holds" if ok else "does not hold"
                  for ok in (drop["sub6"] <= -10, drop["mmwave"] <= -10, hi >= 10, lo <= -10)]
         verdict = _combine(parts)
+        named = ", ".join(f"{name} {p}" for name, p in zip(
+            ("sub-6 drops", "mmWave drops", "mmWave far higher", "mmWave far lower"), parts,
+            strict=True))
         out.append(Claim(
             "Fig. 1a", "along one trajectory both rates drop suddenly; mmWave swings between far "
             "higher and far lower values than sub-6", verdict,
@@ -234,7 +230,7 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
             f"of the step-to-step rate change; rule ≤ −10 dB): sub-6 {drop['sub6']:.1f} dB, "
             f"mmWave {drop['mmwave']:.1f} dB. mmWave / sub-6 rate (rule: 99th percentile ≥ "
             f"+10 dB and 1st ≤ −10 dB): 99th {hi:+.1f} dB, 1st {lo:+.1f} dB; mmWave below "
-            f"sub-6 on {100 * float((ratio < 0).mean()):.0f} % of steps"))
+            f"sub-6 on {100 * float((ratio < 0).mean()):.0f} % of steps. Parts: {named}"))
 
     # Fig. 1b: one band only, failures grow with the threshold.
     parts, evidence = [], []
@@ -246,14 +242,15 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
                 continue
             growth = bootstrap_diff(rb, ra, "failure_pct", n_boot=n_boot)
             if _thresholds_equal(band, a, b):
-                evidence.append(f"{band} {a}→{b}: same threshold, {_d(growth)} (expected 0)")
+                evidence.append(f"{band} {a}→{b}: same threshold, {_d(growth)} (expected 0, "
+                                "not a part)")
                 continue
             parts.append(_verdict_less(_negate(growth)))
-            evidence.append(f"{band} {a}→{b}: {_d(growth)}")
+            evidence.append(f"{band} {a}→{b}: {_d(growth)} → {parts[-1]}")
     if parts:
         out.append(Claim("Fig. 1b", "with one band only and no switching, the % of steps in radio "
                          "failure grows with the threshold, at both bands", _combine(parts),
-                         "; ".join(evidence) + " (change in % failures, shortest path)"))
+                         "change in % failures on the shortest path: " + "; ".join(evidence)))
 
     # Fig. 2a.
     if recs("smart", t_lo) and recs("blind", t_lo):
@@ -272,8 +269,8 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
         out.append(Claim(
             "Fig. 2a", f"as the threshold grows, blind's failures grow more than smart's "
             f"({t_lo}→{t_hi})", _verdict_less(joint),
-            f"growth {t_lo}→{t_hi}: smart {_d(growth['smart'])}, blind {_d(growth['blind'])}; "
-            f"smart's growth − blind's: {_d(joint)}"))
+            f"growth of % failures {t_lo}→{t_hi}: smart {_d(growth['smart'])}, blind "
+            f"{_d(growth['blind'])}; smart's growth − blind's: {_d(joint)} (claimed < 0)"))
     lower = []
     evidence = []
     for t in thresholds:
@@ -282,7 +279,7 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
                 est = bootstrap_diff(recs("optimal", t), recs(other, t), "failure_pct",
                                      n_boot=n_boot)
                 lower.append(_verdict_less(est))
-                evidence.append(f"optimal − {other} at {t}: {_d(est)}")
+                evidence.append(f"optimal − {other} at {t}: {_d(est)} → {lower[-1]}")
     bound = [f"{t} {bootstrap_ci(recs(BOUND, t), 'failure_pct', n_boot=n_boot)} %"
              for t in thresholds if recs(BOUND, t)]
     if lower and bound:
@@ -308,7 +305,7 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
                 parts.append(_verdict_less(vs_blind) if arrival.value >= 0.95
                              else "does not hold")
                 evidence.append(f"{t}: arrival {arrival}, − blind {_d(vs_blind)}, − smart "
-                                f"{_d(vs_smart)}")
+                                f"{_d(vs_smart)} → {parts[-1]}")
         if parts:
             out.append(Claim("investigation", f"{variant} completes its missions (≥ 95 % "
                              "arrival) and fails less than blind", _combine(parts),
@@ -341,18 +338,67 @@ def _negate(est: Estimate) -> Estimate:
 
 
 def _combine(parts: list[str]) -> str:
+    """A composite claim's verdict from its parts' (see :data:`RULE`)."""
     if all(p == "holds" for p in parts):
         return "holds"
-    if all(p == "does not hold" for p in parts):
-        return "does not hold"
+    if "holds" not in parts and "does not hold" in parts:
+        return "does not hold"  # every resolved part goes the other way
     return "mixed"
 
 
+def _parts(labelled: list[tuple[str, str, str]]) -> str:
+    """Evidence listing each part: ``label: numbers → verdict``."""
+    return "; ".join(f"{label}: {numbers} → {verdict}" for label, numbers, verdict in labelled)
+
+
+#: How claims are judged (printed at the top of every claims.md).
+RULE = (
+    "A claimed order 'a < b' is tested on the paired difference a − b (the common evaluation "
+    "episodes resampled jointly, each method's training seeds independently; 95 % bootstrap CI): "
+    "a part **holds** when the CI lies on the claimed side of 0, **does not hold** when it lies on "
+    "the other side, and is unresolved when it straddles 0. 'a ≈ b' holds when the CI lies "
+    "within ±3 points of % failures and does not hold when it lies entirely outside that band. "
+    "Fig. 1a is judged by the rules stated in its evidence (percentiles of rate changes in dB). "
+    "A claim with several parts (thresholds, bands, opponents) **holds** when every part holds, "
+    "**does not hold** when no part holds and at least one goes the other way, and is "
+    "**mixed** otherwise: its parts disagree, or some are unresolved. Each part is listed in the "
+    "evidence as 'numbers → verdict'."
+)
+
+
+def _legend() -> list[str]:
+    from multiuav.config import PAPER_THRESHOLDS
+
+    def rate(bps):
+        return f"{bps / 1e6:g} Mbit/s" if bps >= 1e6 else f"{bps / 1e3:g} kbit/s"
+
+    thresholds = "; ".join(f"{t.name} = {rate(t.sub6_bps)} (sub-6) / {rate(t.mmwave_bps)} "
+                           "(mmWave)" for t in PAPER_THRESHOLDS)
+    return [
+        "- **What is tested**: the claims the paper (Fontanesi, Zhu, Ahmadi, VTC 2021-Fall) "
+        "makes with its figures, as listed in docs/MODEL.md §12, on the `paper` scenario with "
+        "one UAV.",
+        f"- **Thresholds** (a step is a *radio failure* when its rate is below the threshold of "
+        f"the band in use): {thresholds}.",
+        "- **Methods**: `smart`: Double DQN that chooses each move and whether to switch band, "
+        "observing position and band; `blind`: Double DQN that chooses the moves, the band "
+        "switching in the step after each failure; `optimal`: Double DQN trajectory with the "
+        "band picked each step by the oracle of docs/MODEL.md §10 (it knows both bands' "
+        "instantaneous rates at the new position); `shortest path + <rule>`: no learning, the "
+        "shortest lattice path flown with that band rule (`sub6` / `mmwave`: one band, never "
+        "switching); `… (bound)`: the shortest path with, each step, a band that meets its "
+        "threshold whenever one does (the fewest failures any band rule reaches on that path).",
+        "- **Metrics**: % radio failures = failure steps / steps of an episode (in points when "
+        "differenced); switches per episode; arrival = share of episodes reaching the "
+        "destination.",
+        f"- **Verdict rule**: {RULE}",
+    ]
+
+
 def claims_markdown(found: list[Claim], label: str) -> str:
-    lines = [f"Claims of the paper (docs/MODEL.md §12) measured here ({label}).", "",
+    lines = [f"# Claims of the paper, measured ({label})", "", *_legend(), "",
              "| figure | claim | verdict | evidence (95 % CIs) |", "|---|---|---|---|"]
     lines += [f"| {c.figure} | {c.text} | **{c.verdict}** | {c.evidence} |" for c in found]
-    lines += ["", claims.__doc__.split("Verdict rule:")[1].strip().replace("\n    ", " ")]
     return "\n".join(lines) + "\n"
 
 

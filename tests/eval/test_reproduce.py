@@ -140,3 +140,24 @@ def test_per_step_best_band_bounds_every_band_rule(tmp_path):
         r["failures"] for r in read_csv(tmp_path / "episodes.csv"))  # strictly, vs mmWave only
     with pytest.raises(ValueError, match="one UAV only"):
         bound_eval({**spec, "n_uavs": 2}, tmp_path)
+
+
+def test_a_composite_claim_whose_resolved_parts_all_fail_does_not_hold():
+    from eval.reproduce import _combine, claims_markdown
+
+    assert _combine(["holds", "holds"]) == "holds"
+    assert _combine(["does not hold", "mixed"]) == "does not hold"  # none holds, one reversed
+    assert _combine(["holds", "does not hold"]) == "mixed"  # the parts disagree
+    assert _combine(["holds", "mixed"]) == "mixed"  # partly unresolved
+    assert _combine(["mixed", "mixed"]) == "mixed"
+    # optimal beats neither smart nor blind at either threshold: "does not hold", parts listed.
+    records = (_rows("smart", "T1", 20) + _rows("blind", "T1", 21) + _rows("optimal", "T1", 40)
+               + _rows("smart", "T3", 25) + _rows("blind", "T3", 45) + _rows("optimal", "T3", 50))
+    found = claims(records, [], n_boot=300, thresholds=("T1", "T3"))
+    (lower,) = [c for c in found if c.text.startswith("optimal is the lower bound")]
+    assert lower.verdict == "does not hold"
+    assert lower.evidence.count("→ does not hold") == 4
+    text = claims_markdown(found, "TEST")
+    for needed in ("T1 = 150 kbit/s (sub-6) / 3 Mbit/s (mmWave)", "**Methods**", "`smart`",
+                   "`shortest path + <rule>`", "**Verdict rule**", "docs/MODEL.md §12"):
+        assert needed in text, needed

@@ -1,0 +1,42 @@
+"""Every script in examples/ runs as written (small settings: a tiny scenario, few steps)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
+
+CASES = {
+    "custom_city.py": [],
+    "multi_uav_scripted.py": ["--scenario", "tiny", "--n-uavs", "3"],
+    "own_training_loop.py": ["--episodes", "30", "--eval-episodes", "3"],
+}
+
+
+def test_every_example_is_tested():
+    assert {p.name for p in EXAMPLES.glob("*.py")} == set(CASES)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_example_runs(name, tmp_path):
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    out = subprocess.run([sys.executable, str(EXAMPLES / name), *CASES[name]], cwd=tmp_path,
+                         env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.strip().splitlines()
+    if name == "custom_city.py":
+        assert (tmp_path / "my_city.csv").is_file()
+        assert [line.split(":")[0].strip() for line in lines[1:]] == ["sub6", "mmwave"]
+        los = [float(line.split("serving DU on ")[1].split(" %")[0]) for line in lines[1:]]
+        assert min(los) < 100  # the custom buildings do block some links
+    elif name == "multi_uav_scripted.py":
+        assert [line.split(":")[0] for line in lines] == ["uav_0", "uav_1", "uav_2"]
+    else:
+        assert lines[-1].startswith("greedy policy on 3 evaluation episodes")
