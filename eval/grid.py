@@ -231,9 +231,11 @@ class _Progress:
     distort the rate), running / failed / cached, and an ETA from the cells that finished.
 
     ETA: seconds per unit of :func:`cell_weight`, learned per cell function from the finished
-    cells (a kind not seen yet: the mean wall time of every finished cell), summed over the
-    cells left (running ones less the time they have run) and divided by the workers in use.
-    Before the first cell finishes it reads "ETA after the first cell".
+    cells, summed over the cells left (running ones less the time they have run) and divided by
+    the workers in use. Cells of a kind with no finished cell yet are counted apart ("+ n cells
+    of a kind not timed yet") rather than guessed; :func:`run_grid` starts one cell of each kind
+    first, so every kind is timed early. Before the first cell finishes it reads "ETA after the
+    first cell".
     """
 
     def __init__(self, cells: Sequence[Cell], todo: Sequence[int], cached: int, enabled: bool,
@@ -256,29 +258,38 @@ class _Progress:
                                            "{elapsed} elapsed{postfix}")
                 self._show()
 
-    def eta_s(self, now: float | None = None) -> float | None:
-        """Seconds of wall time left (None before the first cell finished)."""
-        if not self.spent or not self.left:
-            return None if self.left else 0.0
+    def eta_s(self, now: float | None = None) -> tuple[float, int] | None:
+        """``(seconds of wall time left for the cells of timed kinds, number of cells left whose
+        kind has no finished cell yet)``; None before the first cell finished."""
+        if not self.left:
+            return 0.0, 0
+        if not self.spent:
+            return None
         now = time.perf_counter() if now is None else now
-        wall_all = sum(v[0] for v in self.spent.values())
-        n_done = sum(v[2] for v in self.spent.values())
-        total = 0.0
+        total, unseen = 0.0, 0
         for i in self.left:
             cell = self.cells[i]
             seen = self.spent.get(cell.fn)
-            need = (seen[0] / seen[1] * cell_weight(cell)) if seen else wall_all / n_done
+            if seen is None:
+                unseen += 1
+                continue
+            need = seen[0] / seen[1] * cell_weight(cell)
             if i in self.started_at:
                 need = max(need - (now - self.started_at[i]), 0.0)
             total += need
-        return total / max(1, min(self.workers, len(self.left)))
+        return total / max(1, min(self.workers, len(self.left))), unseen
 
     def _show(self) -> None:
         if self.bar is None:
             return
         eta = self.eta_s()
-        text = ("ETA after the first cell" if eta is None else
-                f"ETA {int(eta // 60)} min {int(eta % 60):02d} s")
+        if eta is None:
+            text = "ETA after the first cell"
+        else:
+            seconds, unseen = eta
+            text = f"ETA {int(seconds // 60)} min {int(seconds % 60):02d} s"
+            if unseen:
+                text = f"{text} + {unseen} cells of a kind not timed yet"
         counts = ", ".join(f"{k} {v}" for k, v in self.counts.items())
         self.bar.set_postfix_str(f"{text}; {counts}", refresh=True)
 
@@ -353,6 +364,10 @@ def run_grid(cells: Sequence[Cell], cache_dir: str | os.PathLike, backend: str =
             results[i] = CellResult(cell, "cached", cached, directory=cache / cell.key)
         else:
             todo.append(i)
+    # One cell of each kind (cell function) first, so the ETA knows every kind's cost early
+    # (results never depend on the order: every cell is seeded by its spec alone).
+    firsts = list({cells[i].fn: i for i in reversed(todo)}.values())[::-1]
+    todo = firsts + [i for i in todo if i not in set(firsts)]
     bar = _Progress(cells, todo, len(cells) - len(todo), progress, desc,
                     1 if backend == "serial" else workers)
     attempts = dict.fromkeys(todo, 0)

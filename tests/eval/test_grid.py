@@ -246,12 +246,29 @@ def test_eta_learns_per_cell_kind_and_ignores_cached_cells():
     assert bar.eta_s() is None  # nothing finished yet: no rate to go by
     bar.started(0)
     bar.finished(0, "done", 10.0)  # 10 s per 1000 slot-steps
-    # Left: trainings of 2000 and 3000 (20 + 30 s); scripted cells not seen yet: the mean
-    # wall time of the finished cells (10 s each); over 2 workers.
-    assert bar.eta_s() == pytest.approx((20 + 30 + 4 * 10) / 2)
+    # Left: trainings of 2000 and 3000 slot-steps (20 + 30 s) over 2 workers; the scripted
+    # cells' kind is not timed yet, so they are counted apart, not guessed.
+    assert bar.eta_s() == (pytest.approx((20 + 30) / 2), 4)
     bar.started(3)
     bar.finished(3, "done", 1.0)
-    assert bar.eta_s() == pytest.approx((20 + 30 + 3 * 1) / 2)
+    assert bar.eta_s() == (pytest.approx((20 + 30 + 3 * 1) / 2), 0)
     t0 = bar.started_at.setdefault(1, 0.0)
     bar.counts["running"] += 1
-    assert bar.eta_s(now=t0 + 5.0) == pytest.approx((15 + 30 + 3) / 2)  # 5 s already run
+    assert bar.eta_s(now=t0 + 5.0) == (pytest.approx((15 + 30 + 3) / 2), 0)  # 5 s already run
+
+
+def test_one_cell_of_each_kind_runs_first(tmp_path, monkeypatch):
+    cells = [Cell("eval.grid:noop_cell", {"i": i}, f"n{i}") for i in range(3)]
+    cells += [Cell("eval.grid:selfcheck_cell", {"seed": 0, "episodes": 1}, "s0")]
+    order = []
+    import eval.grid as grid
+
+    real = grid.execute_cell
+
+    def spy(fn, spec, work_dir):
+        order.append(fn)
+        return real(fn, spec, work_dir)
+
+    monkeypatch.setattr(grid, "execute_cell", spy)
+    run_grid(cells, tmp_path, backend="serial", progress=False)
+    assert order[:2] == ["eval.grid:noop_cell", "eval.grid:selfcheck_cell"]
