@@ -35,11 +35,12 @@ def _values_and_errors(estimates: Sequence[Estimate]) -> tuple[np.ndarray, np.nd
 
 
 def _finish(fig, ax, title: str, xlabel: str, ylabel: str, **grid):
-    """The common frame of every 2-D figure: title, axis labels, light grid, legend."""
+    """The common frame of every 2-D figure: title, axis labels, light grid, and the legend
+    outside the axes (right of them), so that it never covers data."""
     ax.set(title=title, xlabel=xlabel, ylabel=ylabel)
     ax.grid(alpha=0.3, **grid)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    fig.set_layout_engine("constrained")
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=8)
     return fig
 
 
@@ -52,7 +53,7 @@ def fig1a_rates_along_trajectory(steps: Sequence, thresholds_bps: Mapping[str, f
     """Both bands' instantaneous rate at each step of one agent's trajectory, with thresholds."""
     rows = _rows(steps)
     t = [r["t"] for r in rows]
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = plt.subplots(figsize=(9.5, 4))
     for band in ("sub6", "mmwave"):
         rate = np.array([r[f"rate_{band}_bps"] for r in rows]) / 1e6
         ax.semilogy(t, np.maximum(rate, 1e-4), color=BAND_COLOURS[band], label=BAND_LABELS[band])
@@ -63,7 +64,7 @@ def fig1a_rates_along_trajectory(steps: Sequence, thresholds_bps: Mapping[str, f
 
 def fig1b_single_band_failures(table: Mapping[str, Mapping[str, Estimate]]):
     """% radio failures with one band only, per threshold; ``table[band][threshold]``."""
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(7.5, 4))
     for band, per_threshold in table.items():
         names = list(per_threshold)
         y, err = _values_and_errors([per_threshold[n] for n in names])
@@ -78,7 +79,7 @@ def fig2a_failures_by_method(table: Mapping[str, Mapping[str, Estimate]]):
     methods = list(table)
     thresholds = list(next(iter(table.values())))
     width = 0.8 / max(len(methods), 1)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(10, 4.2))
     x = np.arange(len(thresholds))
     for i, method in enumerate(methods):
         y, err = _values_and_errors([table[method][t] for t in thresholds])
@@ -95,7 +96,7 @@ def fig2b_switch_cdf(records: Sequence, group_by: Sequence[str] = ("policy", "th
     groups: dict[tuple, list[int]] = {}
     for r in rows:
         groups.setdefault(tuple(r[g] for g in group_by), []).append(r["switches"])
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(7.5, 4))
     for key, values in sorted(groups.items()):
         v = np.sort(values)
         ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post", label=" ".join(map(str, key)))
@@ -105,19 +106,33 @@ def fig2b_switch_cdf(records: Sequence, group_by: Sequence[str] = ("policy", "th
 
 def fig_trajectories(steps: Sequence, city_heights=None, extent=None,
                      title: str = "trajectories coloured by band"):
-    """One column per policy: top view (zoomed on the paths, city underneath) and 3-D view of
-    its trajectories; colour = band, red x = radio failure, o = start, * = destination."""
+    """One column per policy: the top view of its trajectories over the city, cropped to the
+    region flown (the same crop for every column), and below it the flight height along each
+    trajectory. Colour = band, red x = radio failure, o = first step, * = last step; buildings
+    are grey (darker = taller). One legend for the figure, outside the axes."""
+    from matplotlib.patches import Patch
+
     rows = _rows(steps)
     policies = sorted({r["policy"] for r in rows})
-    fig = plt.figure(figsize=(4.2 * len(policies) + 0.5, 8))
     xs = [r["x_m"] for r in rows]
     ys = [r["y_m"] for r in rows]
-    pad = max(max(xs) - min(xs), max(ys) - min(ys), 50.0) * 0.1
+    pad = max(max(xs) - min(xs), max(ys) - min(ys), 50.0) * 0.08
+    x_lim = (min(xs) - pad, max(xs) + pad)
+    y_lim = (min(ys) - pad, max(ys) + pad)
+    aspect = (y_lim[1] - y_lim[0]) / (x_lim[1] - x_lim[0])
+    width = 3.6 * len(policies) + 2.6  # + the legend column
+    fig, axes = plt.subplots(2, len(policies), squeeze=False, layout="constrained",
+                             figsize=(width, 3.4 * min(max(aspect, 0.5), 1.6) + 2.2),
+                             gridspec_kw={"height_ratios": [3, 1]})
+    tallest = None
     for col, name in enumerate(policies):
-        top = fig.add_subplot(2, len(policies), col + 1)
-        side = fig.add_subplot(2, len(policies), len(policies) + col + 1, projection="3d")
+        top, side = axes[0, col], axes[1, col]
         if city_heights is not None:
-            top.imshow(city_heights, origin="lower", extent=extent, cmap="Greys", alpha=0.6)
+            heights = np.asarray(city_heights, dtype=float)
+            tallest = float(np.nanmax(heights)) if heights.size else 0.0
+            shown = np.where(heights > 0, heights, np.nan)  # streets stay white
+            top.imshow(shown, origin="lower", extent=extent, cmap="Greys", alpha=0.55,
+                       vmin=0.0, vmax=max(tallest, 1.0) * 1.3, interpolation="nearest")
         episodes: dict[tuple, list[dict]] = {}
         for r in rows:
             if r["policy"] == name:
@@ -126,28 +141,29 @@ def fig_trajectories(steps: Sequence, city_heights=None, extent=None,
             for a, b in itertools.pairwise(path):
                 colour = BAND_COLOURS[b["band"]]
                 top.plot([a["x_m"], b["x_m"]], [a["y_m"], b["y_m"]], color=colour, lw=1.5)
-                side.plot([a["x_m"], b["x_m"]], [a["y_m"], b["y_m"]], [a["h_m"], b["h_m"]],
-                          color=colour, lw=1.5)
+                side.plot([a["t"], b["t"]], [a["h_m"], b["h_m"]], color=colour, lw=1.5)
             fails = [p for p in path if p["failure"]]
             top.plot([p["x_m"] for p in fails], [p["y_m"] for p in fails], "x", color="crimson",
                      ms=4)
-            side.plot([p["x_m"] for p in fails], [p["y_m"] for p in fails],
-                      [p["h_m"] for p in fails], "x", color="crimson", ms=4)
+            side.plot([p["t"] for p in fails], [p["h_m"] for p in fails], "x", color="crimson",
+                      ms=4)
             top.plot(path[0]["x_m"], path[0]["y_m"], "o", color="black", ms=5, mfc="none")
             top.plot(path[-1]["x_m"], path[-1]["y_m"], "*", color="black", ms=8)
-        top.set_xlim(min(xs) - pad, max(xs) + pad)
-        top.set_ylim(min(ys) - pad, max(ys) + pad)
-        for ax in (top, side):
-            for band, colour in BAND_COLOURS.items():
-                ax.plot([], [], color=colour, label=BAND_LABELS[band])
-            ax.plot([], [], "x", color="crimson", label="radio failure")
-        top.plot([], [], "o", color="black", mfc="none", label="first step")
-        top.plot([], [], "*", color="black", label="last step")
-        top.legend(fontsize=7)
-        side.legend(fontsize=7)
+        top.set_xlim(*x_lim)
+        top.set_ylim(*y_lim)
+        top.set_aspect("equal")
         top.set(title=f"{name}: {title} (top view)", xlabel="x (m)", ylabel="y (m)")
-        side.set(title=f"{name}: 3-D view", xlabel="x (m)", ylabel="y (m)", zlabel="h (m)")
+        side.set(title=f"{name}: flight height", xlabel="trajectory step", ylabel="h (m)")
+        side.grid(alpha=0.3)
         top.title.set_fontsize(9)
         side.title.set_fontsize(9)
-    fig.tight_layout()
+    handles = [plt.Line2D([], [], color=c, label=BAND_LABELS[b]) for b, c in BAND_COLOURS.items()]
+    handles += [plt.Line2D([], [], ls="", marker="x", color="crimson", label="radio failure"),
+                plt.Line2D([], [], ls="", marker="o", color="black", mfc="none",
+                           label="first step"),
+                plt.Line2D([], [], ls="", marker="*", color="black", ms=8, label="last step")]
+    if tallest is not None:
+        handles.append(Patch(facecolor="0.55", edgecolor="none",
+                             label=f"buildings (grey; darker = taller, up to {tallest:.0f} m)"))
+    fig.legend(handles=handles, loc="outside right upper", fontsize=8)
     return fig

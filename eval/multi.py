@@ -30,6 +30,7 @@ import json
 import os
 import shlex
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -368,19 +369,63 @@ def study(p: StudyProfile, out: str | os.PathLike, cache_dir: str | os.PathLike,
     return manifest
 
 
+STUDY_PURPOSE = {
+    "full": "`make study`: the numbers MULTIUAV.md reports",
+    "quick": "a first look in well under an hour: fewer N, one seed, short trainings",
+    "smoke": "the test suite: every code path in seconds on `tiny`; the numbers mean nothing",
+}
+
+
+def profiles_help() -> str:
+    """The ``--help`` epilog: every study profile, from :data:`STUDY_PROFILES`."""
+    lines = ["profiles (--profile NAME; --quick and --full are short for two of them):"]
+    for name, p in STUDY_PROFILES.items():
+        scaled = (f"; also trained with the budget scaled by N / {p.transfer_from} at N = "
+                  f"{', '.join(map(str, p.scaled_n))}" if p.scaled_n else "")
+        lines.append(f"  {name}: {STUDY_PURPOSE.get(name, '')}")
+        n_values = ", ".join(map(str, p.n_values))
+        lines.append(f"      {p.scenario} at {p.threshold}, N in {{{n_values}}}; "
+                     f"{p.seeds} training seeds x {p.timesteps:,} slot-steps; "
+                     f"{p.eval_episodes} evaluation episodes per N ({p.trace_episodes} traced); "
+                     f"transfer from N = {p.transfer_from}; neighbour features at N = "
+                     f"{', '.join(map(str, p.ablation_n))}{scaled}; {p.n_boot} bootstrap "
+                     "resamples per CI")
+    lines += ["", "Outputs (--out): metric-vs-N figures (PNG + CSV), summary.csv / summary.md, "
+              "cell_load.csv, episodes.csv, manifest.json. Cells are cached in --cache like "
+              "eval.reproduce's."]
+    return "\n".join(textwrap.fill(line, 100, subsequent_indent="      " if line[:1] == " "
+                                   else "") if line else line for line in lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eval.multi",
-                                     description="The multi-UAV study (module docstring).")
+    parser = argparse.ArgumentParser(
+        prog="python -m eval.multi",
+        description=__doc__.split("\n")[0] + " Trains and evaluates parameter-shared DDQN and "
+        "the no-learning references with N UAVs sharing the DUs, under both couplings, with "
+        "transfer across N and neighbour features (details: the module docstring, "
+        "MULTIUAV.md).", epilog=profiles_help(),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     mode = parser.add_mutually_exclusive_group()
-    mode.add_argument("--quick", action="store_const", dest="profile", const="quick")
-    mode.add_argument("--full", action="store_const", dest="profile", const="full")
-    mode.add_argument("--profile", choices=sorted(STUDY_PROFILES), dest="profile")
+    mode.add_argument("--quick", action="store_const", dest="profile", const="quick",
+                      help="the quick profile")
+    mode.add_argument("--full", action="store_const", dest="profile", const="full",
+                      help="the full profile (the default; what make study runs)")
+    mode.add_argument("--profile", choices=list(STUDY_PROFILES), dest="profile",
+                      help="any profile by name (listed below)")
     parser.add_argument("--out", help="output folder (default results/multi-<profile>)")
-    parser.add_argument("--cache", default="results/cache", help="grid cache folder")
-    parser.add_argument("--backend", choices=BACKENDS, default="local")
-    parser.add_argument("--workers", type=int, default=None)
-    parser.add_argument("--address", default=None, help="Ray cluster address (--backend ray)")
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--cache", default="results/cache",
+                        help="grid cache folder, shared with eval.reproduce (default "
+                             "%(default)s)")
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="local: --workers processes on this machine (default); serial: "
+                             "in this process; ray: one Ray task per cell")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="cells run at once (default: the CPU count)")
+    parser.add_argument("--address", default=None,
+                        help="Ray cluster address, with --backend ray (default: start a local "
+                             "Ray instance)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar or progress messages")
     args = parser.parse_args(argv)
     profile = STUDY_PROFILES[args.profile or "full"]
     out = args.out or f"results/multi-{profile.name}"

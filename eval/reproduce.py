@@ -28,6 +28,7 @@ import json
 import os
 import shlex
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -519,25 +520,67 @@ def reproduce(profile: Profile, out: str | os.PathLike, cache_dir: str | os.Path
     return manifest
 
 
+#: What each profile is for (``--help``).
+PROFILE_PURPOSE = {
+    "quick": "`make run`: every figure, table and claim in minutes; REDUCED BUDGET (labelled so "
+             "on every output)",
+    "full": "`make reproduce`: paper scale, the numbers REPRODUCTION.md reports",
+    "investigate": "full + the smart variants that look into why smart does not beat blind "
+                   f"({', '.join(INVESTIGATIONS)})",
+    "smoke": "the test suite: every code path in seconds; the numbers mean nothing",
+}
+
+
+def profiles_help() -> str:
+    """The ``--help`` epilog: every profile's purpose and budgets, from :data:`PROFILES`."""
+    lines = ["profiles (--profile NAME; --quick and --full are short for two of them):"]
+    for name, p in PROFILES.items():
+        lines.append(f"  {name}: {PROFILE_PURPOSE.get(name, '')}")
+        lines.append(f"      {p.seeds} training seeds x {p.timesteps:,} slot-steps per training "
+                     f"(9 configurations: smart / blind / optimal x T1-T3), learning curve every "
+                     f"{p.eval_every:,}; {p.eval_episodes} evaluation episodes per trained model, "
+                     f"{p.scripted_episodes} per scripted reference; {p.n_boot} bootstrap "
+                     "resamples per CI")
+    lines += ["", "Outputs (--out): fig1a ... fig2b and trajectory figures (PNG + the CSV "
+              "behind each), summary.csv / summary.md, claims.md, episodes.csv, steps.csv, "
+              "manifest.json. Cells are cached in --cache: a re-run recomputes nothing that is "
+              "done, an interrupted training resumes."]
+    return "\n".join(textwrap.fill(line, 100, subsequent_indent="      " if line[:1] == " "
+                                   else "") if line else line for line in lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m eval.reproduce",
-        description="Reproduce the paper's figures and claims (see module docstring).")
+        description=__doc__.split("\n")[0] + " Trains the paper's nine configurations, "
+        "evaluates them and the no-learning references on common evaluation episodes, and "
+        "writes every figure of the paper, a summary table and a verdict on each claim.",
+        epilog=profiles_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_const", dest="profile", const="quick",
-                      help="reduced budgets, a few minutes (default)")
+                      help="the quick profile (the default; what make run runs)")
     mode.add_argument("--full", action="store_const", dest="profile", const="full",
-                      help="paper scale: 9 trainings x 3 seeds")
-    mode.add_argument("--profile", choices=sorted(PROFILES), dest="profile")
-    parser.add_argument("--seeds", type=int, help="override the profile's training seeds")
+                      help="the full profile, paper scale (what make reproduce runs)")
+    mode.add_argument("--profile", choices=list(PROFILES), dest="profile",
+                      help="any profile by name (listed below)")
+    parser.add_argument("--seeds", type=int,
+                        help="training seeds per configuration, instead of the profile's")
     parser.add_argument("--out", help="output folder (default results/reproduce-<profile>)")
-    parser.add_argument("--cache", default="results/cache", help="grid cache folder")
-    parser.add_argument("--scenario", default="paper")
-    parser.add_argument("--backend", choices=BACKENDS, default="local")
+    parser.add_argument("--cache", default="results/cache",
+                        help="grid cache folder, shared by every profile and eval.multi "
+                             "(default %(default)s)")
+    parser.add_argument("--scenario", default="paper",
+                        help="scenario preset to train and evaluate on (default %(default)s)")
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="local: --workers processes on this machine (default); serial: "
+                             "in this process; ray: one Ray task per cell")
     parser.add_argument("--workers", type=int, default=None,
-                        help="parallel cells (default: CPU count)")
-    parser.add_argument("--address", default=None, help="Ray cluster address (--backend ray)")
-    parser.add_argument("--no-progress", action="store_true")
+                        help="cells run at once (default: the CPU count)")
+    parser.add_argument("--address", default=None,
+                        help="Ray cluster address, with --backend ray (default: start a local "
+                             "Ray instance)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar or progress messages")
     args = parser.parse_args(argv)
     profile = PROFILES[args.profile or "quick"]
     if args.seeds is not None:

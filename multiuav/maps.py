@@ -191,13 +191,22 @@ def write_maps(scenario: Scenario, height_m: float, out_dir: str | os.PathLike,
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m multiuav.maps", description=__doc__.split(
-        "\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--scenario", default="paper", help=f"preset: {list_scenarios()}")
-    parser.add_argument("--height", type=float, default=100.0, help="UAV height (m)")
-    parser.add_argument("--out", default="results/maps", help="output directory")
+    parser = argparse.ArgumentParser(
+        prog="python -m multiuav.maps", description=__doc__.split("Usage::")[0].strip(),
+        epilog=__doc__.split("Usage::")[1].strip() + "\n\nThe radio map comes from the cache "
+        "($MULTIUAV_CACHE_DIR, else ~/.cache/multiuav) or is built and cached (seconds).",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenario", default="paper",
+                        help=f"scenario preset, one of {list_scenarios()} (default %(default)s)")
+    parser.add_argument("--height", type=float, default=100.0,
+                        help="UAV height of the maps in m, one of the scenario's lattice heights "
+                             "(paper: 60, 70, ..., 120; default %(default)s)")
+    parser.add_argument("--out", default="results/maps",
+                        help="output directory (default %(default)s)")
     parser.add_argument("--set", action="append", default=[], metavar="JSON",
-                        help='scenario overrides as JSON, e.g. \'{"threshold": "T1"}\'')
+                        help='nested scenario overrides as JSON, repeatable and merged in order, '
+                             'e.g. \'{"city": {"kind": "none"}}\' or \'{"bands": {"mmwave": '
+                             '{"beam": "steered"}}}\'')
     args = parser.parse_args(argv)
     overrides: dict = {}
     for text in args.set:

@@ -100,11 +100,17 @@ def test_rollout_records():
 
 
 def _check_figure(fig):
+    fig.canvas.draw()
     for ax in fig.axes:
         assert ax.get_title(), "untitled axes"
         assert ax.get_xlabel() and ax.get_ylabel(), "unlabelled axes"
-        assert ax.get_legend() is not None, "no legend"
-    fig.canvas.draw()
+    legends = [*fig.legends, *(ax.get_legend() for ax in fig.axes if ax.get_legend())]
+    assert legends, "no legend"
+    renderer = fig.canvas.get_renderer()
+    for legend in legends:  # outside the data: a legend covers no axes
+        box = legend.get_window_extent(renderer)
+        for ax in fig.axes:
+            assert not box.overlaps(ax.get_window_extent(renderer)), "legend covers an axes"
 
 
 def test_figures_render_with_titles_labels_legends():

@@ -161,3 +161,31 @@ def test_a_composite_claim_whose_resolved_parts_all_fail_does_not_hold():
     for needed in ("T1 = 150 kbit/s (sub-6) / 3 Mbit/s (mmWave)", "**Methods**", "`smart`",
                    "`shortest path + <rule>`", "**Verdict rule**", "docs/MODEL.md §12"):
         assert needed in text, needed
+
+
+@pytest.mark.parametrize("module", ["eval.reproduce", "eval.multi", "multiuav.maps"])
+def test_help_explains_every_profile_and_option(module, capsys, monkeypatch):
+    import argparse
+    import importlib
+
+    mod = importlib.import_module(module)
+    with pytest.raises(SystemExit) as exit_:
+        mod.main(["--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    profiles = getattr(mod, "PROFILES", None) or getattr(mod, "STUDY_PROFILES", {})
+    for name in profiles:
+        assert f"  {name}: " in text, name  # each profile has its own paragraph
+
+    class Captured(Exception):
+        pass
+
+    def capture(self, args=None, namespace=None):
+        raise Captured(self)
+
+    monkeypatch.setattr(argparse.ArgumentParser, "parse_args", capture)
+    with pytest.raises(Captured) as got:
+        mod.main([])
+    parser = got.value.args[0]
+    silent = [a.option_strings for a in parser._actions if not a.help]
+    assert not silent, f"options without help: {silent}"
