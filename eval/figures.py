@@ -120,6 +120,8 @@ def fig_trajectories(steps: Sequence, city_heights=None, extent=None,
     x_lim = (min(xs) - pad, max(xs) + pad)
     y_lim = (min(ys) - pad, max(ys) + pad)
     aspect = (y_lim[1] - y_lim[0]) / (x_lim[1] - x_lim[0])
+    hs = [r["h_m"] for r in rows]
+    h_lim = (min(hs) - 5.0, max(hs) + 5.0)  # one height scale for every column
     width = 3.6 * len(policies) + 2.6  # + the legend column
     fig, axes = plt.subplots(2, len(policies), squeeze=False, layout="constrained",
                              figsize=(width, 3.4 * min(max(aspect, 0.5), 1.6) + 2.2),
@@ -131,8 +133,8 @@ def fig_trajectories(steps: Sequence, city_heights=None, extent=None,
             heights = np.asarray(city_heights, dtype=float)
             tallest = float(np.nanmax(heights)) if heights.size else 0.0
             shown = np.where(heights > 0, heights, np.nan)  # streets stay white
-            top.imshow(shown, origin="lower", extent=extent, cmap="Greys", alpha=0.55,
-                       vmin=0.0, vmax=max(tallest, 1.0) * 1.3, interpolation="nearest")
+            top.imshow(shown, origin="lower", extent=extent, cmap="Greys", alpha=0.75,
+                       vmin=0.0, vmax=max(tallest, 1.0) * 1.15, interpolation="nearest")
         episodes: dict[tuple, list[dict]] = {}
         for r in rows:
             if r["policy"] == name:
@@ -153,7 +155,8 @@ def fig_trajectories(steps: Sequence, city_heights=None, extent=None,
         top.set_ylim(*y_lim)
         top.set_aspect("equal")
         top.set(title=f"{name}: {title} (top view)", xlabel="x (m)", ylabel="y (m)")
-        side.set(title=f"{name}: flight height", xlabel="trajectory step", ylabel="h (m)")
+        side.set(title=f"{name}: flight height", xlabel="trajectory step", ylabel="h (m)",
+                 ylim=h_lim)
         side.grid(alpha=0.3)
         top.title.set_fontsize(9)
         side.title.set_fontsize(9)
@@ -164,6 +167,7 @@ def fig_trajectories(steps: Sequence, city_heights=None, extent=None,
                 plt.Line2D([], [], ls="", marker="*", color="black", ms=8, label="last step")]
     if tallest is not None:
         handles.append(Patch(facecolor="0.55", edgecolor="none",
+                             alpha=0.75,
                              label=f"buildings (grey; darker = taller, up to {tallest:.0f} m)"))
     fig.legend(handles=handles, loc="outside right upper", fontsize=8)
     return fig

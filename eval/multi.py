@@ -288,7 +288,7 @@ def fig_cell_load(loads: list[dict], title: str):
 
     ns = sorted({r["n_uavs"] for r in loads})
     cells = sorted({(r["du"], r["sector"]) for r in loads})
-    fig, ax = plt.subplots(figsize=(10, 4))
+    fig, ax = plt.subplots(figsize=(11, 4), layout="constrained")
     width = 0.8 / max(len(ns), 1)
     x = np.arange(len(cells))
     for i, n in enumerate(ns):
@@ -298,8 +298,7 @@ def fig_cell_load(loads: list[dict], title: str):
     ax.set_xticks(x, [f"DU{d}/s{s}" for d, s in cells], rotation=90, fontsize=7)
     ax.set(title=title, xlabel="cell (DU / sector)", ylabel="mean UAVs served when busy")
     ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=8)
     return fig
 
 

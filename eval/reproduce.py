@@ -417,8 +417,8 @@ def write_figures(episodes: list[dict], steps: list[dict], summary: list[dict], 
         return Estimate(row[metric], row[f"{metric}_low"], row[f"{metric}_high"], 0)
 
     def save(fig, name, rows):
-        fig.suptitle(label, fontsize=8, color="firebrick" if "REDUCED" in label else "black",
-                     y=0.995)
+        # Placed by the figure's constrained layout, above the axes titles.
+        fig.suptitle(label, fontsize=8, color="firebrick" if "REDUCED" in label else "black")
         save_figure(fig, out / f"{name}.png")
         write_csv(out / f"{name}.csv", rows)
         written.append(name)
