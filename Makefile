@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv test run reproduce study maps lint bench clean-cache
+.PHONY: venv test run reproduce study maps lint bench docs clean-cache
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -40,6 +40,16 @@ maps: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/bench_radiomap.py
 	$(PY) benchmarks/bench_grid.py
+
+# The API reference from the docstrings (pydoc HTML) into docs/api/ (not committed).
+API_MODULES := multiuav multiuav.config multiuav.scenarios multiuav.envs.parallel \
+	multiuav.envs.single multiuav.envs.codec multiuav.policies multiuav.sim.core \
+	multiuav.sim.reward multiuav.sim.coupling multiuav.physics.channel multiuav.physics.antenna \
+	multiuav.physics.city multiuav.physics.linkbudget multiuav.physics.radiomap \
+	multiuav.physics.scene multiuav.maps multiuav.seeding multiuav.fileio multiuav.extras
+docs: $(STAMP)
+	mkdir -p docs/api
+	cd docs/api && $(abspath $(PY)) -m pydoc -w $(API_MODULES)
 
 clean-cache:
 	rm -rf $${MULTIUAV_CACHE_DIR:-$${XDG_CACHE_HOME:-$$HOME/.cache}/multiuav}
