@@ -329,6 +329,23 @@ class _Progress:
             self.bar.close()
 
 
+def add_grid_arguments(parser, workers_default: int | None = None) -> None:
+    """The options every grid driver shares: ``--backend``, ``--workers``, ``--address``,
+    ``--no-progress`` (with their help texts)."""
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="local: --workers processes on this machine (default); serial: "
+                             "in this process; ray: one Ray task per cell")
+    parser.add_argument("--workers", type=int, default=workers_default,
+                        help="cells run at once (default: "
+                             + ("the CPU count" if workers_default is None else
+                                str(workers_default)) + ")")
+    parser.add_argument("--address", default=None,
+                        help="Ray cluster address, with --backend ray (default: start a local "
+                             "Ray instance)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bar or progress messages")
+
+
 def run_grid(cells: Sequence[Cell], cache_dir: str | os.PathLike, backend: str = "local",
              workers: int | None = None, address: str | None = None, retries: int = 1,
              progress: bool = True, desc: str = "grid", work_dir: str | os.PathLike | None = None

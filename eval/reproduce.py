@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.grid import BACKENDS, Cell, GridFailed
+from eval.grid import Cell, GridFailed, add_grid_arguments
 from eval.metrics import (
     Estimate,
     bootstrap_ci,
@@ -571,16 +571,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "(default %(default)s)")
     parser.add_argument("--scenario", default="paper",
                         help="scenario preset to train and evaluate on (default %(default)s)")
-    parser.add_argument("--backend", choices=BACKENDS, default="local",
-                        help="local: --workers processes on this machine (default); serial: "
-                             "in this process; ray: one Ray task per cell")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="cells run at once (default: the CPU count)")
-    parser.add_argument("--address", default=None,
-                        help="Ray cluster address, with --backend ray (default: start a local "
-                             "Ray instance)")
-    parser.add_argument("--no-progress", action="store_true",
-                        help="no progress bar or progress messages")
+    add_grid_arguments(parser)
     args = parser.parse_args(argv)
     profile = PROFILES[args.profile or "quick"]
     if args.seeds is not None:
