@@ -111,13 +111,14 @@ class MultiUAVParallelEnv(ParallelEnv):
         ``failure``          bool    radio failure this step: R < R_TH of the current band
         ``switched``         bool    the band changed this step
         ``blocked_move``     bool    the move would have left the area or height band
-        ``reward_time``      float   F1, unweighted (one key ``reward_<term>`` per term of
-        ``reward_rate``      float   F2   ``multiuav.sim.reward.REWARD_TERMS``, in that order;
-        ``reward_switch``    float   F3   :data:`REWARD_INFO_KEYS`)
-        ``reward_progress``  float   F4
-        ``reward_arrival``   float   F5
-        ``rate_bps_sub6``    float   rate on sub-6 at this position, the other UAVs' bands held
-        ``rate_bps_mmwave``  float   fixed, bit/s (:data:`RATE_INFO_KEYS`, order of BAND_NAMES)
+        ``reward_time``      float   F1 this step, unweighted (−1 per move)
+        ``reward_rate``      float   F2 this step, unweighted (−min(R_TH / R, 5))
+        ``reward_switch``    float   F3 this step, unweighted (−1 on a switch)
+        ``reward_progress``  float   F4 this step, unweighted (+1 / 0 / −1 lattice step)
+        ``reward_arrival``   float   F5 this step, unweighted (+1 on arrival)
+        ``rate_bps_sub6``    float   rate on sub-6 at this position, the other UAVs' bands
+                                     held fixed, bit/s
+        ``rate_bps_mmwave``  float   the same on mmWave
         ``position_m``       tuple   (x, y, h) after the move, metres (3 floats)
         ``destination_m``    tuple   (x, y, h) of the agent's destination, metres (3 floats)
         ``arrived``          bool    the agent is at its destination
@@ -125,6 +126,9 @@ class MultiUAVParallelEnv(ParallelEnv):
         ``n_failures``       int     radio failures so far this episode
         ==================== ======= =====================================================
 
+        The reward keys are ``reward_<term>`` for each term of
+        ``multiuav.sim.reward.REWARD_TERMS`` in that order (:data:`REWARD_INFO_KEYS`), the
+        per-band rates ``rate_bps_<band>`` for each of ``BAND_NAMES`` (:data:`RATE_INFO_KEYS`).
         At reset the same keys describe the start position (``failure`` there is informational,
         never counted; the reward terms are 0).
 
