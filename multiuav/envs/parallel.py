@@ -157,11 +157,11 @@ class MultiUAVParallelEnv(ParallelEnv):
         ``parallel_api_test`` passes ``{"options": 1}``).
 
     Version history
-        v1 (multiuav 0.2.0): every info value is numeric. ``band`` is an index into
-        ``BAND_NAMES`` (was the name); ``serving_cell`` (du, sector) became ``serving_du`` and
-        ``serving_sector``; the dicts ``reward_terms`` and ``rates_bps`` became the flat keys
-        ``reward_<term>`` and ``rate_bps_<band>``. The Gymnasium id is ``multiuav/SingleUAV-v1``.
-        Dynamics, spaces and rewards are unchanged.
+        v1 (unreleased, after multiuav 0.1.0; CHANGELOG.md): every info value is numeric.
+        ``band`` is an index into ``BAND_NAMES`` (was the name); ``serving_cell`` (du, sector)
+        became ``serving_du`` and ``serving_sector``; the dicts ``reward_terms`` and
+        ``rates_bps`` became the flat keys ``reward_<term>`` and ``rate_bps_<band>``. The
+        Gymnasium id is ``multiuav/SingleUAV-v1``. Dynamics, spaces and rewards are unchanged.
         v0 (multiuav 0.1.0): initial release.
     """
 
