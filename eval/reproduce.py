@@ -28,6 +28,7 @@ import json
 import os
 import shlex
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -35,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eval.grid import BACKENDS, Cell, GridFailed
+from eval.grid import Cell, GridFailed, add_grid_arguments
 from eval.metrics import (
     Estimate,
     bootstrap_ci,
@@ -46,6 +47,7 @@ from eval.metrics import (
     summary_table,
 )
 from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
+from multiuav.extras import missing_extra_message
 from multiuav.fileio import atomic_write_text, save_figure
 
 __all__ = ["PROFILES", "Profile", "build_cells", "claims", "main", "reproduce"]
@@ -194,14 +196,7 @@ def _d(est: Estimate, unit: str = " points") -> str:
 
 def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
            thresholds: Sequence[str] = ("T1", "T2", "T3")) -> list[Claim]:
-    """Each claim of MODEL §12 measured on the records, with a verdict.
-
-    Verdict rule: Fig. 1a is judged by the thresholds stated in its evidence. A claimed order
-    'a < b' holds when the 95 % CI of a − b lies below 0, does not hold when it lies above 0,
-    and is mixed when it straddles 0 (not resolved at this sample size). 'a ≈ b' holds when the
-    CI of a − b lies within ±3 points (of % failures) and does not hold when it lies entirely
-    outside that band. Composite claims hold when every part holds.
-    """
+    """Each claim of MODEL §12 measured on the records, with a verdict (rule: :data:`RULE`)."""
     out = []
     t_lo, t_hi = thresholds[0], thresholds[-1]
     grouped = group_by(episodes, ("method", "threshold"))
@@ -226,6 +221,9 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
         parts = ["holds" if ok else "does not hold"
                  for ok in (drop["sub6"] <= -10, drop["mmwave"] <= -10, hi >= 10, lo <= -10)]
         verdict = _combine(parts)
+        named = ", ".join(f"{name} {p}" for name, p in zip(
+            ("sub-6 drops", "mmWave drops", "mmWave far higher", "mmWave far lower"), parts,
+            strict=True))
         out.append(Claim(
             "Fig. 1a", "along one trajectory both rates drop suddenly; mmWave swings between far "
             "higher and far lower values than sub-6", verdict,
@@ -233,7 +231,7 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
             f"of the step-to-step rate change; rule ≤ −10 dB): sub-6 {drop['sub6']:.1f} dB, "
             f"mmWave {drop['mmwave']:.1f} dB. mmWave / sub-6 rate (rule: 99th percentile ≥ "
             f"+10 dB and 1st ≤ −10 dB): 99th {hi:+.1f} dB, 1st {lo:+.1f} dB; mmWave below "
-            f"sub-6 on {100 * float((ratio < 0).mean()):.0f} % of steps"))
+            f"sub-6 on {100 * float((ratio < 0).mean()):.0f} % of steps. Parts: {named}"))
 
     # Fig. 1b: one band only, failures grow with the threshold.
     parts, evidence = [], []
@@ -245,14 +243,15 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
                 continue
             growth = bootstrap_diff(rb, ra, "failure_pct", n_boot=n_boot)
             if _thresholds_equal(band, a, b):
-                evidence.append(f"{band} {a}→{b}: same threshold, {_d(growth)} (expected 0)")
+                evidence.append(f"{band} {a}→{b}: same threshold, {_d(growth)} (expected 0, "
+                                "not a part)")
                 continue
             parts.append(_verdict_less(_negate(growth)))
-            evidence.append(f"{band} {a}→{b}: {_d(growth)}")
+            evidence.append(f"{band} {a}→{b}: {_d(growth)} → {parts[-1]}")
     if parts:
         out.append(Claim("Fig. 1b", "with one band only and no switching, the % of steps in radio "
                          "failure grows with the threshold, at both bands", _combine(parts),
-                         "; ".join(evidence) + " (change in % failures, shortest path)"))
+                         "change in % failures on the shortest path: " + "; ".join(evidence)))
 
     # Fig. 2a.
     if recs("smart", t_lo) and recs("blind", t_lo):
@@ -271,8 +270,8 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
         out.append(Claim(
             "Fig. 2a", f"as the threshold grows, blind's failures grow more than smart's "
             f"({t_lo}→{t_hi})", _verdict_less(joint),
-            f"growth {t_lo}→{t_hi}: smart {_d(growth['smart'])}, blind {_d(growth['blind'])}; "
-            f"smart's growth − blind's: {_d(joint)}"))
+            f"growth of % failures {t_lo}→{t_hi}: smart {_d(growth['smart'])}, blind "
+            f"{_d(growth['blind'])}; smart's growth − blind's: {_d(joint)} (claimed < 0)"))
     lower = []
     evidence = []
     for t in thresholds:
@@ -281,7 +280,7 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
                 est = bootstrap_diff(recs("optimal", t), recs(other, t), "failure_pct",
                                      n_boot=n_boot)
                 lower.append(_verdict_less(est))
-                evidence.append(f"optimal − {other} at {t}: {_d(est)}")
+                evidence.append(f"optimal − {other} at {t}: {_d(est)} → {lower[-1]}")
     bound = [f"{t} {bootstrap_ci(recs(BOUND, t), 'failure_pct', n_boot=n_boot)} %"
              for t in thresholds if recs(BOUND, t)]
     if lower and bound:
@@ -307,7 +306,7 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
                 parts.append(_verdict_less(vs_blind) if arrival.value >= 0.95
                              else "does not hold")
                 evidence.append(f"{t}: arrival {arrival}, − blind {_d(vs_blind)}, − smart "
-                                f"{_d(vs_smart)}")
+                                f"{_d(vs_smart)} → {parts[-1]}")
         if parts:
             out.append(Claim("investigation", f"{variant} completes its missions (≥ 95 % "
                              "arrival) and fails less than blind", _combine(parts),
@@ -340,18 +339,67 @@ def _negate(est: Estimate) -> Estimate:
 
 
 def _combine(parts: list[str]) -> str:
+    """A composite claim's verdict from its parts' (see :data:`RULE`)."""
     if all(p == "holds" for p in parts):
         return "holds"
-    if all(p == "does not hold" for p in parts):
-        return "does not hold"
+    if "holds" not in parts and "does not hold" in parts:
+        return "does not hold"  # every resolved part goes the other way
     return "mixed"
 
 
+def _parts(labelled: list[tuple[str, str, str]]) -> str:
+    """Evidence listing each part: ``label: numbers → verdict``."""
+    return "; ".join(f"{label}: {numbers} → {verdict}" for label, numbers, verdict in labelled)
+
+
+#: How claims are judged (printed at the top of every claims.md).
+RULE = (
+    "A claimed order 'a < b' is tested on the paired difference a − b (the common evaluation "
+    "episodes resampled jointly, each method's training seeds independently; 95 % bootstrap CI): "
+    "a part **holds** when the CI lies on the claimed side of 0, **does not hold** when it lies on "
+    "the other side, and is unresolved when it straddles 0. 'a ≈ b' holds when the CI lies "
+    "within ±3 points of % failures and does not hold when it lies entirely outside that band. "
+    "Fig. 1a is judged by the rules stated in its evidence (percentiles of rate changes in dB). "
+    "A claim with several parts (thresholds, bands, opponents) **holds** when every part holds, "
+    "**does not hold** when no part holds and at least one goes the other way, and is "
+    "**mixed** otherwise: its parts disagree, or some are unresolved. Each part is listed in the "
+    "evidence as 'numbers → verdict'."
+)
+
+
+def _legend() -> list[str]:
+    from multiuav.config import PAPER_THRESHOLDS
+
+    def rate(bps):
+        return f"{bps / 1e6:g} Mbit/s" if bps >= 1e6 else f"{bps / 1e3:g} kbit/s"
+
+    thresholds = "; ".join(f"{t.name} = {rate(t.sub6_bps)} (sub-6) / {rate(t.mmwave_bps)} "
+                           "(mmWave)" for t in PAPER_THRESHOLDS)
+    return [
+        "- **What is tested**: the claims the paper (Fontanesi, Zhu, Ahmadi, VTC 2021-Fall) "
+        "makes with its figures, as listed in docs/MODEL.md §12, on the `paper` scenario with "
+        "one UAV.",
+        f"- **Thresholds** (a step is a *radio failure* when its rate is below the threshold of "
+        f"the band in use): {thresholds}.",
+        "- **Methods**: `smart`: Double DQN that chooses each move and whether to switch band, "
+        "observing position and band; `blind`: Double DQN that chooses the moves, the band "
+        "switching in the step after each failure; `optimal`: Double DQN trajectory with the "
+        "band picked each step by the oracle of docs/MODEL.md §10 (it knows both bands' "
+        "instantaneous rates at the new position); `shortest path + <rule>`: no learning, the "
+        "shortest lattice path flown with that band rule (`sub6` / `mmwave`: one band, never "
+        "switching); `… (bound)`: the shortest path with, each step, a band that meets its "
+        "threshold whenever one does (the fewest failures any band rule reaches on that path).",
+        "- **Metrics**: % radio failures = failure steps / steps of an episode (in points when "
+        "differenced); switches per episode; arrival = share of episodes reaching the "
+        "destination.",
+        f"- **Verdict rule**: {RULE}",
+    ]
+
+
 def claims_markdown(found: list[Claim], label: str) -> str:
-    lines = [f"Claims of the paper (MODEL §12) measured here ({label}).", "",
+    lines = [f"# Claims of the paper, measured ({label})", "", *_legend(), "",
              "| figure | claim | verdict | evidence (95 % CIs) |", "|---|---|---|---|"]
     lines += [f"| {c.figure} | {c.text} | **{c.verdict}** | {c.evidence} |" for c in found]
-    lines += ["", claims.__doc__.split("Verdict rule:")[1].strip().replace("\n    ", " ")]
     return "\n".join(lines) + "\n"
 
 
@@ -369,8 +417,8 @@ def write_figures(episodes: list[dict], steps: list[dict], summary: list[dict], 
         return Estimate(row[metric], row[f"{metric}_low"], row[f"{metric}_high"], 0)
 
     def save(fig, name, rows):
-        fig.suptitle(label, fontsize=8, color="firebrick" if "REDUCED" in label else "black",
-                     y=0.995)
+        # Placed by the figure's constrained layout, above the axes titles.
+        fig.suptitle(label, fontsize=8, color="firebrick" if "REDUCED" in label else "black")
         save_figure(fig, out / f"{name}.png")
         write_csv(out / f"{name}.csv", rows)
         written.append(name)
@@ -472,25 +520,58 @@ def reproduce(profile: Profile, out: str | os.PathLike, cache_dir: str | os.Path
     return manifest
 
 
+#: What each profile is for (``--help``).
+PROFILE_PURPOSE = {
+    "quick": "`make run`: every figure, table and claim in minutes; REDUCED BUDGET (labelled so "
+             "on every output)",
+    "full": "`make reproduce`: paper scale, the numbers REPRODUCTION.md reports",
+    "investigate": "full + the smart variants that look into why smart does not beat blind "
+                   f"({', '.join(INVESTIGATIONS)})",
+    "smoke": "the test suite: every code path in seconds; the numbers mean nothing",
+}
+
+
+def profiles_help() -> str:
+    """The ``--help`` epilog: every profile's purpose and budgets, from :data:`PROFILES`."""
+    lines = ["profiles (--profile NAME; --quick and --full are short for two of them):"]
+    for name, p in PROFILES.items():
+        lines.append(f"  {name}: {PROFILE_PURPOSE.get(name, '')}")
+        lines.append(f"      {p.seeds} training seeds x {p.timesteps:,} slot-steps per training "
+                     f"(9 configurations: smart / blind / optimal x T1-T3), learning curve every "
+                     f"{p.eval_every:,}; {p.eval_episodes} evaluation episodes per trained model, "
+                     f"{p.scripted_episodes} per scripted reference; {p.n_boot} bootstrap "
+                     "resamples per CI")
+    lines += ["", "Outputs (--out): fig1a ... fig2b and trajectory figures (PNG + the CSV "
+              "behind each), summary.csv / summary.md, claims.md, episodes.csv, steps.csv, "
+              "manifest.json. Cells are cached in --cache: a re-run recomputes nothing that is "
+              "done, an interrupted training resumes."]
+    return "\n".join(textwrap.fill(line, 100, subsequent_indent="      " if line[:1] == " "
+                                   else "") if line else line for line in lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m eval.reproduce",
-        description="Reproduce the paper's figures and claims (see module docstring).")
+        description=__doc__.split("\n")[0] + " Trains the paper's nine configurations, "
+        "evaluates them and the no-learning references on common evaluation episodes, and "
+        "writes every figure of the paper, a summary table and a verdict on each claim.",
+        epilog=profiles_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_const", dest="profile", const="quick",
-                      help="reduced budgets, a few minutes (default)")
+                      help="the quick profile (the default; what make run runs)")
     mode.add_argument("--full", action="store_const", dest="profile", const="full",
-                      help="paper scale: 9 trainings x 3 seeds")
-    mode.add_argument("--profile", choices=sorted(PROFILES), dest="profile")
-    parser.add_argument("--seeds", type=int, help="override the profile's training seeds")
+                      help="the full profile, paper scale (what make reproduce runs)")
+    mode.add_argument("--profile", choices=list(PROFILES), dest="profile",
+                      help="any profile by name (listed below)")
+    parser.add_argument("--seeds", type=int,
+                        help="training seeds per configuration, instead of the profile's")
     parser.add_argument("--out", help="output folder (default results/reproduce-<profile>)")
-    parser.add_argument("--cache", default="results/cache", help="grid cache folder")
-    parser.add_argument("--scenario", default="paper")
-    parser.add_argument("--backend", choices=BACKENDS, default="local")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="parallel cells (default: CPU count)")
-    parser.add_argument("--address", default=None, help="Ray cluster address (--backend ray)")
-    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--cache", default="results/cache",
+                        help="grid cache folder, shared by every profile and eval.multi "
+                             "(default %(default)s)")
+    parser.add_argument("--scenario", default="paper",
+                        help="scenario preset to train and evaluate on (default %(default)s)")
+    add_grid_arguments(parser)
     args = parser.parse_args(argv)
     profile = PROFILES[args.profile or "quick"]
     if args.seeds is not None:
@@ -498,6 +579,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"--seeds must be >= 1, got {args.seeds}")
         profile = replace(profile, seeds=args.seeds)
     out = args.out or f"results/reproduce-{profile.name}"
+    message = missing_extra_message("train", "python -m eval.reproduce (its cells train DDQN)")
+    if message is not None:
+        print(f"error: {message}", file=sys.stderr)
+        return 2
     try:
         command = " ".join(["python -m eval.reproduce",
                             *map(shlex.quote, sys.argv[1:] if argv is None else argv)])

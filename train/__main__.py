@@ -17,6 +17,7 @@ import json
 import shlex
 import sys
 
+from multiuav.extras import missing_extra_message
 from train.config import CONFIG_DIR, TrainConfig
 
 
@@ -54,6 +55,10 @@ def main(argv: list[str] | None = None) -> int:
         for path in sorted(CONFIG_DIR.glob("*.json")):
             print(path.stem)
         return 0
+    message = missing_extra_message("train", "python -m train")
+    if message is not None:
+        print(f"error: {message}", file=sys.stderr)
+        return 2
     resume_command = shlex.join(["python", "-m", "train", *argv,
                                  *([] if args.resume else ["--resume"])])
     try:
