@@ -11,11 +11,18 @@ Random streams per episode (``multiuav.seeding.named_rng(episode_seed, name)``):
 (destinations when they vary, then starts) and ``"fading"`` (every link of both bands, every
 step, drawn for all N UAV slots at reset so a UAV's draws do not depend on the others': common
 random numbers across policies).
+
+Batches: :class:`BatchState` holds B independent episodes of the same N slots each, flat
+(S = B·N slots; slot s belongs to episode s // N, each episode keeps its own t, seed and fading
+draws). :meth:`Simulator.reset_episodes` / :meth:`Simulator.step_batch` advance it with the very
+code of :meth:`Simulator.reset` / :meth:`Simulator.step` (one physics: a :class:`SimState` is
+the B = 1 case; the coupling of MODEL §8 acts within each episode only).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,7 +37,7 @@ from multiuav.seeding import named_rng
 from multiuav.sim.coupling import LinkEvaluation, evaluate
 from multiuav.sim.reward import reward_terms, reward_weights
 
-__all__ = ["BAND_POLICIES", "MOVES", "SimState", "Simulator", "StepResult"]
+__all__ = ["BAND_POLICIES", "MOVES", "BatchState", "SimState", "Simulator", "StepResult"]
 
 #: Lattice steps of the six moves (MODEL §9): 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down.
 MOVES = np.array(
@@ -61,6 +68,49 @@ class SimState:
     link: LinkEvaluation | None = None  # at the current positions and bands
     history: list = field(default_factory=list)  # (pos, band, failure) per step, for render
 
+    n_episodes: ClassVar[int] = 1
+
+    def fading_rows(self, t: int) -> tuple[NDArray | None, NDArray | None]:
+        """The ([M,] 2, N, C) fading gains of step t (LoS / all links, NLoS links or None)."""
+        if self.fading is None:
+            return None, None
+        return self.fading[t], None if self.fading_nlos is None else self.fading_nlos[t]
+
+
+@dataclass
+class BatchState:
+    """B independent episodes of N slots each, flat over S = B·N slots (slot s is UAV s % N of
+    episode s // N). Fields as in :class:`SimState`, with (S, ...) arrays; ``t`` is (S,) (each
+    slot carries its episode's move count) and ``episode_seed`` (B,) int64. Fading is stored
+    per slot, ``(S, K+1, [M,] 2, C)``: the same draws as the episode's ``SimState.fading``
+    (``(K+1, [M,] 2, N, C)``), with the slot axis moved first."""
+
+    n_episodes: int
+    episode_seed: NDArray  # (B,)
+    t: NDArray  # (S,)
+    pos: NDArray  # (S, 3)
+    dest: NDArray  # (S, 3)
+    point: NDArray  # (S,)
+    dest_point: NDArray  # (S,)
+    band: NDArray  # (S,)
+    flying: NDArray  # (S,)
+    arrived: NDArray  # (S,)
+    pending_switch: NDArray  # (S,)
+    n_switches: NDArray  # (S,)
+    n_failures: NDArray  # (S,)
+    fading: NDArray | None  # (S, K+1, [M,] 2, C)
+    fading_nlos: NDArray | None
+    link: LinkEvaluation | None = None  # (S, 2) arrays
+
+    def fading_rows(self, t: NDArray) -> tuple[NDArray | None, NDArray | None]:
+        """The ([M,] 2, S, C) fading gains of each slot at its episode's step ``t`` (S,)."""
+        if self.fading is None:
+            return None, None
+        slots = _index(len(t))
+        rows = [np.ascontiguousarray(np.moveaxis(f[slots, t], 0, -2))
+                for f in (self.fading, self.fading_nlos) if f is not None]
+        return rows[0], rows[1] if len(rows) > 1 else None
+
 
 @dataclass(slots=True)
 class StepResult:
@@ -79,6 +129,28 @@ class StepResult:
     reward: NDArray  # (N,)
     terminated: NDArray  # (N,) bool: arrived this step
     truncated: NDArray  # (N,) bool: K-th move without arriving
+
+
+_INDEX: dict[int, NDArray] = {}
+_FALSE: dict[int, NDArray] = {}
+
+
+def _index(n: int) -> NDArray:
+    """Cached read-only arange(n) (the hot path needs it every step)."""
+    idx = _INDEX.get(n)
+    if idx is None:
+        idx = _INDEX[n] = np.arange(n)
+        idx.setflags(write=False)
+    return idx
+
+
+def _false(n: int) -> NDArray:
+    """Cached read-only (n,) all-False."""
+    out = _FALSE.get(n)
+    if out is None:
+        out = _FALSE[n] = np.zeros(n, dtype=bool)
+        out.setflags(write=False)
+    return out
 
 
 _POWERS: dict[tuple[str, bytes], tuple[NDArray, NDArray]] = {}
@@ -226,6 +298,24 @@ class Simulator:
         """A new episode; ``starts`` / ``destinations`` (lattice indices) / ``bands`` override
         the drawn values for the given UAV slots."""
         n = self.n_uavs
+        pos, dest, band, fading, fading_nlos = self._draw_episode(episode_seed, starts,
+                                                                  destinations, bands)
+        state = SimState(
+            episode_seed=int(episode_seed), t=0, pos=pos, dest=dest,
+            point=pos @ self._lattice_strides, dest_point=dest @ self._lattice_strides, band=band,
+            flying=np.ones(n, dtype=bool), arrived=np.zeros(n, dtype=bool),
+            pending_switch=np.zeros(n, dtype=bool), n_switches=np.zeros(n, dtype=np.int64),
+            n_failures=np.zeros(n, dtype=np.int64), fading=fading, fading_nlos=fading_nlos,
+        )
+        state.link = self._links(state, 0, state.flying)
+        if self.record_history:
+            state.history.append((pos.copy(), band.copy(), np.zeros(n, dtype=bool)))
+        return state
+
+    def _draw_episode(self, episode_seed, starts=None, destinations=None, bands=None):
+        """Destinations, starts, initial bands (N, 3), (N, 3), (N,) and the fading draws of one
+        episode: everything random in it, from its seed alone (streams ``starts``, ``fading``)."""
+        n = self.n_uavs
         rng = named_rng(episode_seed, "starts")
         if self.fixed_dest is not None:
             dest = np.repeat(self.fixed_dest[None], n, axis=0)
@@ -249,17 +339,77 @@ class Simulator:
         for u, b in (bands or {}).items():
             band[u] = b
         fading, fading_nlos = self._draw_fading(named_rng(episode_seed, "fading"))
-        state = SimState(
-            episode_seed=int(episode_seed), t=0, pos=pos, dest=dest,
-            point=pos @ self._lattice_strides, dest_point=dest @ self._lattice_strides, band=band,
-            flying=np.ones(n, dtype=bool), arrived=np.zeros(n, dtype=bool),
-            pending_switch=np.zeros(n, dtype=bool), n_switches=np.zeros(n, dtype=np.int64),
-            n_failures=np.zeros(n, dtype=np.int64), fading=fading, fading_nlos=fading_nlos,
+        return pos, dest, band, fading, fading_nlos
+
+    # ------------------------------------------------------------------ batches
+    def batch_state(self, n_episodes: int) -> BatchState:
+        """An empty :class:`BatchState` of ``n_episodes`` episodes (every slot finished); fill
+        it with :meth:`reset_episodes`."""
+        if isinstance(n_episodes, bool) or not isinstance(n_episodes, int | np.integer) \
+                or n_episodes < 1:
+            raise ValueError(f"n_episodes must be an integer >= 1, got {n_episodes!r}")
+        b = int(n_episodes)
+        s = b * self.n_uavs
+        fading = fading_nlos = None
+        if self.scenario.channel.fading:
+            draws = () if self.scenario.channel.rate == "instantaneous" else (
+                self.scenario.channel.ergodic_draws,
+            )
+            shape = (s, self.max_moves + 1, *draws, 2, self.radio_map.n_cells)
+            fading = np.zeros(shape)
+            if not np.array_equal(self.m_los, self.m_nlos):
+                fading_nlos = np.zeros(shape)
+        zeros = np.zeros(s, dtype=np.int64)
+        state = BatchState(
+            n_episodes=b, episode_seed=np.zeros(b, dtype=np.int64), t=zeros.copy(),
+            pos=np.zeros((s, 3), dtype=np.int64), dest=np.zeros((s, 3), dtype=np.int64),
+            point=zeros.copy(), dest_point=zeros.copy(), band=zeros.copy(),
+            flying=np.zeros(s, dtype=bool), arrived=np.zeros(s, dtype=bool),
+            pending_switch=np.zeros(s, dtype=bool), n_switches=zeros.copy(),
+            n_failures=zeros.copy(), fading=fading, fading_nlos=fading_nlos,
         )
-        state.link = self._links(state, 0, state.flying)
-        if self.record_history:
-            state.history.append((pos.copy(), band.copy(), np.zeros(n, dtype=bool)))
+        state.link = LinkEvaluation(np.zeros((s, 2)), np.zeros((s, 2)),
+                                    np.zeros((s, 2), dtype=np.intp), np.ones((s, 2)))
         return state
+
+    def reset_episodes(self, state: BatchState, episodes, seeds) -> NDArray:
+        """Start new episodes in rows ``episodes`` of ``state`` (in place), with episode seeds
+        ``seeds``: row b then holds exactly the episode ``reset(seed)`` would (same starts,
+        destinations, bands and fading draws). Returns the slots of those rows."""
+        n = self.n_uavs
+        episodes = np.asarray(episodes, dtype=np.intp).reshape(-1)
+        seeds = [int(x) for x in np.asarray(seeds).reshape(-1)]
+        if len(seeds) != len(episodes):
+            raise ValueError(f"expected one seed per episode ({len(episodes)}), got {len(seeds)}")
+        for b, seed in zip(episodes.tolist(), seeds, strict=True):
+            pos, dest, band, fading, fading_nlos = self._draw_episode(seed)
+            sl = slice(b * n, (b + 1) * n)
+            state.pos[sl], state.dest[sl], state.band[sl] = pos, dest, band
+            if fading is not None:
+                state.fading[sl] = np.moveaxis(fading, -2, 0)
+                if fading_nlos is not None:
+                    state.fading_nlos[sl] = np.moveaxis(fading_nlos, -2, 0)
+            state.episode_seed[b] = seed
+        slots = (episodes[:, None] * n + _index(n)).reshape(-1)
+        state.point[slots] = state.pos[slots] @ self._lattice_strides
+        state.dest_point[slots] = state.dest[slots] @ self._lattice_strides
+        state.t[slots] = 0
+        state.flying[slots] = True
+        state.arrived[slots] = False
+        state.pending_switch[slots] = False
+        state.n_switches[slots] = 0
+        state.n_failures[slots] = 0
+        # The start links of the new rows, evaluated together (each episode on its own).
+        fading = fading_nlos = None
+        if state.fading is not None:
+            fading = np.ascontiguousarray(np.moveaxis(state.fading[slots, 0], 0, -2))
+            if state.fading_nlos is not None:
+                fading_nlos = np.ascontiguousarray(np.moveaxis(state.fading_nlos[slots, 0], 0, -2))
+        link = self._evaluate_links(state.point[slots], state.pos[slots], state.band[slots],
+                                    state.flying[slots], fading, fading_nlos, len(episodes))
+        for name in ("rate_bps", "sinr_db", "serving_cell", "share"):
+            getattr(state.link, name)[slots] = getattr(link, name)
+        return slots
 
     def _draw_starts(self, rng: np.random.Generator, dest: NDArray) -> NDArray:
         """Uniform over lattice points at Manhattan distance [min, max] of the destination
@@ -304,38 +454,51 @@ class Simulator:
         return los, nlos
 
     # ------------------------------------------------------------------ links
-    def _links(self, state: SimState, t: int, flying: NDArray) -> LinkEvaluation:
-        point = state.point
-        fading = None
-        if state.fading is not None:
-            fading = state.fading[t]
-            if state.fading_nlos is not None:
-                los_cells = np.repeat(self._los_flat[point], self.n_sectors, axis=-1)  # (N, C)
-                fading = np.where(los_cells, fading, state.fading_nlos[t])
+    def _links(self, state: SimState | BatchState, t, flying: NDArray) -> LinkEvaluation:
+        fading, fading_nlos = state.fading_rows(t)
+        return self._evaluate_links(state.point, state.pos, state.band, flying, fading,
+                                    fading_nlos, state.n_episodes)
+
+    def _evaluate_links(self, point, pos, band, flying, fading, fading_nlos,
+                        n_episodes: int) -> LinkEvaluation:
+        """Links of S = n_episodes · N slots (each episode coupled within itself, MODEL §8).
+        ``fading`` / ``fading_nlos``: ([M,] 2, S, C) gains of this step, or None."""
+        if fading_nlos is not None:
+            los_cells = np.repeat(self._los_flat[point], self.n_sectors, axis=-1)  # (S, C)
+            fading = np.where(los_cells, fading, fading_nlos)
         serving_cell = self._serving_flat[:, point]
         ratios = self._no_steering
         if self._any_steered and self.n_uavs > 1:
             ratios = tuple(
-                self._steer_ratio(state.pos, serving_cell[b], b) if self.steered[b] else None
+                self._steer_ratio(pos, serving_cell[b], b, n_episodes) if self.steered[b]
+                else None
                 for b in range(2)
             )
         return evaluate(
             self._interferer_flat[:, point], self._signal_flat[:, point], serving_cell,
-            state.band, flying, fading, self.noise_mw, self.bandwidth_hz, self.full_buffer,
-            ratios,
+            band, flying, fading, self.noise_mw, self.bandwidth_hz, self.full_buffer,
+            ratios, n_episodes,
         )
 
-    def _steer_ratio(self, pos: NDArray, serving: NDArray, b: int) -> NDArray:
-        """(N_u, N_v): gain at u of v's serving cell with its beam on v, over its fixed gain."""
+    def _steer_ratio(self, pos: NDArray, serving: NDArray, b: int,
+                     n_episodes: int = 1) -> NDArray:
+        """(B, N_u, N_v): gain at u of v's serving cell with its beam on v, over its fixed gain
+        (u, v in the same episode)."""
         band = self.scenario.bands[b]
         points = self.to_metres(pos)
-        theta, phi = sector_angles(self.du_xyz, points, self.sector_az)  # (N, D), (N, D, S)
-        du_v, sec_v = serving // self.n_sectors, serving % self.n_sectors
-        theta_u = theta[:, du_v]  # (N_u, N_v)
-        phi_u = phi[:, du_v, sec_v]
-        v = np.arange(len(pos))
-        tilt = theta[v, du_v] - 90.0
-        scan = np.clip(phi[v, du_v, sec_v], -band.max_scan_deg, band.max_scan_deg)
+        theta, phi = sector_angles(self.du_xyz, points, self.sector_az)  # (S, D), (S, D, S)
+        n = len(pos) // n_episodes
+        theta = theta.reshape(n_episodes, n, -1)
+        phi = phi.reshape(n_episodes, n, *phi.shape[1:])
+        du_v = (serving // self.n_sectors).reshape(n_episodes, 1, n)
+        sec_v = (serving % self.n_sectors).reshape(n_episodes, 1, n)
+        ep = _index(n_episodes)[:, None, None]
+        u = _index(n)[None, :, None]
+        theta_u = theta[ep, u, du_v]  # (B, N_u, N_v)
+        phi_u = phi[ep, u, du_v, sec_v]
+        v = _index(n)[None, None, :]
+        tilt = theta[ep, v, du_v] - 90.0  # (B, 1, N_v)
+        scan = np.clip(phi[ep, v, du_v, sec_v], -band.max_scan_deg, band.max_scan_deg)
         steer = array_gain_dbi(theta_u, phi_u, band.n_rows, band.n_cols, tilt, scan)
         fixed = array_gain_dbi(theta_u, phi_u, band.n_rows, band.n_cols, band.tilt_deg, 0.0)
         return db_to_linear(steer - fixed)
@@ -347,16 +510,35 @@ class Simulator:
         ``moves``: (N,) ints in 0..5 (entries of UAVs not flying are ignored); ``switch``:
         (N,) bool switch requests, used by the ``smart`` policy only.
         """
-        acted = state.flying
-        if not acted.any():
+        if not state.flying.any():
             raise RuntimeError("step() called after every UAV has finished; call reset()")
-        uav = self._uav
+        result = self._advance(state, moves, switch)
+        if self.record_history:
+            state.history.append((state.pos.copy(), state.band.copy(), result.failure))
+        return result
+
+    def step_batch(self, state: BatchState, moves: NDArray,
+                   switch: NDArray | None = None) -> StepResult:
+        """:meth:`step` for every episode of a :class:`BatchState` at once (in place); moves /
+        switch (S,). Every episode must have a flying slot (reset finished ones first)."""
+        live = state.flying.reshape(state.n_episodes, self.n_uavs).any(axis=1)
+        if not live.all():
+            raise RuntimeError(f"episode {int(np.flatnonzero(~live)[0])} of the batch has "
+                               "finished; reset_episodes() it before step_batch()")
+        return self._advance(state, moves, switch)
+
+    def _advance(self, state: SimState | BatchState, moves: NDArray,
+                 switch: NDArray | None) -> StepResult:
+        """One step of every slot of ``state`` (one episode or a batch; MODEL §10 order)."""
+        acted = state.flying
+        n_slots = len(acted)
+        uav = _index(n_slots)
         if self.band_policy == "smart" and switch is not None:
             switched = acted & switch
         elif self.band_policy == "blind":
             switched = acted & state.pending_switch
         else:
-            switched = self._no_uav
+            switched = _false(n_slots)
         band = state.band ^ switched  # 0 <-> 1
 
         point = state.point
@@ -393,15 +575,15 @@ class Simulator:
         terms = reward_terms(self.scenario.reward, acted, progress, rate, threshold, switched,
                              arrived)
         flying = acted & ~arrived
-        truncated = flying if state.t >= self.max_moves else self._no_uav
+        truncated = flying & (state.t >= self.max_moves)
         state.arrived = state.arrived | arrived
         state.flying = flying & ~truncated
         serving = self._serving_flat[band, point]
         los = self._serving_los_flat[band, point]
-        if self.record_history:
-            state.history.append((pos.copy(), band.copy(), failure))
+        # BLAS computes a one-row product as a dot and more rows as gemv (different rounding):
+        # one UAV per episode always takes the dot, so a batch of such episodes matches one.
+        reward = np.vecdot(terms, self._weights) if self.n_uavs == 1 else terms @ self._weights
         return StepResult(
             acted, rate * acted, link.sinr_db[uav, band], link.rate_bps * acted[:, None],
-            serving, los, failure, switched, blocked, terms, terms @ self._weights, arrived,
-            truncated,
+            serving, los, failure, switched, blocked, terms, reward, arrived, truncated,
         )

@@ -18,6 +18,10 @@ actual rate of u is the entry o = b_u. For N = 1 every interferer has a = 1 and 
 Steered mmWave beams (MODEL §5): a busy cell's beam points at the UAV(s) it serves, so the
 interference it causes at u is the fixed-beam RSRP times the gain ratio G(beam at v) / G(fixed)
 averaged over its served UAVs v (time-weighted); idle cells keep the fixed beam.
+
+Batches: with ``n_episodes = B`` the N "UAVs" are S = B·N flat slots of B independent episodes
+(slot s in episode s // N); counts, band mixes and beams then act within each episode only
+(keys (episode, band, cell)), so a batch gives each episode exactly what it gets alone.
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ def evaluate(
     bandwidth_hz: NDArray,
     full_buffer: bool,
     steer_ratio: tuple[NDArray | None, NDArray | None] = (None, None),
+    n_episodes: int = 1,
 ) -> LinkEvaluation:
     """Rates of every UAV on both bands (MODEL §7–§8).
 
@@ -67,11 +72,17 @@ def evaluate(
         noise_mw: (2,) noise power per band.  bandwidth_hz: (2,).
         full_buffer: the ``full_buffer`` coupling (a = 1 everywhere).
         steer_ratio: per band, None (fixed beam) or (N_u, N_v) gain ratio at u of the cell
-            serving v when that cell's beam points at v, over its fixed-beam gain.
+            serving v when that cell's beam points at v, over its fixed-beam gain ((B, N_u,
+            N_v) for a batch).
+        n_episodes: B; the N axis holds B episodes of N / B slots each (see the module doc).
     """
     k_opt = serving_cell  # (2, N)
     two, n_uavs = k_opt.shape
-    if np.count_nonzero(flying) <= 1:
+    if n_episodes == 1:
+        lone = np.count_nonzero(flying) <= 1
+    else:
+        lone = n_uavs == n_episodes or flying.reshape(n_episodes, -1).sum(axis=1).max() <= 1
+    if lone:
         # |U| ≤ 1: nobody to share a cell with, every interferer active (a = 1, τ = 1) in both
         # coupling modes — exactly the paper's single-UAV case.
         weight = interferer_mw
@@ -79,7 +90,7 @@ def evaluate(
         share = None
     else:
         activity, share = coupled_activity(k_opt, band, flying, full_buffer, steer_ratio,
-                                           interferer_mw.shape[2])
+                                           interferer_mw.shape[2], n_episodes)
         weight = interferer_mw * activity
         bandwidth = share * bandwidth_hz[:, None]
     if fading is None:
@@ -128,20 +139,28 @@ def coupled_activity(
     full_buffer: bool,
     steer_ratio: tuple[NDArray | None, NDArray | None],
     n_cells: int,
+    n_episodes: int = 1,
 ) -> tuple[NDArray, NDArray]:
     """Activity a_j (2, N, C) of every cell j on band o as seen by u choosing band o, and
-    u's time share τ (2, N) on option o, every other UAV's band held fixed (MODEL §8)."""
+    u's time share τ (2, N) on option o, every other UAV's band held fixed (MODEL §8).
+    ``n_episodes``: B independent episodes of N / B slots each (module doc)."""
     n_uavs = k_opt.shape[1]
     uav = np.arange(n_uavs)
     k_cur = k_opt[band, uav]  # (N,)
     flying_f = flying.astype(float)
-    # cnt[b, j]: UAVs in U served by cell j on band b.
-    cnt = np.bincount(band * n_cells + k_cur, weights=flying_f, minlength=2 * n_cells).reshape(
-        2, n_cells
-    )
+    # cnt[e, b, j]: UAVs in U of episode e served by cell j on band b; cnt_u: u's episode's.
+    key = band * n_cells + k_cur
+    if n_episodes == 1:
+        cnt = np.bincount(key, weights=flying_f, minlength=2 * n_cells).reshape(1, 2, n_cells)
+        cnt_u = cnt  # broadcasts over the slots
+    else:
+        episode = uav // (n_uavs // n_episodes)
+        cnt = np.bincount(episode * (2 * n_cells) + key, weights=flying_f,
+                          minlength=n_episodes * 2 * n_cells).reshape(n_episodes, 2, n_cells)
+        cnt_u = cnt[episode]  # (N, 2, C)
     own = np.zeros((n_uavs, n_cells))
     own[uav, k_cur] = flying_f  # u's own membership, removed for its counterfactuals
-    n_others = cnt.sum(axis=0)[None, :] - own  # (N, C)
+    n_others = cnt_u.sum(axis=1) - own  # (N, C)
     joins = k_opt[:, :, None] == np.arange(n_cells)  # (2, N, C): u joins k_opt[o, u]
     n_served = n_others[None] + joins  # (2, N, C)
     share = 1.0 / n_served[_BAND_INDEX[:, None], uav[None, :], k_opt]  # (2, N)
@@ -150,14 +169,17 @@ def coupled_activity(
         busy = np.ones((2, n_uavs, n_cells))
     else:
         # Busy part: UAVs other than u that cell j serves on band o.
-        busy = cnt[:, None, :] - own[None] * on_band[:, :, None]  # (2, N, C)
+        busy = cnt_u.transpose(1, 0, 2) - own[None] * on_band[:, :, None]  # (2, N, C)
     for o, ratio in enumerate(steer_ratio):
         if ratio is None:
             continue
         # Σ_{v ≠ u, v ∈ U, b_v = o (any band if full buffer), k_v = j} ratio[u, v]
         serves = np.zeros((n_uavs, n_cells))
         serves[uav, k_cur] = flying_f if full_buffer else flying_f * on_band[o]
-        busy_o = (ratio * (1.0 - np.eye(n_uavs))) @ serves  # (N, C)
+        per = n_uavs // n_episodes
+        ratio = ratio.reshape(n_episodes, per, per)
+        busy_o = ((ratio * (1.0 - np.eye(per))) @ serves.reshape(n_episodes, per, n_cells)
+                  ).reshape(n_uavs, n_cells)  # (N, C)
         if full_buffer:  # busy cells: beam time-averaged over their UAVs; idle: fixed beam
             busy[o] = np.where(n_others > 0, busy_o / np.maximum(n_others, 1.0), 1.0)
         else:
@@ -165,8 +187,8 @@ def coupled_activity(
     if full_buffer:
         return busy, share
     # Network band mix seen by u when u is on band o: u counted once, on band o.
-    others_on = cnt.sum(axis=1)[:, None] - flying_f[None, :] * on_band  # (2, N)
-    u_size = cnt.sum() - flying_f + 1.0  # (N,)
+    others_on = cnt_u.sum(axis=2).T - flying_f[None, :] * on_band  # (2, N)
+    u_size = cnt_u.sum(axis=(1, 2)) - flying_f + 1.0  # (N,)
     idle = (others_on + 1.0) / u_size[None, :]  # (2, N)
     activity = np.where(n_served > 0, busy / np.maximum(n_served, 1.0), idle[:, :, None])
     return activity, share
