@@ -5,6 +5,7 @@
 >>> aec = multiuav.env("tiny", n_uavs=2)            # the AEC form
 >>> import gymnasium as gym
 >>> single = gym.make("multiuav/SingleUAV-v0", scenario="tiny")
+>>> batch = multiuav.vector_env("tiny", num_envs=8, n_uavs=2)  # 8 episodes in one batch
 
 Layout: ``multiuav.physics`` (pure numpy radio model), ``multiuav.sim`` (the simulator core),
 ``multiuav.envs`` (PettingZoo / Gymnasium views), ``multiuav.scenarios`` (presets).
@@ -19,7 +20,7 @@ from multiuav.scenarios import get_scenario, list_scenarios
 
 __version__ = "0.1.0"
 __all__ = ["ConfigError", "Scenario", "__version__", "env", "get_scenario", "list_scenarios",
-           "parallel_env"]
+           "parallel_env", "vector_env"]
 
 
 def parallel_env(scenario="paper", n_uavs=1, band_policy="smart", threshold=None,
@@ -29,6 +30,17 @@ def parallel_env(scenario="paper", n_uavs=1, band_policy="smart", threshold=None
 
     return MultiUAVParallelEnv(scenario, n_uavs=n_uavs, band_policy=band_policy,
                                threshold=threshold, render_mode=render_mode, **kwargs)
+
+
+def vector_env(scenario="paper", num_envs=1, n_uavs=1, band_policy="smart", threshold=None,
+               **kwargs):
+    """B = ``num_envs`` independent episodes of N UAVs in one batch (manual:
+    ``multiuav.envs.vector``); row b of ``reset(seed=s)`` replays ``parallel_env(...)
+    .reset(seed=s + b)``."""
+    from multiuav.envs.vector import MultiUAVVectorEnv
+
+    return MultiUAVVectorEnv(scenario, num_envs=num_envs, n_uavs=n_uavs,
+                             band_policy=band_policy, threshold=threshold, **kwargs)
 
 
 def env(scenario="paper", n_uavs=1, band_policy="smart", threshold=None, render_mode=None,
@@ -41,4 +53,5 @@ def env(scenario="paper", n_uavs=1, band_policy="smart", threshold=None, render_
 
 
 if "multiuav/SingleUAV-v0" not in gymnasium.registry:
-    gymnasium.register(id="multiuav/SingleUAV-v0", entry_point="multiuav.envs.single:SingleUAVEnv")
+    gymnasium.register(id="multiuav/SingleUAV-v0", entry_point="multiuav.envs.single:SingleUAVEnv",
+                       vector_entry_point="multiuav.envs.vector:SingleUAVVectorEnv")

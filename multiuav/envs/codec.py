@@ -100,12 +100,13 @@ class ObservationCodec:
         )
         self.size = self.space.shape[0]
 
-    def encode(self, pos, dest, band, rate_ratio, t, flying) -> NDArray:
+    def encode(self, pos, dest, band, rate_ratio, t, flying, n_episodes: int = 1) -> NDArray:
         """(N, size) float32 observations of every slot.
 
         Args: pos, dest (N, 3) lattice indices; band (N,); rate_ratio (N,) R / R_TH (only
-        read with the ``rate`` feature); t moves done; flying (N,) bool (neighbours are flying
-        UAVs only).
+        read with the ``rate`` feature); t moves done (an int, or (N,) per slot); flying (N,)
+        bool (neighbours are flying UAVs only); n_episodes: the N slots are that many
+        episodes of N / n_episodes slots (neighbours are looked for within each episode).
         """
         n = len(pos)
         if self.features == ("position", "band"):  # the paper's smart state: the hot path
@@ -126,25 +127,34 @@ class ObservationCodec:
             elif f == "rate":
                 parts.append(np.minimum(rate_ratio, RATE_RATIO_CAP)[:, None] / RATE_RATIO_CAP)
             elif f == "time":
-                parts.append(np.full((n, 1), max(self._max_moves - t, 0) / self._max_moves))
+                if np.ndim(t) == 0:
+                    parts.append(np.full((n, 1), max(self._max_moves - t, 0) / self._max_moves))
+                else:
+                    parts.append((np.maximum(self._max_moves - t, 0) / self._max_moves)[:, None])
             else:
-                parts.append(self._neighbours(pos, band, flying))
+                parts.append(self._neighbours(pos, band, flying, n_episodes))
         return np.concatenate(parts, axis=1).astype(np.float32)
 
-    def _neighbours(self, pos, band, flying) -> NDArray:
-        n, k = len(pos), self.n_neighbours
-        out = np.zeros((n, k, 5))
+    def _neighbours(self, pos, band, flying, n_episodes: int = 1) -> NDArray:
+        n_slots, k = len(pos), self.n_neighbours
+        n = n_slots // n_episodes  # UAVs per episode
+        out = np.zeros((n_episodes, n, k, 5))
         if k == 0 or n == 1:
-            return out.reshape(n, 5 * k)
-        delta = (pos[None, :, :] - pos[:, None, :]) * self._scale  # (N, N, 3): j relative to i
+            return out.reshape(n_slots, 5 * k)
+        pos = pos.reshape(n_episodes, n, 3)
+        band = band.reshape(n_episodes, n)
+        flying = flying.reshape(n_episodes, n)
+        # (B, N, N, 3): j relative to i, within each episode
+        delta = (pos[:, None, :, :] - pos[:, :, None, :]) * self._scale
         dist = np.linalg.norm(delta, axis=-1)
-        dist[:, ~flying] = np.inf
-        np.fill_diagonal(dist, np.inf)
-        order = np.argsort(dist, axis=1, kind="stable")[:, :k]  # (N, m), m = min(k, N)
-        m = order.shape[1]
-        rows = np.arange(n)[:, None]
-        present = np.isfinite(dist[rows, order])
-        out[:, :m, :3] = delta[rows, order] * present[..., None]
-        out[:, :m, 3] = band[order] * present
-        out[:, :m, 4] = present
-        return out.reshape(n, 5 * k)
+        dist[np.broadcast_to(~flying[:, None, :], dist.shape)] = np.inf
+        dist[:, np.arange(n), np.arange(n)] = np.inf
+        order = np.argsort(dist, axis=2, kind="stable")[:, :, :k]  # (B, N, m), m = min(k, N)
+        m = order.shape[2]
+        ep = np.arange(n_episodes)[:, None, None]
+        rows = np.arange(n)[None, :, None]
+        present = np.isfinite(dist[ep, rows, order])
+        out[:, :, :m, :3] = delta[ep, rows, order] * present[..., None]
+        out[:, :, :m, 3] = band[ep, order] * present
+        out[:, :, :m, 4] = present
+        return out.reshape(n_slots, 5 * k)

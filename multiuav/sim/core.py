@@ -131,6 +131,8 @@ class StepResult:
     truncated: NDArray  # (N,) bool: K-th move without arriving
 
 
+_SLOT_FIELDS = ("t", "pos", "dest", "point", "dest_point", "band", "flying", "arrived",
+                "pending_switch", "n_switches", "n_failures")
 _INDEX: dict[int, NDArray] = {}
 _FALSE: dict[int, NDArray] = {}
 
@@ -381,6 +383,9 @@ class Simulator:
         seeds = [int(x) for x in np.asarray(seeds).reshape(-1)]
         if len(seeds) != len(episodes):
             raise ValueError(f"expected one seed per episode ({len(episodes)}), got {len(seeds)}")
+        # Copy before writing: a StepResult of the last step may share these arrays.
+        for name in _SLOT_FIELDS:
+            setattr(state, name, getattr(state, name).copy())
         for b, seed in zip(episodes.tolist(), seeds, strict=True):
             pos, dest, band, fading, fading_nlos = self._draw_episode(seed)
             sl = slice(b * n, (b + 1) * n)
@@ -408,7 +413,9 @@ class Simulator:
         link = self._evaluate_links(state.point[slots], state.pos[slots], state.band[slots],
                                     state.flying[slots], fading, fading_nlos, len(episodes))
         for name in ("rate_bps", "sinr_db", "serving_cell", "share"):
-            getattr(state.link, name)[slots] = getattr(link, name)
+            merged = np.array(getattr(state.link, name))  # the step's arrays may be views
+            merged[slots] = getattr(link, name)
+            setattr(state.link, name, merged)
         return slots
 
     def _draw_starts(self, rng: np.random.Generator, dest: NDArray) -> NDArray:
