@@ -91,6 +91,11 @@ class TrainConfig:
     """Evaluation seeds are below 2**32, training episode seeds at or above it: disjoint."""
     torch_threads: int = 1
     """CPU threads for torch (1 is fastest for these small networks)."""
+    env_backend: str = "supersuit"
+    """How the ``n_copies`` env copies become SB3's ``VecEnv``: ``supersuit`` (one ParallelEnv per
+    copy through SuperSuit, :mod:`train.bridge`; the reference) or ``batched`` (every copy a row
+    of one ``multiuav.vector_env``, :mod:`train.vector`). Same transitions for the same seeds;
+    ``batched`` is the fast one for many copies (README "Batched env")."""
 
     def __post_init__(self) -> None:
         positive = ("n_uavs", "total_timesteps", "n_copies", "buffer_size", "batch_size", "n_steps",
@@ -116,6 +121,9 @@ class TrainConfig:
             value = getattr(self, name)
             if not 0 <= value <= 1:
                 raise ValueError(f"train config {name} must be in [0, 1], got {value!r}")
+        if self.env_backend not in ("supersuit", "batched"):
+            raise ValueError(f"train config env_backend must be supersuit or batched, got "
+                             f"{self.env_backend!r}")
         if self.input_encoding not in ("fourier", "onehot", "raw"):
             raise ValueError(f"train config input_encoding must be fourier, onehot or raw, got "
                              f"{self.input_encoding!r}")

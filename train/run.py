@@ -28,22 +28,28 @@ import multiuav
 from multiuav.fileio import atomic_write, atomic_write_text
 from train.config import TrainConfig
 
-__all__ = ["EvalResult", "evaluate_greedy", "make_env_fn", "train"]
+__all__ = ["EvalResult", "env_kwargs", "evaluate_greedy", "make_env_fn", "train"]
 
 
-def make_env_fn(config: TrainConfig):
-    """Factory of the config's ParallelEnv (shaping weight and overrides applied)."""
+def env_kwargs(config: TrainConfig) -> dict:
+    """Keyword arguments of the config's env (shaping weights and overrides applied), for
+    ``multiuav.parallel_env`` and ``multiuav.vector_env``."""
     overrides = json.loads(json.dumps(config.scenario_overrides))  # deep copy
     reward = dict(overrides.pop("reward", {}))
     reward.setdefault("progress", config.progress_shaping)
     reward.setdefault("arrival", config.arrival_bonus)
     features = tuple(config.obs_features) if config.obs_features is not None else None
+    return {"scenario": config.scenario, "n_uavs": config.n_uavs,
+            "band_policy": config.band_policy, "threshold": config.threshold,
+            "obs_features": features, "reward": reward, **overrides}
+
+
+def make_env_fn(config: TrainConfig):
+    """Factory of the config's ParallelEnv (shaping weight and overrides applied)."""
+    kwargs = env_kwargs(config)
 
     def env_fn():
-        return multiuav.parallel_env(config.scenario, n_uavs=config.n_uavs,
-                                     band_policy=config.band_policy,
-                                     threshold=config.threshold, obs_features=features,
-                                     reward=reward, **overrides)
+        return multiuav.parallel_env(**kwargs)
 
     return env_fn
 
@@ -124,6 +130,7 @@ def _policy_kwargs(config: TrainConfig) -> dict:
 def _build_model(config: TrainConfig, venv):
     from train.bridge import SlotReplayBuffer
     from train.double_dqn import DoubleDQN
+    from train.vector import FlatSlotReplayBuffer
 
     return DoubleDQN(
         "MlpPolicy", venv, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
@@ -134,7 +141,8 @@ def _build_model(config: TrainConfig, venv):
         exploration_fraction=config.exploration_fraction,
         exploration_initial_eps=config.exploration_initial_eps,
         exploration_final_eps=config.exploration_final_eps,
-        replay_buffer_class=SlotReplayBuffer,
+        replay_buffer_class=FlatSlotReplayBuffer if config.env_backend == "batched"
+        else SlotReplayBuffer,
         replay_buffer_kwargs={"n_steps": config.n_steps, "gamma": config.gamma},
         policy_kwargs=_policy_kwargs(config),
         seed=config.seed, device="cpu", verbose=0,
@@ -148,8 +156,8 @@ def train(config: TrainConfig, runs_dir: str | os.PathLike = "runs", resume: boo
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import configure
 
-    from train.bridge import make_vec_env
     from train.double_dqn import DoubleDQN
+    from train.vector import make_train_vec_env
 
     torch.set_num_threads(config.torch_threads)
     run_dir = Path(runs_dir) / config.name
@@ -170,7 +178,7 @@ def train(config: TrainConfig, runs_dir: str | os.PathLike = "runs", resume: boo
     if not (run_dir / "meta.json").exists():
         atomic_write_text(run_dir / "meta.json", json.dumps(_meta(), indent=1))
 
-    venv = make_vec_env(env_fn, n_copies=config.n_copies, seed=config.seed)
+    venv = make_train_vec_env(config)  # config.env_backend: supersuit bridge or batched
     if resume and model_path.exists():
         model = DoubleDQN.load(model_path, env=venv, device="cpu")
         if buffer_path.exists():

@@ -109,6 +109,7 @@ class MultiUAVVectorEnv:
     """
 
     metadata = {"name": "multiuav_v0_vector", "autoreset_mode": AUTORESET_MODE}
+    render_mode = None
 
     def __init__(
         self,

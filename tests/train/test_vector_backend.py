@@ -1,0 +1,99 @@
+"""The batched training backend equals the SuperSuit bridge transition by transition."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor
+
+import multiuav
+from train.config import TrainConfig
+from train.run import _build_model, train
+from train.vector import BatchedVecEnv, FlatSlotReplayBuffer, make_train_vec_env
+
+# Starts close to the destination: arrivals (so padding slots) and truncations.
+SHORT = {"episode": {"max_moves": 25, "start_min_manhattan_m": 10.0,
+                     "start_max_manhattan_m": 20.0}}
+
+
+def _config(backend: str, **extra) -> TrainConfig:
+    base = {"scenario": "tiny", "scenario_overrides": SHORT, "n_uavs": 2, "n_copies": 3,
+            "total_timesteps": 1_200, "learning_starts": 300, "buffer_size": 800,
+            "target_update_interval": 300, "exploration_initial_eps": 1.0,
+            "exploration_final_eps": 0.2, "exploration_fraction": 0.5, "net_arch": [32, 32],
+            "env_backend": backend}
+    return TrainConfig(**{**base, **extra})
+
+
+def _trained(config: TrainConfig):
+    torch.manual_seed(0)
+    venv = make_train_vec_env(config)
+    model = _build_model(config, venv)
+    model.learn(config.total_timesteps)
+    return model
+
+
+@pytest.mark.parametrize("extra", [
+    {},  # N = 2: padding slots, per-slot terminations; the ring wraps (buffer < steps)
+    {"n_uavs": 1, "band_policy": "blind"},
+    {"obs_features": ["position", "band", "rate", "time", "neighbours"]},  # padding obs
+])
+def test_batched_training_equals_supersuit_training(extra):
+    ref, fast = _trained(_config("supersuit", **extra)), _trained(_config("batched", **extra))
+    assert isinstance(fast.env, BatchedVecEnv)
+    assert isinstance(fast.replay_buffer, FlatSlotReplayBuffer)
+    a, b = ref.replay_buffer, fast.replay_buffer
+    assert a.full and b.full  # the ring wrapped
+    assert (a.pos, a.full, a.n_padding_dropped) == (b.pos, b.full, b.n_padding_dropped)
+    assert a.n_padding_dropped > 0 or extra.get("n_uavs") == 1
+    for name in ("observations", "next_observations", "actions", "rewards", "dones",
+                 "timeouts", "discounts"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.timeouts.any() and a.dones.any()  # both truncations and terminal steps stored
+    assert [dict(e) for e in ref.ep_info_buffer] == [dict(e) for e in fast.ep_info_buffer]
+    for p, q in zip(ref.policy.parameters(), fast.policy.parameters(), strict=True):
+        assert torch.equal(p, q)
+
+
+def test_batched_vec_env_contract():
+    venv = BatchedVecEnv(multiuav.vector_env("tiny", num_envs=2, n_uavs=3, **SHORT), seed=0)
+    checked = VecCheckNan(VecMonitor(venv), raise_exception=True)
+    obs = checked.reset()
+    assert obs.shape == (6, 4) and obs.dtype == np.float32
+    rng = np.random.default_rng(0)
+    finished = np.zeros(6, bool)
+    n_done = n_padding = 0
+    for _ in range(60):
+        obs, rew, done, infos = checked.step(rng.integers(0, 12, size=6))
+        assert all(venv.observation_space.contains(o) for o in obs)
+        for i, info in enumerate(infos):
+            if info.get("padding"):
+                assert finished[i] and rew[i] == 0.0 and not done[i]
+                n_padding += 1
+            if done[i]:
+                assert not finished[i]
+                assert set(info) >= {"terminal_observation", "TimeLimit.truncated",
+                                     "is_success", "episode", "rate_bps", "n_failures"}
+                assert info["TimeLimit.truncated"] == (not info["arrived"])
+                n_done += 1
+        finished |= done
+        ended = np.repeat(venv.last_infos["_final_obs"], 3)
+        finished[ended] = False  # the row started its next episode
+    assert n_done > 6 and n_padding > 0
+    assert venv.get_attr("n_uavs", [0, 4]) == [3, 3]
+    assert venv.env_method("close", indices=[1]) == [None]
+    assert venv.env_is_wrapped(VecMonitor) == [False] * 6
+    with pytest.raises(ValueError, match="expected 6 actions"):
+        venv.step(np.zeros(5, dtype=np.int64))
+    with pytest.raises(IndexError, match="out of range"):
+        venv.get_attr("n_uavs", [6])
+
+
+def test_env_backend_is_validated_and_runs(tmp_path):
+    with pytest.raises(ValueError, match="env_backend must be supersuit or batched"):
+        _config("ray")
+    config = _config("batched", total_timesteps=1_200, eval_every=600, n_eval_episodes=2,
+                     name="batched")
+    run = train(config, runs_dir=tmp_path, progress=False)
+    assert (run / "model.zip").exists() and (run / "eval.csv").exists()
