@@ -1,9 +1,15 @@
 """Training throughput: env slot-steps/s and gradient updates/s of parameter-shared DDQN.
 
-    python benchmarks/bench_train.py [--steps 30000] [--repeats 3]
+    python benchmarks/bench_train.py [--steps 30000] [--repeats 3] [--cases today batched]
 
-N = 1 (`paper`, 4 env copies = 4 slots) and N = 8 (`paper-multi`, 1 copy = 8 slots), the
-default TrainConfig hyperparameters (one gradient step per 4 vector steps). Medians over repeats.
+``today``: N = 1 (`paper`, 4 env copies = 4 slots) and N = 8 (`paper-multi`, 1 copy = 8 slots)
+through the SuperSuit bridge (``env_backend="supersuit"``). ``batched``: N = 1 through the
+batched env (``env_backend="batched"``) with 4 rows (the same algorithm as today: one
+gradient step per 4 vector steps = per 16 slot-steps) and with 64 / 256 rows (one gradient
+step per 256 / 1 024 slot-steps: a lower replay ratio, so more slot-steps per update). The
+default TrainConfig hyperparameters otherwise. Each run reports the share of its wall time in
+the env (``VecEnv.step_wait``) and in the learner (``DQN.train``: sampling + gradient steps);
+the rest is SB3's loop (action selection, replay writes, callbacks). Medians over repeats.
 """
 
 from __future__ import annotations
@@ -17,41 +23,72 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # train/ lives beside the package
 
 from train.config import TrainConfig
-from train.run import _build_model, make_env_fn
+from train.run import _build_model
+from train.vector import make_train_vec_env
 
 
-def _measure(config: TrainConfig, steps: int) -> tuple[float, float]:
+def _timed(obj, name: str, clock: list) -> None:
+    """Wrap ``obj.name`` to add its wall time to ``clock[0]``."""
+    inner = getattr(obj, name)
+
+    def wrapper(*args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            clock[0] += time.perf_counter() - t0
+
+    setattr(obj, name, wrapper)
+
+
+def _measure(config: TrainConfig, steps: int) -> tuple[float, float, float, float]:
+    """(slot-steps/s, gradient updates/s, env share, learner share) of ``steps`` slot-steps."""
     import torch
 
-    from train.bridge import make_vec_env
-
     torch.set_num_threads(config.torch_threads)
-    venv = make_vec_env(make_env_fn(config), n_copies=config.n_copies, seed=config.seed)
+    venv = make_train_vec_env(config)
     model = _build_model(config, venv)
-    model.learn(config.learning_starts + 1_000)  # warm up past learning_starts
+    model.learn(config.learning_starts + 1_000 + venv.num_envs)  # warm up past learning_starts
+    env_clock, learn_clock = [0.0], [0.0]
+    _timed(venv, "step_wait", env_clock)
+    _timed(model, "train", learn_clock)
     start_steps, start_updates = model.num_timesteps, model._n_updates
     t0 = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
     seconds = time.perf_counter() - t0
     return ((model.num_timesteps - start_steps) / seconds,
-            (model._n_updates - start_updates) / seconds)
+            (model._n_updates - start_updates) / seconds,
+            env_clock[0] / seconds, learn_clock[0] / seconds)
+
+
+CASES = {
+    "today": {
+        "N=1 supersuit, 4 copies": TrainConfig(scenario="paper", n_uavs=1, n_copies=4),
+        "N=8 supersuit, 1 copy": TrainConfig(scenario="paper-multi", n_uavs=8, n_copies=1),
+    },
+    "batched": {
+        f"N=1 batched, {b} rows": TrainConfig(scenario="paper", n_uavs=1, n_copies=b,
+                                              env_backend="batched")
+        for b in (4, 64, 256)
+    },
+}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=30_000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
     args = parser.parse_args()
-    cases = {
-        "N=1 (paper, 4 copies)": TrainConfig(scenario="paper", n_uavs=1, n_copies=4),
-        "N=8 (paper-multi, 1 copy)": TrainConfig(scenario="paper-multi", n_uavs=8, n_copies=1),
-    }
     print(f"{args.steps} slot-steps per run, median of {args.repeats}")
-    for label, config in cases.items():
-        runs = [_measure(config, args.steps) for _ in range(args.repeats)]
-        steps = statistics.median(r[0] for r in runs)
-        updates = statistics.median(r[1] for r in runs)
-        print(f"  {label:28s} {steps:8,.0f} slot-steps/s  {updates:6,.0f} gradient updates/s")
+    for group in args.cases:
+        for label, config in CASES[group].items():
+            steps = max(args.steps, 20 * config.n_copies * config.n_uavs)
+            runs = [_measure(config, steps) for _ in range(args.repeats)]
+            rate, updates, env, learn = (statistics.median(r[i] for r in runs) for i in range(4))
+            per_update = config.train_freq * config.n_copies * config.n_uavs
+            print(f"  {label:26s} {rate:8,.0f} slot-steps/s {updates:6,.0f} gradient updates/s "
+                  f"(1 per {per_update} slot-steps)  env {env:4.0%}  learner {learn:4.0%}")
 
 
 if __name__ == "__main__":
