@@ -7,6 +7,7 @@ taken from a stable hash of the name, so adding a new stream never shifts an exi
 
 from __future__ import annotations
 
+import functools
 import hashlib
 
 import numpy as np
@@ -14,6 +15,7 @@ import numpy as np
 __all__ = ["named_rng", "named_seed_sequence"]
 
 
+@functools.lru_cache(maxsize=256)
 def _name_key(name: str) -> int:
     return int.from_bytes(hashlib.sha256(name.encode()).digest()[:4], "little")
 

@@ -74,9 +74,10 @@ Memory
 from __future__ import annotations
 
 import numbers
+from typing import ClassVar
 
-import numpy as np
 import gymnasium
+import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
@@ -108,7 +109,7 @@ class MultiUAVVectorEnv:
     ``**overrides`` — as for :func:`multiuav.parallel_env`.
     """
 
-    metadata = {"name": "multiuav_v0_vector", "autoreset_mode": AUTORESET_MODE}
+    metadata: ClassVar[dict] = {"name": "multiuav_v0_vector", "autoreset_mode": AUTORESET_MODE}
     render_mode = None
 
     def __init__(
@@ -324,7 +325,7 @@ class SingleUAVVectorEnv(gymnasium.vector.VectorEnv):
     (keys of :class:`MultiUAVVectorEnv`), each with its ``_key`` mask (all True).
     """
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
+    metadata: ClassVar[dict] = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs: int = 1, scenario="paper", band_policy: str = "smart",
                  threshold=None, **kwargs) -> None:

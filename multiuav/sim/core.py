@@ -203,6 +203,15 @@ def _build_move_table(shape: tuple[int, int, int]) -> tuple[NDArray, NDArray]:
     return coords, table
 
 
+def _gammas(rng: np.random.Generator, ms: NDArray, shape: tuple, out: NDArray | None) -> NDArray:
+    """Gamma(m, 1/m) draws of ``shape`` for each band's m, in band order, stacked on axis −3."""
+    if out is None:
+        out = np.empty((*shape[:-2], len(ms), *shape[-2:]))
+    for b, m in enumerate(ms):
+        out[..., b, :, :] = rng.gamma(m, 1.0 / m, size=shape)
+    return out
+
+
 class Simulator:
     """N UAVs over one scenario with one band policy (MODEL §7–§10).
 
@@ -246,6 +255,7 @@ class Simulator:
         self.threshold_bps = np.array(scenario.threshold_bps)
         self.m_los = np.array([b.nakagami_m_los for b in bands])
         self.m_nlos = np.array([b.nakagami_m_nlos for b in bands])
+        self._same_m = bool(np.array_equal(self.m_los, self.m_nlos))
         self.full_buffer = scenario.network.coupling == "full_buffer"
         self.steered = [b.beam == "steered" for b in bands]
         self.n_sectors = scenario.network.n_sectors
@@ -267,6 +277,8 @@ class Simulator:
             self._los_flat[None], self._serving_flat[..., None] // self.n_sectors, -1)[..., 0]
         self._any_steered = any(b.beam == "steered" for b in scenario.bands)
         self._coords, self._next_point = _move_table(rm.shape)
+        self._next_point_flat = self._next_point.reshape(-1)
+        self._n_points = n_points
         self._no_steering = (None, None)
         reward = scenario.reward
         self._weights = reward_weights(reward)
@@ -314,9 +326,11 @@ class Simulator:
             state.history.append((pos.copy(), band.copy(), np.zeros(n, dtype=bool)))
         return state
 
-    def _draw_episode(self, episode_seed, starts=None, destinations=None, bands=None):
+    def _draw_episode(self, episode_seed, starts=None, destinations=None, bands=None,
+                      fading_out=None, fading_nlos_out=None):
         """Destinations, starts, initial bands (N, 3), (N, 3), (N,) and the fading draws of one
-        episode: everything random in it, from its seed alone (streams ``starts``, ``fading``)."""
+        episode: everything random in it, from its seed alone (streams ``starts``, ``fading``;
+        the gains are written into ``fading_out`` / ``fading_nlos_out`` when given)."""
         n = self.n_uavs
         rng = named_rng(episode_seed, "starts")
         if self.fixed_dest is not None:
@@ -340,7 +354,8 @@ class Simulator:
         band = np.full(n, initial, dtype=np.int64)
         for u, b in (bands or {}).items():
             band[u] = b
-        fading, fading_nlos = self._draw_fading(named_rng(episode_seed, "fading"))
+        fading, fading_nlos = self._draw_fading(named_rng(episode_seed, "fading"), fading_out,
+                                                fading_nlos_out)
         return pos, dest, band, fading, fading_nlos
 
     # ------------------------------------------------------------------ batches
@@ -359,7 +374,7 @@ class Simulator:
             )
             shape = (s, self.max_moves + 1, *draws, 2, self.radio_map.n_cells)
             fading = np.zeros(shape)
-            if not np.array_equal(self.m_los, self.m_nlos):
+            if not self._same_m:
                 fading_nlos = np.zeros(shape)
         zeros = np.zeros(s, dtype=np.int64)
         state = BatchState(
@@ -387,13 +402,13 @@ class Simulator:
         for name in _SLOT_FIELDS:
             setattr(state, name, getattr(state, name).copy())
         for b, seed in zip(episodes.tolist(), seeds, strict=True):
-            pos, dest, band, fading, fading_nlos = self._draw_episode(seed)
             sl = slice(b * n, (b + 1) * n)
+            # the row's fading, (K+1, [M,] 2, N, C) views of the batch's (N, K+1, [M,] 2, C)
+            views = [None if f is None else np.moveaxis(f[sl], 0, -2)
+                     for f in (state.fading, state.fading_nlos)]
+            pos, dest, band, _, _ = self._draw_episode(seed, fading_out=views[0],
+                                                       fading_nlos_out=views[1])
             state.pos[sl], state.dest[sl], state.band[sl] = pos, dest, band
-            if fading is not None:
-                state.fading[sl] = np.moveaxis(fading, -2, 0)
-                if fading_nlos is not None:
-                    state.fading_nlos[sl] = np.moveaxis(fading_nlos, -2, 0)
             state.episode_seed[b] = seed
         slots = (episodes[:, None] * n + _index(n)).reshape(-1)
         state.point[slots] = state.pos[slots] @ self._lattice_strides
@@ -427,17 +442,27 @@ class Simulator:
         n = len(dest)
         pos = np.zeros((n, 3), dtype=np.int64)
         todo = np.arange(n)
-        for _ in range(10_000):
-            if todo.size == 0:
-                break
-            offset = rng.integers(-hi, hi + 1, size=(todo.size, 2))
-            manhattan = np.abs(offset).sum(axis=1)
-            xy = dest[todo, :2] + offset
-            ok = (manhattan >= lo) & (manhattan <= hi) & np.all(
-                (xy >= 0) & (xy < self.shape[:2]), axis=1
-            )
-            pos[todo[ok], :2] = xy[ok]
-            todo = todo[~ok]
+        if n == 1:  # the same draws, checked with Python ints (batched resets call this a lot)
+            (dx, dy), (nx, ny) = dest[0, :2].tolist(), self.shape[:2].tolist()
+            for _ in range(10_000):
+                ox, oy = rng.integers(-hi, hi + 1, size=(1, 2))[0].tolist()
+                x, y = dx + ox, dy + oy
+                if lo <= abs(ox) + abs(oy) <= hi and 0 <= x < nx and 0 <= y < ny:
+                    pos[0, 0], pos[0, 1] = x, y
+                    todo = todo[:0]
+                    break
+        else:
+            for _ in range(10_000):
+                if todo.size == 0:
+                    break
+                offset = rng.integers(-hi, hi + 1, size=(todo.size, 2))
+                manhattan = np.abs(offset).sum(axis=1)
+                xy = dest[todo, :2] + offset
+                ok = (manhattan >= lo) & (manhattan <= hi) & np.all(
+                    (xy >= 0) & (xy < self.shape[:2]), axis=1
+                )
+                pos[todo[ok], :2] = xy[ok]
+                todo = todo[~ok]
         if todo.size:
             raise ValueError(
                 f"no start within Manhattan distance [{ep.start_min_manhattan_m}, "
@@ -447,18 +472,20 @@ class Simulator:
         pos[:, 2] = rng.integers(0, self.shape[2], size=n)
         return pos
 
-    def _draw_fading(self, rng: np.random.Generator):
+    def _draw_fading(self, rng: np.random.Generator, out: NDArray | None = None,
+                     out_nlos: NDArray | None = None):
+        """The episode's gains ((K+1, [M,] 2, N, C) per link kind), written into ``out`` /
+        ``out_nlos`` when given (views into a batch), else into new arrays."""
         if not self.scenario.channel.fading:
             return None, None
         draws = () if self.scenario.channel.rate == "instantaneous" else (
             self.scenario.channel.ergodic_draws,
         )
         shape = (self.max_moves + 1, *draws, self.n_uavs, self.radio_map.n_cells)
-        los = np.stack([rng.gamma(m, 1.0 / m, size=shape) for m in self.m_los], axis=-3)
-        if np.array_equal(self.m_los, self.m_nlos):
+        los = _gammas(rng, self.m_los, shape, out)
+        if self._same_m:
             return los, None
-        nlos = np.stack([rng.gamma(m, 1.0 / m, size=shape) for m in self.m_nlos], axis=-3)
-        return los, nlos
+        return los, _gammas(rng, self.m_nlos, shape, out_nlos)
 
     # ------------------------------------------------------------------ links
     def _links(self, state: SimState | BatchState, t, flying: NDArray) -> LinkEvaluation:
@@ -471,9 +498,11 @@ class Simulator:
         """Links of S = n_episodes · N slots (each episode coupled within itself, MODEL §8).
         ``fading`` / ``fading_nlos``: ([M,] 2, S, C) gains of this step, or None."""
         if fading_nlos is not None:
-            los_cells = np.repeat(self._los_flat[point], self.n_sectors, axis=-1)  # (S, C)
+            los_cells = np.repeat(np.take(self._los_flat, point, axis=0), self.n_sectors,
+                                  axis=-1)  # (S, C)
             fading = np.where(los_cells, fading, fading_nlos)
-        serving_cell = self._serving_flat[:, point]
+        # np.take gathers whole rows (several times faster than fancy indexing; same values)
+        serving_cell = np.take(self._serving_flat, point, axis=1)
         ratios = self._no_steering
         if self._any_steered and self.n_uavs > 1:
             ratios = tuple(
@@ -482,7 +511,8 @@ class Simulator:
                 for b in range(2)
             )
         return evaluate(
-            self._interferer_flat[:, point], self._signal_flat[:, point], serving_cell,
+            np.take(self._interferer_flat, point, axis=1),
+            np.take(self._signal_flat, point, axis=1), serving_cell,
             band, flying, fading, self.noise_mw, self.bandwidth_hz, self.full_buffer,
             ratios, n_episodes,
         )
@@ -549,13 +579,13 @@ class Simulator:
         band = state.band ^ switched  # 0 <-> 1
 
         point = state.point
-        target = self._next_point[point, moves]  # == point where the move is blocked
+        target = np.take(self._next_point_flat, point * 6 + moves)  # == point where blocked
         blocked = acted & (target == point)
         shaping = self.scenario.reward.progress
         if shaping:
             before = np.abs(state.pos - state.dest).sum(axis=1)
         point = np.where(acted, target, point)
-        pos = self._coords[point]
+        pos = np.take(self._coords, point, axis=0)
         state.point, state.pos, state.band, state.t = point, pos, band, state.t + 1
 
         link = self._links(state, state.t, acted)
@@ -585,8 +615,9 @@ class Simulator:
         truncated = flying & (state.t >= self.max_moves)
         state.arrived = state.arrived | arrived
         state.flying = flying & ~truncated
-        serving = self._serving_flat[band, point]
-        los = self._serving_los_flat[band, point]
+        at = band * self._n_points + point
+        serving = np.take(self._serving_flat, at)
+        los = np.take(self._serving_los_flat, at)
         # BLAS computes a one-row product as a dot and more rows as gemv (different rounding):
         # one UAV per episode always takes the dot, so a batch of such episodes matches one.
         reward = np.vecdot(terms, self._weights) if self.n_uavs == 1 else terms @ self._weights
