@@ -33,6 +33,7 @@ def _scenario(n: int) -> str:
 def _batched(n: int, rows: int, steps: int, policy: str) -> tuple[float, float, float]:
     """(agent-steps/s with resets, agent-steps/s of the step alone, reset µs per episode)."""
     env = multiuav.vector_env(_scenario(n), num_envs=rows, n_uavs=n, band_policy=policy)
+    env.reset(seed=1)  # allocates the batch state (first touch of the fading buffers)
     t0 = time.perf_counter()
     env.reset(seed=0)
     reset_us = (time.perf_counter() - t0) / rows * 1e6

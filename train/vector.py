@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvS
 
 import multiuav
 from multiuav.envs.vector import MultiUAVVectorEnv
-from train.bridge import SlotReplayBuffer, copy_seed
+from train.bridge import MultiAgentVecEnv, SlotReplayBuffer, copy_seed
 
 __all__ = ["BatchedVecEnv", "FlatSlotReplayBuffer", "make_batched_vec_env"]
 
@@ -86,11 +86,7 @@ class BatchedVecEnv(VecEnv):
         return obs.reshape(self.num_envs, -1)
 
     # ------------------------------------------------------------------ stepping
-    def step_async(self, actions: np.ndarray) -> None:
-        actions = np.asarray(actions)
-        if actions.shape[:1] != (self.num_envs,):
-            raise ValueError(f"expected {self.num_envs} actions, got shape {actions.shape}")
-        self._actions = actions
+    step_async = MultiAgentVecEnv.step_async  # checks (num_envs,) and keeps the actions
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:

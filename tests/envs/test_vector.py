@@ -232,3 +232,12 @@ def test_gymnasium_vector_entry_point_matches_sync_vector_env():
     assert n_final >= 3
     with pytest.raises(ValueError, match="shape"):
         venv.step(np.zeros((3, 1), dtype=np.int64))
+
+
+def test_manual_example_runs():
+    import doctest
+
+    import multiuav.envs.vector as module
+
+    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0
