@@ -222,6 +222,10 @@ class Simulator:
         radio_map: a prebuilt map (default: :func:`~multiuav.physics.radiomap.get_radio_map`).
         record_history: keep (positions, bands, failures) of every step in ``state.history``
             (for rendering).
+
+    One episode: :meth:`reset` → :class:`SimState`, :meth:`step`. B episodes at once:
+    :meth:`batch_state`, :meth:`reset_episodes`, :meth:`step_batch` on a :class:`BatchState`
+    (the same step code; ``multiuav.vector_env`` uses them).
     """
 
     def __init__(
