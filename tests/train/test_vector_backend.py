@@ -97,3 +97,30 @@ def test_env_backend_is_validated_and_runs(tmp_path):
                      name="batched")
     run = train(config, runs_dir=tmp_path, progress=False)
     assert (run / "model.zip").exists() and (run / "eval.csv").exists()
+
+
+@pytest.mark.parametrize("n_slots, buffer_size", [(7, 50), (40, 16)])  # 40 > 16: one add wraps
+def test_flat_replay_buffer_stores_what_slot_replay_buffer_stores(n_slots, buffer_size):
+    from gymnasium import spaces
+
+    from train.bridge import SlotReplayBuffer
+
+    obs_space, act_space = spaces.Box(0, 1, (3,), np.float32), spaces.Discrete(6)
+    ref = SlotReplayBuffer(buffer_size, obs_space, act_space, n_envs=n_slots)
+    fast = FlatSlotReplayBuffer(buffer_size, obs_space, act_space, n_envs=n_slots)
+    rng = np.random.default_rng(0)
+    for _ in range(9):
+        obs = rng.random((n_slots, 3), dtype=np.float32)
+        nxt = rng.random((n_slots, 3), dtype=np.float32)
+        act = rng.integers(0, 6, (n_slots, 1))
+        rew = rng.random(n_slots, dtype=np.float32)
+        done = rng.random(n_slots) < 0.3
+        infos = [{"padding": True} if rng.random() < 0.3 else
+                 {"TimeLimit.truncated": bool(rng.random() < 0.5)} for _ in range(n_slots)]
+        for buf in (ref, fast):
+            buf.add(obs, nxt, act, rew, done, infos)
+        assert (ref.pos, ref.full, ref.n_padding_dropped) == \
+            (fast.pos, fast.full, fast.n_padding_dropped)
+    for name in ("observations", "next_observations", "actions", "rewards", "dones",
+                 "timeouts", "discounts"):
+        np.testing.assert_array_equal(getattr(ref, name), getattr(fast, name), err_msg=name)
