@@ -13,6 +13,7 @@ and package version required unless ``force``).
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import os
@@ -36,23 +37,29 @@ import multiuav
 from multiuav.fileio import atomic_write_text
 from train.config import TrainConfig
 
-__all__ = ["EvalResult", "TrainingInterrupted", "evaluate_greedy", "make_env_fn", "run_directory",
-           "summary", "train"]
+__all__ = ["EvalResult", "TrainingInterrupted", "env_kwargs", "evaluate_greedy", "make_env_fn",
+           "run_directory", "summary", "train"]
 
 
-def make_env_fn(config: TrainConfig):
-    """Factory of the config's ParallelEnv (shaping weight and overrides applied)."""
+def env_kwargs(config: TrainConfig) -> dict:
+    """Keyword arguments of the config's env (shaping weights and overrides applied), for
+    ``multiuav.parallel_env`` and ``multiuav.vector_env``."""
     overrides = json.loads(json.dumps(config.scenario_overrides))  # deep copy
     reward = dict(overrides.pop("reward", {}))
     reward.setdefault("progress", config.progress_shaping)
     reward.setdefault("arrival", config.arrival_bonus)
     features = tuple(config.obs_features) if config.obs_features is not None else None
+    return {"scenario": config.scenario, "n_uavs": config.n_uavs,
+            "band_policy": config.band_policy, "threshold": config.threshold,
+            "obs_features": features, "reward": reward, **overrides}
+
+
+def make_env_fn(config: TrainConfig):
+    """Factory of the config's ParallelEnv (shaping weight and overrides applied)."""
+    kwargs = env_kwargs(config)
 
     def env_fn():
-        return multiuav.parallel_env(config.scenario, n_uavs=config.n_uavs,
-                                     band_policy=config.band_policy,
-                                     threshold=config.threshold, obs_features=features,
-                                     reward=reward, **overrides)
+        return multiuav.parallel_env(**kwargs)
 
     return env_fn
 
@@ -133,6 +140,7 @@ def _policy_kwargs(config: TrainConfig) -> dict:
 def _build_model(config: TrainConfig, venv):
     from train.bridge import SlotReplayBuffer
     from train.double_dqn import DoubleDQN
+    from train.vector import FlatSlotReplayBuffer
 
     return DoubleDQN(
         "MlpPolicy", venv, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
@@ -143,7 +151,8 @@ def _build_model(config: TrainConfig, venv):
         exploration_fraction=config.exploration_fraction,
         exploration_initial_eps=config.exploration_initial_eps,
         exploration_final_eps=config.exploration_final_eps,
-        replay_buffer_class=SlotReplayBuffer,
+        replay_buffer_class=FlatSlotReplayBuffer if config.env_backend == "batched"
+        else SlotReplayBuffer,
         replay_buffer_kwargs={"n_steps": config.n_steps, "gamma": config.gamma},
         policy_kwargs=_policy_kwargs(config),
         seed=config.seed, device="cpu", verbose=0,
@@ -239,8 +248,8 @@ def _say(progress: bool, text: str) -> None:
 def _train_locked(config, run, env_fn, scenario_json, resume, progress, force, handle_sigint):
     import torch
 
-    from train.bridge import make_vec_env
     from train.double_dqn import DoubleDQN
+    from train.vector import make_train_vec_env
 
     run_dir = run.path
     checkpoint = run.latest()
@@ -277,7 +286,7 @@ def _train_locked(config, run, env_fn, scenario_json, resume, progress, force, h
                            f"{config.total_timesteps} steps); nothing to train")
             return run_dir
         venv = state["venv"]
-        copy_seeds = list(venv._copy_seeds)
+        copy_seeds = copy.copy(venv._copy_seeds)  # None or a list, per backend
         model = DoubleDQN.load(checkpoint.file("model.zip"), env=venv, device="cpu",
                                force_reset=False)  # continue the saved episodes
         model.load_replay_buffer(checkpoint.file("replay_buffer.pkl"))
@@ -291,7 +300,7 @@ def _train_locked(config, run, env_fn, scenario_json, resume, progress, force, h
         _say(progress, f"resuming {run_dir} from its checkpoint at step {checkpoint.step}")
     else:
         state = {}
-        venv = make_vec_env(env_fn, n_copies=config.n_copies, seed=config.seed)
+        venv = make_train_vec_env(config)  # config.env_backend: supersuit bridge or batched
         model = _build_model(config, venv)
         history = []
     loop = _Loop(config, run, model, env_fn, history, state, checkpoint)
