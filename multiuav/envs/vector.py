@@ -312,11 +312,11 @@ class MultiUAVVectorEnv:
 
 
 class SingleUAVVectorEnv(gymnasium.vector.VectorEnv):
-    """``multiuav/SingleUAV-v0`` as a Gymnasium ``VectorEnv`` of ``num_envs`` rows, one UAV each.
+    """``multiuav/SingleUAV-v1`` as a Gymnasium ``VectorEnv`` of ``num_envs`` rows, one UAV each.
 
-    ``gymnasium.make_vec("multiuav/SingleUAV-v0", num_envs=B,
+    ``gymnasium.make_vec("multiuav/SingleUAV-v1", num_envs=B,
     vectorization_mode="vector_entry_point", scenario=...)``. A view of
-    :class:`MultiUAVVectorEnv` with N = 1: row b is ``gymnasium.make("multiuav/SingleUAV-v0",
+    :class:`MultiUAVVectorEnv` with N = 1: row b is ``gymnasium.make("multiuav/SingleUAV-v1",
     ...)`` reset with seed ``s + b`` (then without a seed), the seeds of
     :class:`MultiUAVVectorEnv`. Autoreset ``AutoresetMode.SAME_STEP``: the step that ends row
     b's episode returns its next episode's first observation, with ``infos["final_obs"][b]``

@@ -7,27 +7,20 @@ import numpy as np
 import pytest
 
 import multiuav
-from multiuav.config import BAND_NAMES
+from multiuav.envs.parallel import INFO_KEYS
 from multiuav.envs.vector import next_episode_seed
 from multiuav.sim.core import BAND_POLICIES
-from multiuav.sim.reward import REWARD_TERMS
 
 # Short episodes close to the destination: arrivals, truncations and auto-resets in few steps.
 SHORT = {"episode": {"max_moves": 12, "start_min_manhattan_m": 10.0,
                      "start_max_manhattan_m": 20.0}}
 
 
-def numeric_info(info: dict, n_sectors: int = 3) -> dict:
-    """A ParallelEnv per-agent info as the vector env's numeric keys."""
-    out = {key: info[key] for key in ("rate_bps", "sinr_db", "los", "failure", "switched",
-                                      "arrived", "n_switches", "n_failures")}
-    out["band"] = BAND_NAMES.index(info["band"])
-    out["serving_du"], out["serving_sector"] = info["serving_cell"]
-    out["blocked_move"] = info["blocked_move"]
-    for term in REWARD_TERMS:
-        out[f"reward_{term}"] = info["reward_terms"][term]
-    for band in BAND_NAMES:
-        out[f"rate_bps_{band}"] = info["rates_bps"][band]
+def numeric_info(info: dict) -> dict:
+    """A ParallelEnv per-agent info (already numeric, keys ``INFO_KEYS``) in the form the vector
+    env's rows are compared in (positions as tuples)."""
+    assert tuple(info) == INFO_KEYS
+    out = dict(info)
     out["position_m"] = tuple(info["position_m"])
     out["destination_m"] = tuple(info["destination_m"])
     return out
@@ -197,10 +190,10 @@ def test_gymnasium_vector_entry_point_matches_sync_vector_env():
     # Gymnasium's own SyncVectorEnv (same-step autoreset) over the single-UAV env is the
     # reference: the batched VectorEnv must return the same thing step by step.
     kwargs = {"scenario": "tiny", "band_policy": "smart", **SHORT}
-    venv = gym.make_vec("multiuav/SingleUAV-v0", num_envs=3,
+    venv = gym.make_vec("multiuav/SingleUAV-v1", num_envs=3,
                         vectorization_mode="vector_entry_point", **kwargs)
     ref = gym.vector.SyncVectorEnv(
-        [lambda: gym.make("multiuav/SingleUAV-v0", **kwargs) for _ in range(3)],
+        [lambda: gym.make("multiuav/SingleUAV-v1", **kwargs) for _ in range(3)],
         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     assert venv.single_observation_space == ref.single_observation_space
