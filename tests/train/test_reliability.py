@@ -97,6 +97,19 @@ def test_kill_during_checkpoint_then_resume_reproduces_the_run(tmp_path, referen
     assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == ["000000000800",
                                                                           "000000001200"]
 
+def test_batched_backend_resumes_exactly(tmp_path):
+    """The batched env backend's state (every row's episode, RNGs, copy seeds) is in the
+    checkpoint too: killed mid-checkpoint and resumed, it ends as the uninterrupted run."""
+    config = short("batched", env_backend="batched")
+    ref = train(config, runs_dir=tmp_path / "ref", progress=False)
+    proc = cli(config, tmp_path, "--no-progress", fault="files@2")
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == -signal.SIGKILL, err
+    train(config, runs_dir=tmp_path, resume=True, progress=False)
+    assert same_params(ref, tmp_path / "batched")
+    assert evals(ref) == evals(tmp_path / "batched")
+
+
 def test_ctrl_c_writes_a_checkpoint_and_prints_the_resume_command(tmp_path, reference):
     config = short("interrupted")
     proc = cli(config, tmp_path)  # with the progress bar, like a user
