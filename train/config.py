@@ -27,7 +27,7 @@ class TrainConfig:
     scenario_overrides: dict = field(default_factory=dict)
     """Nested scenario overrides (e.g. ``{"channel": {"fading": false}}``)."""
     band_policy: str = "smart"
-    """smart | blind | optimal | sub6 | mmwave (MODEL §10)."""
+    """smart | blind | optimal | max_rate | sub6 | mmwave (MODEL §10)."""
     threshold: str = "T3"
     """Threshold set (T1 / T2 / T3 for the paper presets)."""
     n_uavs: int = 1

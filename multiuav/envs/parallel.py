@@ -14,10 +14,13 @@ Agents
 
 Action space
     ``band_policy="smart"``: ``Discrete(12)``, move = a mod 6, switch = a div 6.
-    ``blind`` / ``optimal`` / ``sub6`` / ``mmwave``: ``Discrete(6)``, the move only; the band
-    follows the policy (blind: switch for the next step after a failure; optimal: each step the
-    band with the higher instantaneous rate at the new position, others' bands held fixed;
-    sub6 / mmwave: never switch). Moves: 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down. A move that
+    ``blind`` / ``optimal`` / ``max_rate`` / ``sub6`` / ``mmwave``: ``Discrete(6)``, the move
+    only; the band follows the policy (blind: switch for the next step after a failure;
+    optimal: the failure-aware oracle — with both instantaneous rates at the new position known,
+    keep the current band if it meets its threshold, else the other band if that one does, else
+    the band with the higher R / R_TH; max_rate: each step the band with the higher
+    instantaneous rate; both with the other UAVs' bands held fixed; sub6 / mmwave: never
+    switch). Moves: 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down. A move that
     would leave the area or the height band leaves the UAV in place (``blocked_move`` in info).
 
 Observation space
@@ -82,6 +85,10 @@ Bad input
 
 Version history
     v0: initial release (MODEL.md of 2026-12).
+    v0, 2026-12-15: ``band_policy="optimal"`` changed meaning (observable behaviour changed):
+    it is now the failure-aware oracle of MODEL §10 / A14 (keep the current band if it meets
+    its threshold, else the other if it does, else the higher R / R_TH). The former rule
+    (the band with the higher instantaneous rate) is ``band_policy="max_rate"``.
 """
 
 from __future__ import annotations

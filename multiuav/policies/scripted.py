@@ -6,8 +6,8 @@ it, else the scenario's fixed destination). Horizontal moves first, at the start
 "fixed height" of the issue), along the straight line: each step reduces the axis with the larger
 remaining offset (ties: x), which traces a lattice staircase along the diagonal; the height is
 matched last. Every shortest path has the same length; this one is deterministic. Band decisions
-are the env's ``band_policy`` (blind, optimal, sub6, mmwave); in a ``smart`` env this policy never
-asks for a switch.
+are the env's ``band_policy`` (blind, optimal, max_rate, sub6, mmwave); in a ``smart`` env this
+policy never asks for a switch.
 """
 
 from __future__ import annotations

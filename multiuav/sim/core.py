@@ -4,7 +4,8 @@ One core for every view (the PettingZoo env, the Gymnasium single-UAV view, the 
 baselines). It knows nothing about agents' names or spaces; it works on arrays indexed by UAV.
 
 Step order (MODEL §10): apply the switch (``smart``) or the pending switch (``blind``); move;
-evaluate the link at the new position on the resulting band (``optimal`` chooses the band here);
+evaluate the link at the new position on the resulting band (``optimal`` / ``max_rate`` choose
+the band here);
 count failure and switch; reward; arrivals terminate, the K-th move truncates.
 
 Random streams per episode (``multiuav.seeding.named_rng(episode_seed, name)``): ``"starts"``
@@ -30,14 +31,38 @@ from multiuav.seeding import named_rng
 from multiuav.sim.coupling import LinkEvaluation, evaluate
 from multiuav.sim.reward import reward_terms, reward_weights
 
-__all__ = ["BAND_POLICIES", "MOVES", "SimState", "Simulator", "StepResult"]
+__all__ = ["BAND_POLICIES", "MOVES", "SimState", "Simulator", "StepResult", "oracle_band"]
 
 #: Lattice steps of the six moves (MODEL §9): 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down.
 MOVES = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
 )
-BAND_POLICIES: tuple[str, ...] = ("smart", "blind", "optimal", "sub6", "mmwave")
+BAND_POLICIES: tuple[str, ...] = ("smart", "blind", "optimal", "max_rate", "sub6", "mmwave")
 SUB6, MMWAVE = 0, 1
+
+
+def oracle_band(rates_bps: NDArray, band: NDArray, threshold_bps: NDArray,
+                acted: NDArray) -> NDArray:
+    """The ``optimal`` policy's band (MODEL §10, A14): the failure-aware oracle.
+
+    Keep the current band if its rate meets its threshold, else take the other band if that one
+    meets its threshold, else the band with the higher R / R_TH (a tie keeps the current band).
+
+    Args:
+        rates_bps: (N, 2) each UAV's instantaneous rate on each band at its new position, the
+            other UAVs' bands held fixed (``LinkEvaluation.rate_bps``).
+        band: (N,) current band (0 sub-6, 1 mmWave).  threshold_bps: (2,) R_TH per band.
+        acted: (N,) bool, UAVs that moved this step (the others keep their band).
+    Returns:
+        (N,) int, the band each UAV transmits on this step.
+    """
+    uav = np.arange(len(band))
+    other = 1 - band
+    r_cur, r_oth = rates_bps[uav, band], rates_bps[uav, other]
+    t_cur, t_oth = threshold_bps[band], threshold_bps[other]
+    # R_o / T_o > R_b / T_b, cross-multiplied (thresholds are > 0) so R = 0 needs no division.
+    switch = acted & (r_cur < t_cur) & ((r_oth >= t_oth) | (r_oth * t_cur > r_cur * t_oth))
+    return np.where(switch, other, band)
 
 
 @dataclass
@@ -135,7 +160,7 @@ class Simulator:
     Args:
         scenario: the scenario (physics, episode, reward).
         n_uavs: number of UAVs N ≥ 1.
-        band_policy: ``smart`` | ``blind`` | ``optimal`` | ``sub6`` | ``mmwave``.
+        band_policy: ``smart`` | ``blind`` | ``optimal`` | ``max_rate`` | ``sub6`` | ``mmwave``.
         radio_map: a prebuilt map (default: :func:`~multiuav.physics.radiomap.get_radio_map`).
         record_history: keep (positions, bands, failures) of every step in ``state.history``
             (for rendering).
@@ -370,9 +395,12 @@ class Simulator:
         state.point, state.pos, state.band, state.t = point, pos, band, state.t + 1
 
         link = self._links(state, state.t, acted)
-        if self.band_policy == "optimal":
+        if self.band_policy in ("optimal", "max_rate"):
             rates = link.rate_bps
-            better = acted & (rates[uav, 1 - band] > rates[uav, band])
+            if self.band_policy == "optimal":
+                better = oracle_band(rates, band, self.threshold_bps, acted) != band
+            else:
+                better = acted & (rates[uav, 1 - band] > rates[uav, band])
             if better.any():
                 band = state.band = band ^ better
                 switched = better

@@ -12,7 +12,7 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
 import multiuav
 
-POLICIES = ["smart", "blind", "optimal", "sub6", "mmwave"]
+POLICIES = ["smart", "blind", "optimal", "max_rate", "sub6", "mmwave"]
 
 
 @pytest.mark.parametrize("policy", POLICIES)

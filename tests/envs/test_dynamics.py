@@ -55,8 +55,8 @@ def test_blind_switches_the_step_after_a_failure():
         assert (cur["band"] != prev["band"]) == cur["switched"]
 
 
-def test_optimal_takes_the_better_band_every_step():
-    env = _env("optimal")
+def test_max_rate_takes_the_better_band_every_step():
+    env = _env("max_rate")
     steps = _run(env, _back_and_forth, seed=3)
     for _, _, _, _, infos in steps:
         info = infos["uav_0"]

@@ -25,7 +25,7 @@ def _env(preset, n_uavs, policy, coupling, features):
 @given(
     preset=st.sampled_from(["tiny", "paper-multi"]),
     n_uavs=st.integers(1, 5),
-    policy=st.sampled_from(["smart", "blind", "optimal", "sub6", "mmwave"]),
+    policy=st.sampled_from(["smart", "blind", "optimal", "max_rate", "sub6", "mmwave"]),
     coupling=st.sampled_from(["network_band", "full_buffer"]),
     features=st.sampled_from([None, ("position", "band", "destination", "rate", "time",
                                      "neighbours")]),
