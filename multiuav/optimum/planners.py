@@ -1,0 +1,221 @@
+"""Exact planners of the one-UAV MDPs on given cost arrays (MODEL §14), pure numpy.
+
+The planners know nothing about radio: they take the lattice's move table and per-(band, point)
+cost arrays, so they plan as well on the exact expected costs of :mod:`multiuav.optimum.costs`
+as on costs estimated from a *learned* radio map. All arrays are indexed by the flat lattice
+index p (``Simulator`` order: ``(ix * n_y + iy) * n_h + ih``) and band b (0 sub-6, 1 mmWave).
+
+API (stable)::
+
+    plan_smart(next_point, dest_point, step_cost, time_cost, switch_cost)
+        -> SmartSolution(value (2, P), action (2, P) in 0..11, iterations)
+    plan_blind(next_point, dest_point, step_cost, fail_prob, time_cost, switch_cost)
+        -> BlindSolution(value (2, 2, P) [band, pending, p], action (2, 2, P) in 0..5, ...)
+    plan_oracle(next_point, dest_point, step_cost, keep_prob, time_cost)
+        -> OracleSolution(value (2, P), action (2, P) in 0..5, iterations)
+
+Common arguments:
+    next_point: (P, 6) int, the flat index after each of the six moves of MODEL §9 (the point
+        itself where the move is blocked; ``multiuav.sim.core._move_table``).
+    dest_point: int, the destination's flat index: the episode ends on arriving there, so
+        V(dest, ·) = 0; the arrival step's cost counts.
+    step_cost: (2, P) float ≥ 0, the expected cost of a step that *arrives* at p' on band b'
+        (e.g. λ2 c_rate(p', b'); for the oracle see :func:`plan_oracle`).
+    time_cost: float > 0, the cost of every move (λ1); it makes every cycle cost > 0.
+    switch_cost: float ≥ 0, the cost of a band switch (λ3).
+
+Semantics. Costs are minimised (rewards are their negatives). Value iteration starts from
+V = +inf off the destination (Bellman–Ford), so after k sweeps V_k is the least expected cost
+over policies that arrive *surely* within k moves; for ``smart`` (deterministic) it is exact
+after as many sweeps as the longest optimal path has moves and stops when a sweep changes
+nothing. The stochastic planners stop when no finite value moves by more than ``tol``. A
+state that cannot reach the destination keeps value +inf (action 0). The planners solve the
+stationary problem without the episode cap K (the observation has no time): the caller checks
+that the planned paths from the start region are shorter than K (``multiuav.optimum.solve``
+reports it; on ``paper`` they are far shorter, starts being ≤ 104 moves from the destination).
+Ties between actions go to the lowest action index.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["BlindSolution", "OracleSolution", "SmartSolution", "plan_blind", "plan_oracle",
+           "plan_smart"]
+
+
+@dataclass(frozen=True)
+class SmartSolution:
+    """V(p, b) and the optimal action a = move + 6·switch (switch before the move)."""
+
+    value: NDArray  # (2, P) float64, +inf where the destination is unreachable
+    action: NDArray  # (2, P) int8 in 0..11
+    iterations: int
+
+
+@dataclass(frozen=True)
+class BlindSolution:
+    """V(p, b, pending) and the optimal move; ``pending`` = the last step failed, so the band
+    switches before this move."""
+
+    value: NDArray  # (2, 2, P) [band, pending, point]
+    action: NDArray  # (2, 2, P) int8 in 0..5
+    iterations: int
+    residual: float  # max |V_k − V_{k−1}| over finite values at the last sweep
+
+
+@dataclass(frozen=True)
+class OracleSolution:
+    """V(p, b) and the optimal move when the band is chosen by the failure-aware oracle."""
+
+    value: NDArray  # (2, P)
+    action: NDArray  # (2, P) int8 in 0..5
+    iterations: int
+    residual: float
+
+
+def _check(next_point, dest_point, time_cost, switch_cost=0.0, **arrays) -> tuple:
+    next_point = np.asarray(next_point)
+    if next_point.ndim != 2 or next_point.shape[1] != 6 or not np.issubdtype(
+            next_point.dtype, np.integer):
+        raise ValueError(f"next_point must be a (P, 6) integer array, got shape "
+                         f"{next_point.shape} dtype {next_point.dtype}")
+    n = next_point.shape[0]
+    if next_point.min() < 0 or next_point.max() >= n:
+        raise ValueError("next_point entries must be flat indices in [0, P)")
+    if isinstance(dest_point, bool) or not 0 <= int(dest_point) < n:
+        raise ValueError(f"dest_point must be a flat index in [0, {n}), got {dest_point!r}")
+    if not np.isfinite(time_cost) or time_cost <= 0:
+        raise ValueError(f"time_cost must be > 0 (every cycle must cost), got {time_cost!r}")
+    if not np.isfinite(switch_cost) or switch_cost < 0:
+        raise ValueError(f"switch_cost must be >= 0, got {switch_cost!r}")
+    out = []
+    for name, arr in arrays.items():
+        arr = np.asarray(arr, dtype=float)
+        if arr.shape != (2, n):
+            raise ValueError(f"{name} must have shape (2, {n}), got {arr.shape}")
+        if not np.all(np.isfinite(arr)) or arr.min() < 0:
+            raise ValueError(f"{name} must be finite and >= 0")
+        if name.endswith("prob") and arr.max() > 1:
+            raise ValueError(f"{name} must be a probability in [0, 1]")
+        out.append(arr)
+    return next_point.astype(np.intp), int(dest_point), float(time_cost), float(switch_cost), out
+
+
+def _mix(prob: NDArray, v_if: NDArray, v_else: NDArray) -> NDArray:
+    """prob · v_if + (1 − prob) · v_else with 0 · inf = 0 (an outcome of probability 0 never
+    happens, however bad it would be)."""
+    with np.errstate(invalid="ignore"):
+        a = np.where(prob > 0, prob * v_if, 0.0)
+        b = np.where(prob < 1, (1.0 - prob) * v_else, 0.0)
+    return a + b
+
+
+def _best_move(arrive: NDArray, next_point: NDArray) -> NDArray:
+    """(2, P): min over the six moves of ``arrive[b, next_point[p, m]]``."""
+    return np.stack([arrive[b][next_point].min(axis=1) for b in range(2)])
+
+
+def _argmin_move(arrive: NDArray, next_point: NDArray) -> NDArray:
+    return np.stack([arrive[b][next_point].argmin(axis=1) for b in range(2)]).astype(np.int8)
+
+
+def _residual(new: NDArray, old: NDArray) -> float:
+    """max |new − old| over finite values; inf where the set of finite values changed."""
+    finite = np.isfinite(new)
+    if not np.array_equal(finite, np.isfinite(old)):
+        return float("inf")
+    return float(np.abs(new[finite] - old[finite]).max()) if finite.any() else 0.0
+
+
+def _iterate(sweep, value: NDArray, dest: int, tol: float, max_iter: int, name: str
+             ) -> tuple[NDArray, int, float]:
+    """Apply ``sweep`` (with V(dest) = 0) until the residual is ≤ ``tol`` (0: until a sweep
+    changes nothing); return the values, the sweeps done and the last residual."""
+    residual = float("inf")
+    for it in range(1, max_iter + 1):
+        new = sweep(value)
+        new[..., dest] = 0.0
+        residual = _residual(new, value)
+        value = new
+        if residual <= tol:
+            return value, it, residual
+    raise RuntimeError(f"{name} did not converge in {max_iter} sweeps (residual {residual:.3g})")
+
+
+def plan_smart(next_point, dest_point, step_cost, time_cost: float, switch_cost: float,
+               max_iter: int = 100_000) -> SmartSolution:
+    """Shortest path over (p, b): V(p, b) = min over 12 actions of time_cost + step_cost(b', p')
+    + switch_cost·[switch] + V(p', b') with b' = b XOR switch, p' = next_point[p, move]."""
+    nxt, dest, tc, sc, (cost,) = _check(next_point, dest_point, time_cost, switch_cost,
+                                        step_cost=step_cost)
+    n = nxt.shape[0]
+    value = np.full((2, n), np.inf)
+    value[:, dest] = 0.0
+    base = tc + cost
+    def sweep(value):
+        move = _best_move(base + value, nxt)  # (2, P): best move arriving on band b
+        return np.minimum(move, move[::-1] + sc)  # keep the band, or switch then move
+
+    value, it, _ = _iterate(sweep, value, dest, 0.0, max_iter, "plan_smart")
+    arrive = base + value
+    options = np.concatenate([np.stack([arrive[b][nxt] for b in range(2)]),
+                              np.stack([arrive[1 - b][nxt] + sc for b in range(2)])], axis=2)
+    action = options.argmin(axis=2).astype(np.int8)  # (2, P, 12) -> a = move + 6·switch
+    action[:, dest] = 0
+    return SmartSolution(value, action, it)
+
+
+def plan_blind(next_point, dest_point, step_cost, fail_prob, time_cost: float,
+               switch_cost: float, tol: float = 1e-10, max_iter: int = 100_000
+               ) -> BlindSolution:
+    """Value iteration over (p, b, pending): the band switches before the move when pending
+    (cost switch_cost); the step arriving at (p', b') costs time_cost + step_cost(b', p') and
+    sets pending ~ Bernoulli(fail_prob(b', p'))."""
+    nxt, dest, tc, sc, (cost, fail) = _check(next_point, dest_point, time_cost, switch_cost,
+                                             step_cost=step_cost, fail_prob=fail_prob)
+    n = nxt.shape[0]
+    # U[b, p] = V(p, band b, not pending); V(p, b, pending) = U[1 − b, p] + switch_cost.
+    u = np.full((2, n), np.inf)
+    u[:, dest] = 0.0
+
+    def arrive(u):
+        pending = u[::-1] + sc
+        pending[:, dest] = 0.0  # arriving ends the episode: no switch follows
+        return tc + cost + _mix(fail, pending, u)
+
+    u, it, residual = _iterate(lambda u: _best_move(arrive(u), nxt), u, dest, tol, max_iter,
+                               "plan_blind")
+    move = _argmin_move(arrive(u), nxt)  # (2, P): best move once on band b
+    value = np.stack([np.stack([u[b], u[1 - b] + sc]) for b in range(2)])
+    action = np.stack([np.stack([move[b], move[1 - b]]) for b in range(2)])
+    value[:, :, dest] = 0.0
+    action[:, :, dest] = 0
+    return BlindSolution(value, action, it, residual)
+
+
+def plan_oracle(next_point, dest_point, step_cost, keep_prob, time_cost: float,
+                tol: float = 1e-10, max_iter: int = 100_000) -> OracleSolution:
+    """Value iteration over (p, b) when the band after each move is chosen by the oracle:
+    arriving at p' on band b, the oracle keeps b with probability keep_prob(b, p') and takes
+    the other band otherwise. ``step_cost(b, p')`` is the expected cost of that step given the
+    band b it arrives on, *all* outcomes of the oracle's choice included (rate cost of the band
+    chosen, switch cost times the switch probability; :func:`multiuav.optimum.costs.oracle_costs`).
+    """
+    nxt, dest, tc, _, (cost, keep) = _check(next_point, dest_point, time_cost,
+                                            step_cost=step_cost, keep_prob=keep_prob)
+    n = nxt.shape[0]
+    value = np.full((2, n), np.inf)
+    value[:, dest] = 0.0
+
+    def arrive(v):
+        return tc + cost + _mix(keep, v, v[::-1])
+
+    value, it, residual = _iterate(lambda v: _best_move(arrive(v), nxt), value, dest, tol,
+                                   max_iter, "plan_oracle")
+    action = _argmin_move(arrive(value), nxt)
+    action[:, dest] = 0
+    return OracleSolution(value, action, it, residual)
