@@ -114,9 +114,46 @@ def _mix(prob: NDArray, v_if: NDArray, v_else: NDArray) -> NDArray:
     return a + b
 
 
-def _best_move(arrive: NDArray, next_point: NDArray) -> NDArray:
-    """(2, P): min over the six moves of ``arrive[b, next_point[p, m]]``."""
-    return np.stack([arrive[b][next_point].min(axis=1) for b in range(2)])
+def _lattice_shape(next_point: NDArray) -> tuple[int, int, int] | None:
+    """The (n_x, n_y, n_h) of a standard lattice move table (MODEL §9), or None if
+    ``next_point`` is some other graph (then the planners gather through it)."""
+    from multiuav.sim.core import _move_table
+
+    n = next_point.shape[0]
+
+    def chain(move):  # points reached from the origin by repeating ``move`` until blocked
+        count, point = 1, 0
+        while next_point[point, move] != point and count <= n:
+            point, count = int(next_point[point, move]), count + 1
+        return count
+
+    n_h, n_y = chain(4), chain(2)
+    if n % (n_h * n_y):
+        return None
+    shape = (n // (n_h * n_y), n_y, n_h)
+    return shape if np.array_equal(_move_table(shape)[1], next_point) else None
+
+
+def _best_move(arrive: NDArray, next_point: NDArray,
+               shape: tuple[int, int, int] | None = None) -> NDArray:
+    """(2, P): min over the six moves of ``arrive[b, next_point[p, m]]``; on a standard
+    lattice (``shape``) by shifted slices instead of a gather (same result, ~10x faster)."""
+    if shape is None:
+        return np.stack([arrive[b][next_point].min(axis=1) for b in range(2)])
+    a = arrive.reshape(2, *shape)
+    out = np.full_like(a, np.inf)
+    for axis in (1, 2, 3):
+        def sl(start, stop, axis=axis):
+            index = [slice(None)] * 4
+            index[axis] = slice(start, stop)
+            return tuple(index)
+
+        # +1 along the axis (the last layer is blocked: it stays), then −1 (the first stays)
+        np.minimum(out[sl(None, -1)], a[sl(1, None)], out=out[sl(None, -1)])
+        np.minimum(out[sl(-1, None)], a[sl(-1, None)], out=out[sl(-1, None)])
+        np.minimum(out[sl(1, None)], a[sl(None, -1)], out=out[sl(1, None)])
+        np.minimum(out[sl(None, 1)], a[sl(None, 1)], out=out[sl(None, 1)])
+    return out.reshape(2, -1)
 
 
 def _argmin_move(arrive: NDArray, next_point: NDArray) -> NDArray:
@@ -152,12 +189,12 @@ def plan_smart(next_point, dest_point, step_cost, time_cost: float, switch_cost:
     + switch_cost·[switch] + V(p', b') with b' = b XOR switch, p' = next_point[p, move]."""
     nxt, dest, tc, sc, (cost,) = _check(next_point, dest_point, time_cost, switch_cost,
                                         step_cost=step_cost)
-    n = nxt.shape[0]
+    n, shape = nxt.shape[0], _lattice_shape(nxt)
     value = np.full((2, n), np.inf)
     value[:, dest] = 0.0
     base = tc + cost
     def sweep(value):
-        move = _best_move(base + value, nxt)  # (2, P): best move arriving on band b
+        move = _best_move(base + value, nxt, shape)  # (2, P): best move arriving on band b
         return np.minimum(move, move[::-1] + sc)  # keep the band, or switch then move
 
     value, it, _ = _iterate(sweep, value, dest, 0.0, max_iter, "plan_smart")
@@ -177,7 +214,7 @@ def plan_blind(next_point, dest_point, step_cost, fail_prob, time_cost: float,
     sets pending ~ Bernoulli(fail_prob(b', p'))."""
     nxt, dest, tc, sc, (cost, fail) = _check(next_point, dest_point, time_cost, switch_cost,
                                              step_cost=step_cost, fail_prob=fail_prob)
-    n = nxt.shape[0]
+    n, shape = nxt.shape[0], _lattice_shape(nxt)
     # U[b, p] = V(p, band b, not pending); V(p, b, pending) = U[1 − b, p] + switch_cost.
     u = np.full((2, n), np.inf)
     u[:, dest] = 0.0
@@ -187,8 +224,8 @@ def plan_blind(next_point, dest_point, step_cost, fail_prob, time_cost: float,
         pending[:, dest] = 0.0  # arriving ends the episode: no switch follows
         return tc + cost + _mix(fail, pending, u)
 
-    u, it, residual = _iterate(lambda u: _best_move(arrive(u), nxt), u, dest, tol, max_iter,
-                               "plan_blind")
+    u, it, residual = _iterate(lambda u: _best_move(arrive(u), nxt, shape), u, dest, tol,
+                               max_iter, "plan_blind")
     move = _argmin_move(arrive(u), nxt)  # (2, P): best move once on band b
     value = np.stack([np.stack([u[b], u[1 - b] + sc]) for b in range(2)])
     action = np.stack([np.stack([move[b], move[1 - b]]) for b in range(2)])
@@ -207,15 +244,15 @@ def plan_oracle(next_point, dest_point, step_cost, keep_prob, time_cost: float,
     """
     nxt, dest, tc, _, (cost, keep) = _check(next_point, dest_point, time_cost,
                                             step_cost=step_cost, keep_prob=keep_prob)
-    n = nxt.shape[0]
+    n, shape = nxt.shape[0], _lattice_shape(nxt)
     value = np.full((2, n), np.inf)
     value[:, dest] = 0.0
 
     def arrive(v):
         return tc + cost + _mix(keep, v, v[::-1])
 
-    value, it, residual = _iterate(lambda v: _best_move(arrive(v), nxt), value, dest, tol,
-                                   max_iter, "plan_oracle")
+    value, it, residual = _iterate(lambda v: _best_move(arrive(v), nxt, shape), value, dest,
+                                   tol, max_iter, "plan_oracle")
     action = _argmin_move(arrive(value), nxt)
     action[:, dest] = 0
     return OracleSolution(value, action, it, residual)

@@ -160,3 +160,16 @@ def test_bad_input_is_named():
         plan_blind(NEXT, DEST, cost, cost + 2, 1.0, 0.0)
     with pytest.raises(ValueError, match="step_cost"):
         plan_oracle(NEXT, DEST, cost[:1], cost, 1.0)
+
+
+@pytest.mark.parametrize("shape", [(3, 2, 1), (1, 4, 3), (2, 1, 5), (4, 3, 2)])
+def test_the_lattice_fast_path_equals_the_gather(shape):
+    from multiuav.optimum.planners import _best_move, _lattice_shape
+
+    _, nxt = _build_move_table(shape)
+    assert _lattice_shape(nxt) == shape
+    arrive = np.random.default_rng(1).uniform(size=(2, len(nxt)))
+    np.testing.assert_array_equal(_best_move(arrive, nxt, shape), _best_move(arrive, nxt))
+    other = nxt.copy()
+    other[0, :] = len(nxt) - 1  # no longer a lattice: the planners gather
+    assert _lattice_shape(other) is None
