@@ -7,7 +7,8 @@ import importlib
 
 import pytest
 
-MODULES = ["multiuav", "multiuav.scenarios", "multiuav.envs.parallel", "train.bridge"]
+MODULES = ["multiuav", "multiuav.scenarios", "multiuav.envs.parallel", "train.bridge",
+           "multiuav.optimum"]
 
 
 @pytest.mark.parametrize("name", MODULES)

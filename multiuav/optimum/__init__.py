@@ -1,9 +1,26 @@
 """Exact optima of the one-UAV MDPs (MODEL §14): expected step costs, planners, policies.
 
+* :mod:`multiuav.optimum.costs` — expected step costs per (band, lattice point) from the radio
+  map and the fading (closed form + quadrature, error stated there);
 * :mod:`multiuav.optimum.planners` — generic planners on given cost arrays
-  (``plan_smart``, ``plan_blind``, ``plan_oracle``).
+  (``plan_smart``, ``plan_blind``, ``plan_oracle``; stable API, see there);
+* :mod:`multiuav.optimum.solve` — :func:`solve` a scenario for a band policy and objective,
+  cached on disk;
+* :mod:`multiuav.optimum.policy` — :class:`OptimumPolicy`, to fly a solution in the env.
+
+>>> import multiuav
+>>> from multiuav.optimum import OptimumPolicy, OPTIMUM_FEATURES, solve
+>>> scenario = multiuav.get_scenario("tiny", {"channel": {"fading": False}})
+>>> optimum = solve(scenario, "smart", use_disk=False)
+>>> env = multiuav.parallel_env(scenario, band_policy="smart",
+...                             obs_features=OPTIMUM_FEATURES["smart"])
+>>> obs, _ = env.reset(seed=0)
+>>> actions, _ = OptimumPolicy(optimum).predict(obs["uav_0"])
+>>> actions.shape
+(1,)
 """
 
+from multiuav.optimum.costs import StepCosts, step_costs
 from multiuav.optimum.planners import (
     BlindSolution,
     OracleSolution,
@@ -12,6 +29,9 @@ from multiuav.optimum.planners import (
     plan_oracle,
     plan_smart,
 )
+from multiuav.optimum.policy import OPTIMUM_FEATURES, OptimumPolicy
+from multiuav.optimum.solve import OBJECTIVES, OPTIMUM_POLICIES, Optimum, get_step_costs, solve
 
-__all__ = ["BlindSolution", "OracleSolution", "SmartSolution", "plan_blind", "plan_oracle",
-           "plan_smart"]
+__all__ = ["OBJECTIVES", "OPTIMUM_FEATURES", "OPTIMUM_POLICIES", "BlindSolution", "Optimum",
+           "OptimumPolicy", "OracleSolution", "SmartSolution", "StepCosts", "get_step_costs",
+           "plan_blind", "plan_oracle", "plan_smart", "solve", "step_costs"]

@@ -1,0 +1,303 @@
+"""Expected step costs of one UAV per (band, lattice point), from the radio map (MODEL §14).
+
+With one UAV every other cell interferes on the UAV's band (a = 1, τ = 1, MODEL §8), so the
+rate at lattice point p on band b is R = B_b log2(1 + g_0 S / (N_b + Σ_j g_j I_j)) with S the
+serving cell's mean RSRP, I_j the interferers' (the scenario's interference scope), and the
+fading gains g i.i.d. Gamma(m, 1/m) per link and step (MODEL §6; m per band, by the link's
+LoS when ``nakagami_m_los`` ≠ ``nakagami_m_nlos``). Let X = R / R_TH^b and G(u) = P(X < u)
+= P(SINR < 2^{u R_TH / B} − 1). The module computes, for both bands and every point:
+
+* ``p_fail`` = G(1) = P(R < R_TH) (a radio failure);
+* ``c_rate`` = E[min(R_TH / R, c_max)] = ∫_0^{c_max} G(1/t) dt, split into the part of the
+  passing steps ``pass_cost`` = E[min(1/X, c_max); X ≥ 1] and of the failing ones;
+* for the failure-aware oracle (``optimal``, MODEL §10) arriving on band b (the other band o):
+  ``oracle_keep`` = P(the oracle keeps b) = P(X_b ≥ 1) + P(X_o < X_b < 1) and
+  ``oracle_rate_cost`` = E[min(1/X_chosen, c_max)] — the two bands' rates at one point are
+  independent (different links, different fading draws).
+
+Method (no Monte Carlo). For integer m the success probability has a closed form: with
+g_0 ~ Gamma(m_0, 1/m_0) and Y = N + Σ g_j I_j,
+P(SINR ≥ γ) = E[e^{−sY} Σ_{k<m_0} (sY)^k / k!] with s = m_0 γ / S, i.e.
+L(s) Σ_{k<m_0} s^k μ_k / k!, where L(s) = e^{−sN} Π_j (1 + s I_j / m_j)^{−m_j} is the Laplace
+transform of Y and μ_k its exponentially tilted moments, from the tilted cumulants
+κ_1 = N + Σ_j I_j / (1 + s I_j / m_j), κ_n = (n−1)! Σ_j m_j (I_j/m_j / (1 + s I_j/m_j))^n by the
+moment recursion μ_n = Σ_{k<n} C(n−1, k) κ_{k+1} μ_{n−1−k} (every term is positive, so there is
+no cancellation; sums are taken in log space). For m_0 = 1 (sub-6, Rayleigh) this is
+exp(−γN/S) Π_j 1/(1 + γ I_j/S). ``p_fail`` is therefore exact to rounding; the integrals are
+Gauss–Legendre quadratures in t (``nodes`` per part) and, for the oracle's both-fail terms,
+trapezoidal Stieltjes sums on a uniform grid of ``grid`` intervals of u ∈ [0, 1] (1 / c_max
+added as a node; the trapezoid keeps P(X_o < X_b < 1) + P(X_b < X_o < 1) = G_b(1) G_o(1)
+exact). :func:`quadrature_error` reports the change when ``nodes`` and ``grid`` double; on
+``paper`` it is below 1e-6 for every cost (``benchmarks/bench_optimum.py`` prints it).
+
+Fading off (``channel.fading = False``): X is deterministic and the costs are the indicator /
+capped ratio themselves. Not implemented (``NotImplementedError`` naming the setting): the
+ergodic rate (``channel.rate = "ergodic"``, a mean over draws has no closed-form law) and
+non-integer Nakagami m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from multiuav.config import BAND_NAMES
+from multiuav.sim.core import Simulator
+
+__all__ = ["StepCosts", "quadrature_error", "sinr_cdf", "step_costs"]
+
+DEFAULT_NODES = 16
+_CHUNK_ELEMENTS = 2_000_000  # points × nodes × cells per chunk (~16 MB per float64 array)
+
+
+@dataclass(frozen=True)
+class StepCosts:
+    """(2, P) arrays, band 0 = sub-6; see the module docstring for their definitions."""
+
+    p_fail: NDArray
+    c_rate: NDArray
+    pass_cost: NDArray
+    oracle_keep: NDArray
+    oracle_rate_cost: NDArray
+
+    @property
+    def both_fail(self) -> NDArray:
+        """(P,) P(both bands fail) = the oracle's failure probability at each point."""
+        return self.p_fail[0] * self.p_fail[1]
+
+    def oracle_switch(self) -> NDArray:
+        """(2, P) P(the oracle switches | arriving on band b)."""
+        return 1.0 - self.oracle_keep
+
+
+def _tilted(gamma: NDArray, signal: NDArray, interferer: NDArray, noise: float,
+            m_signal: NDArray, m_interferer, order: int):
+    """log L(s), log s and the tilted moments μ_0..μ_order of Y at s = m_0 γ / S.
+
+    gamma (Q, n); signal (n,); interferer (n, C); m_signal (n,) int; m_interferer (n, C) or a
+    scalar (the same m on every interfering link)."""
+    s = (m_signal * gamma) / signal  # (Q, n)
+    x = interferer / m_interferer  # (n, C)
+    one_sx = s[..., None] * x
+    one_sx += 1.0
+    log_l = -s * noise - (m_interferer * np.log(one_sx)).sum(axis=-1)
+    mu = [None] * (order + 1)
+    if order >= 1:
+        r = x / one_sx  # (Q, n, C)
+        kappa = [None, noise + (m_interferer * r).sum(axis=-1)]
+        power = r
+        for n in range(2, order + 1):
+            power = power * r
+            kappa.append(math.factorial(n - 1) * (m_interferer * power).sum(axis=-1))
+        mu[0] = np.ones_like(s)
+        for n in range(1, order + 1):
+            mu[n] = sum(math.comb(n - 1, k) * kappa[k + 1] * mu[n - 1 - k] for k in range(n))
+    with np.errstate(divide="ignore"):
+        log_s = np.log(s)
+    return log_l, log_s, mu
+
+
+def _cdf_pdf(gamma: NDArray, signal, interferer, noise, m_signal, m_interferer,
+             pdf: bool) -> NDArray:
+    """P(SINR < γ) (``pdf=False``) or the density of ln SINR at ln γ, γ · dP/dγ (``pdf=True``)
+    for thresholds gamma (Q, n) > 0; Nakagami m_signal on the serving link, m_interferer on the
+    others (MODEL §6): P(SINR ≥ γ) = L(s) Σ_{k<m_0} s^k μ_k / k!, and
+    γ dP(SINR < γ)/dγ = L(s) s^{m_0} μ_{m_0} / (m_0 − 1)!."""
+    k_max = int(np.max(m_signal))
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        log_l, log_s, mu = _tilted(gamma, signal, interferer, noise, m_signal, m_interferer,
+                                   k_max if pdf else k_max - 1)
+        if pdf:
+            m0 = np.broadcast_to(m_signal, log_s.shape)
+            log_mu = np.log(np.choose(m0, mu[: k_max + 1], mode="clip")) if k_max > 1 else (
+                np.log(mu[1]))
+            out = np.exp(log_l + m0 * log_s + log_mu - _lgamma(m0))
+        else:
+            terms = log_l.copy()[None].repeat(k_max, axis=0)
+            for k in range(1, k_max):
+                terms[k] += np.where(k < m_signal, k * log_s + np.log(mu[k]) - math.lgamma(k + 1),
+                                     -np.inf)
+            out = 1.0 - np.exp(np.logaddexp.reduce(terms, axis=0))
+    return np.nan_to_num(out, nan=1.0 if not pdf else 0.0)
+
+
+def _lgamma(m: NDArray) -> NDArray:
+    return np.vectorize(math.lgamma, otypes=[float])(m) if np.ndim(m) else math.lgamma(m)
+
+
+def sinr_cdf(gamma, signal, interferer, noise: float, m_signal, m_interferer) -> NDArray:
+    """P(SINR < γ) of one link with Nakagami-m fading on every link (integer m).
+
+    Args:
+        gamma: (Q, n) SINR thresholds (linear, ≥ 0).
+        signal: (n,) mean RSRP of the serving link, mW.  interferer: (n, C) mean RSRP of the
+            interferers, mW (0 for cells that do not interfere).  noise: mW.
+        m_signal: (n,) Nakagami m of the serving link.  m_interferer: (n, C) or a scalar.
+    """
+    gamma = np.asarray(gamma, dtype=float)
+    positive = np.maximum(gamma, 1e-300)
+    return np.where(gamma > 0, _cdf_pdf(positive, signal, interferer, noise,
+                                        np.asarray(m_signal), m_interferer, False), 0.0)
+
+
+def _gauss_legendre(lo: NDArray, hi: NDArray, n: int) -> tuple[NDArray, NDArray]:
+    """Nodes (Q, n) and weights (Q, n) of n-point Gauss–Legendre on [lo, hi] per point (an
+    empty interval lo ≥ hi gets zero weights)."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    width = np.maximum(hi - lo, 0.0)
+    return (0.5 * width * (x[:, None] + 1.0) + lo), 0.5 * width * w[:, None]
+
+
+def _check_supported(scenario) -> None:
+    if scenario.channel.fading and scenario.channel.rate != "instantaneous":
+        raise NotImplementedError(
+            "exact step costs need channel.rate = 'instantaneous'; the ergodic rate "
+            "(channel.rate = 'ergodic', a mean of log2(1 + SINR) over draws) has no closed-form "
+            "law here")
+    if scenario.channel.fading:
+        if scenario.reward.rate_cost_cap < 1:
+            raise NotImplementedError(
+                f"exact step costs with fading need reward.rate_cost_cap >= 1, got "
+                f"{scenario.reward.rate_cost_cap!r}")
+        for name, band in zip(BAND_NAMES, scenario.bands, strict=True):
+            for field in ("nakagami_m_los", "nakagami_m_nlos"):
+                m = getattr(band, field)
+                if float(m) != int(m):
+                    raise NotImplementedError(
+                        f"exact step costs need an integer Nakagami m, got bands.{name}.{field}"
+                        f" = {m!r}")
+
+
+#: ln SINR range searched for the ε-quantiles of every link (−60 dB … +120 dB).
+_LN_SINR_RANGE = (np.log(1e-6), np.log(1e12))
+_TAIL = 1e-9  # ε: the integrals cover ln SINR between the ε- and (1 − ε)-quantiles
+_BISECTIONS = 7
+
+
+def step_costs(scenario, radio_map=None, nodes: int = DEFAULT_NODES, progress: bool = False,
+               cache_dir=None) -> StepCosts:
+    """Expected step costs of ``scenario`` (its active threshold, its ``reward.rate_cost_cap``)
+    on every lattice point, one UAV (MODEL §14). Vectorised over points (chunked)."""
+    if isinstance(nodes, bool) or not isinstance(nodes, int) or nodes < 2:
+        raise ValueError(f"nodes must be an integer >= 2, got {nodes!r}")
+    _check_supported(scenario)
+    sim = Simulator(scenario, 1, "smart", radio_map=radio_map, cache_dir=cache_dir)
+    cap = float(scenario.reward.rate_cost_cap)
+    signal, interferer = sim._signal_flat, sim._interferer_flat  # (2, P), (2, P, C)
+    n_points = signal.shape[1]
+    # X = R / R_TH = u  <=>  SINR = 2^{u R_TH / B} − 1; and back: u(γ) = log2(1 + γ) B / R_TH
+    ratio = sim.threshold_bps / sim.bandwidth_hz  # (2,)
+    if not scenario.channel.fading:
+        sinr = signal / (sim.noise_mw[:, None] + interferer.sum(axis=-1))
+        return _deterministic(np.log2(1.0 + sinr) / ratio[:, None], cap)
+    ln_g1 = np.log(np.expm1(np.log(2.0) * ratio))  # ln γ at u = 1 (the threshold), (2,)
+    ln_ga = np.log(np.expm1(np.log(2.0) * ratio / cap))  # at u = 1 / c_max
+
+    def u_of(ln_gamma, b):
+        return np.log1p(np.exp(ln_gamma)) / np.log(2.0) / ratio[b]
+
+    def ln_gamma_of(u, b):
+        return np.log(np.expm1(np.log(2.0) * ratio[b] * u))
+
+    du_of_cell = np.arange(sim.radio_map.n_cells) // sim.n_sectors
+    out = {k: np.empty((2, n_points)) for k in ("p_fail", "c_rate", "pass_cost", "keep",
+                                                "oracle")}
+    chunk = max(256, _CHUNK_ELEMENTS // (nodes * sim.radio_map.n_cells))
+    starts = range(0, n_points, chunk)
+    if progress:
+        from tqdm.auto import tqdm
+
+        starts = tqdm(starts, desc="step costs", unit="chunk")
+    uniform = [sim.m_los[b] == sim.m_nlos[b] for b in range(2)]
+    for lo in starts:
+        hi = min(lo + chunk, n_points)
+        n = hi - lo
+        los_cell = sim._los_flat[lo:hi][:, du_of_cell]  # (n, C)
+        links = []
+        for b in range(2):
+            m_sig = np.where(sim._serving_los_flat[b, lo:hi], sim.m_los[b],
+                             sim.m_nlos[b]).astype(int)
+            m_int = float(sim.m_los[b]) if uniform[b] else np.where(
+                los_cell, sim.m_los[b], sim.m_nlos[b]).astype(float)
+            links.append((signal[b, lo:hi], interferer[b, lo:hi], sim.noise_mw[b], m_sig,
+                          m_int))
+
+        def cdf(b, ln_gamma, links=links):
+            return _cdf_pdf(np.exp(np.atleast_2d(ln_gamma)), *links[b], pdf=False)
+
+        def pdf(b, ln_gamma, links=links):
+            return _cdf_pdf(np.exp(ln_gamma), *links[b], pdf=True)
+
+        g1, ga, pass_cost, fail_b, win_b, win_cost_b, win_a = ([None, None] for _ in range(7))
+        for b in range(2):
+            o = 1 - b
+            q_lo, q_hi = _quantiles(lambda v, b=b: cdf(b, v), n)
+            g1[b] = cdf(b, np.full((1, n), ln_g1[b]))[0]
+            ga[b] = cdf(b, np.full((1, n), ln_ga[b]))[0]
+            # passing steps: ln γ ≥ ln γ1, cost 1/u (≤ 1 ≤ c_max)
+            v, w = _gauss_legendre(np.maximum(q_lo, ln_g1[b]), np.maximum(q_hi, ln_g1[b]), nodes)
+            pass_cost[b] = (w * pdf(b, v) / u_of(v, b)).sum(axis=0)
+            # failing steps with 1/c_max ≤ u < 1 (cost 1/u), and the oracle's both-fail terms
+            v, w = _gauss_legendre(np.clip(q_lo, ln_ga[b], ln_g1[b]),
+                                   np.clip(q_hi, ln_ga[b], ln_g1[b]), nodes)
+            dens = w * pdf(b, v)
+            u = u_of(v, b)
+            other_below = cdf(o, ln_gamma_of(u, o))  # G_o(u)
+            fail_b[b] = (dens / u).sum(axis=0)
+            win_b[b] = (dens * other_below).sum(axis=0)  # P(X_o < X_b, 1/c ≤ X_b < 1)
+            win_cost_b[b] = (dens * other_below / u).sum(axis=0)
+            if b == 0:  # u < 1/c_max (cost c_max): P(X_o < X_b < 1/c); band 1 by symmetry
+                v, w = _gauss_legendre(np.minimum(q_lo, ln_ga[b]), np.minimum(q_hi, ln_ga[b]),
+                                       nodes)
+                win_a[b] = (w * pdf(b, v) * cdf(o, ln_gamma_of(u_of(v, b), o))).sum(axis=0)
+        win_a[1] = ga[0] * ga[1] - win_a[0]  # ∫ G_1 dG_0 + ∫ G_0 dG_1 = G_0 G_1 on [0, 1/c]
+        for b in range(2):
+            o = 1 - b
+            win = win_a[b] + win_b[b]
+            out["p_fail"][b, lo:hi] = g1[b]
+            out["pass_cost"][b, lo:hi] = pass_cost[b]
+            out["c_rate"][b, lo:hi] = pass_cost[b] + cap * ga[b] + fail_b[b]
+            out["keep"][b, lo:hi] = np.clip((1.0 - g1[b]) + win, 0.0, 1.0)
+            out["oracle"][b, lo:hi] = (pass_cost[b] + g1[b] * pass_cost[o] + cap * win_a[b]
+                                       + win_cost_b[b] + cap * win_a[o] + win_cost_b[o])
+    return StepCosts(out["p_fail"], out["c_rate"], out["pass_cost"], out["keep"],
+                     out["oracle"])
+
+
+def _quantiles(cdf, n: int) -> tuple[NDArray, NDArray]:
+    """Per point, ln SINR brackets of the ε- and (1 − ε)-quantiles by bisection (the outer
+    ends of the final brackets, so the integration range contains them)."""
+    lo = np.full((2, n), _LN_SINR_RANGE[0])
+    hi = np.full((2, n), _LN_SINR_RANGE[1])
+    target = np.array([_TAIL, 1.0 - _TAIL])[:, None]
+    for _ in range(_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        below = cdf(mid) < target
+        lo = np.where(below, mid, lo)
+        hi = np.where(below, hi, mid)
+    return lo[0], hi[1]
+
+
+def _deterministic(x: NDArray, cap: float) -> StepCosts:
+    """Costs without fading: X (2, P) is the rate ratio itself."""
+    fail = (x < 1.0).astype(float)
+    with np.errstate(divide="ignore"):
+        cost = np.minimum(1.0 / x, cap)
+    pass_cost = np.where(x >= 1.0, cost, 0.0)
+    other = x[::-1]
+    # oracle: keep b if it passes, or if both fail and X_b ≥ X_o (a tie keeps the band)
+    keep = ((x >= 1.0) | ((other < 1.0) & (x >= other))).astype(float)
+    chosen = np.where(keep > 0, cost, cost[::-1])
+    return StepCosts(fail, cost, pass_cost, keep, chosen)
+
+
+def quadrature_error(scenario, radio_map=None, nodes: int = DEFAULT_NODES,
+                     cache_dir=None) -> dict[str, float]:
+    """Max |difference| of every cost between ``nodes`` and ``2 · nodes`` quadrature nodes."""
+    base = step_costs(scenario, radio_map, nodes, cache_dir=cache_dir)
+    fine = step_costs(scenario, radio_map, 2 * nodes, cache_dir=cache_dir)
+    return {k: float(np.abs(getattr(base, k) - getattr(fine, k)).max())
+            for k in ("p_fail", "c_rate", "pass_cost", "oracle_keep", "oracle_rate_cost")}
