@@ -47,7 +47,8 @@ from multiuav.physics.radiomap import default_cache_dir, get_radio_map, radio_ma
 from multiuav.sim.core import Simulator
 
 __all__ = ["FAILURE_SWITCH_COST", "FAILURE_TRAVEL_COST", "OBJECTIVES", "OPTIMUM_FORMAT_VERSION",
-           "OPTIMUM_POLICIES", "Optimum", "OptimumCacheWarning", "get_step_costs", "solve"]
+           "OPTIMUM_POLICIES", "Optimum", "OptimumCacheWarning", "clear_memory_cache",
+           "get_step_costs", "solve"]
 
 OPTIMUM_FORMAT_VERSION = 1
 OPTIMUM_POLICIES = ("smart", "blind", "optimal")
@@ -184,6 +185,11 @@ def _plan(policy: str, objective: str, scenario: Scenario, costs: StepCosts, nex
 
 
 _MEMORY: dict[str, Optimum] = {}
+
+
+def clear_memory_cache() -> None:
+    """Forget the solution kept in this process (disk files are kept)."""
+    _MEMORY.clear()
 
 
 def solve(scenario: Scenario, policy: str = "smart", objective: str = "reward",
