@@ -78,20 +78,29 @@ def _tilted(gamma: NDArray, signal: NDArray, interferer: NDArray, noise: float,
     """log L(s), log s and the tilted moments μ_0..μ_order of Y at s = m_0 γ / S.
 
     gamma (Q, n); signal (n,); interferer (n, C); m_signal (n,) int; m_interferer (n, C) or a
-    scalar (the same m on every interfering link)."""
+    scalar (the same m on every interfering link). Cells lie on the first axis of the
+    temporaries (C, Q, n), so every sum over cells adds whole contiguous slabs."""
     s = (m_signal * gamma) / signal  # (Q, n)
-    x = interferer / m_interferer  # (n, C)
-    one_sx = s[..., None] * x
+    uniform = np.ndim(m_interferer) == 0
+    m_c = m_interferer if uniform else np.asarray(m_interferer).T[:, None, :]  # (C, 1, n)
+    x = (interferer.T / (m_interferer if uniform else np.asarray(m_interferer).T))[:, None, :]
+    one_sx = s[None] * x
     one_sx += 1.0
-    log_l = -s * noise - (m_interferer * np.log(one_sx)).sum(axis=-1)
+    if uniform:
+        # Σ_j m log(1 + s x_j) = m log Π_j (1 + s x_j): one log per point (an overflow to inf
+        # means L(s) = 0, which is the limit)
+        log_l = -s * noise - m_interferer * np.log(np.prod(one_sx, axis=0))
+    else:
+        log_l = -s * noise - (m_c * np.log(one_sx)).sum(axis=0)
     mu = [None] * (order + 1)
     if order >= 1:
-        r = x / one_sx  # (Q, n, C)
-        kappa = [None, noise + (m_interferer * r).sum(axis=-1)]
-        power = r
+        r = np.divide(x, one_sx, out=one_sx)  # (C, Q, n), overwrites 1 + s x
+        weighted = r if uniform else r * m_c  # uniform: the factor m is applied to the sums
+        m_sum = m_interferer if uniform else 1.0
+        kappa = [None, noise + m_sum * weighted.sum(axis=0)]
         for n in range(2, order + 1):
-            power = power * r
-            kappa.append(math.factorial(n - 1) * (m_interferer * power).sum(axis=-1))
+            weighted = weighted * r
+            kappa.append(math.factorial(n - 1) * m_sum * weighted.sum(axis=0))
         mu[0] = np.ones_like(s)
         for n in range(1, order + 1):
             mu[n] = sum(math.comb(n - 1, k) * kappa[k + 1] * mu[n - 1 - k] for k in range(n))

@@ -7,8 +7,9 @@ index p (``Simulator`` order: ``(ix * n_y + iy) * n_h + ih``) and band b (0 sub-
 
 API (stable)::
 
-    plan_smart(next_point, dest_point, step_cost, time_cost, switch_cost)
-        -> SmartSolution(value (2, P), action (2, P) in 0..11, iterations)
+    plan_smart(next_point, dest_point, step_cost, time_cost, switch_cost, horizon=None)
+        -> SmartSolution(value (2, P), action (2, P) in 0..11 — or (K, 2, P) with
+           horizon=K, action[k − 1] with k moves left —, iterations)
     plan_blind(next_point, dest_point, step_cost, fail_prob, time_cost, switch_cost)
         -> BlindSolution(value (2, 2, P) [band, pending, p], action (2, 2, P) in 0..5, ...)
     plan_oracle(next_point, dest_point, step_cost, keep_prob, time_cost)
@@ -156,8 +157,33 @@ def _best_move(arrive: NDArray, next_point: NDArray,
     return out.reshape(2, -1)
 
 
-def _argmin_move(arrive: NDArray, next_point: NDArray) -> NDArray:
-    return np.stack([arrive[b][next_point].argmin(axis=1) for b in range(2)]).astype(np.int8)
+def _best_move_arg(arrive: NDArray, next_point: NDArray,
+                   shape: tuple[int, int, int] | None) -> tuple[NDArray, NDArray]:
+    """(2, P) min and argmin (int8, ties: the lowest move) over the six moves of
+    ``arrive[b, next_point[p, m]]``; on a standard lattice by shifted copies, not a gather."""
+    if shape is None:
+        options = np.stack([arrive[b][next_point] for b in range(2)])  # (2, P, 6)
+        arg = options.argmin(axis=2)
+        return np.take_along_axis(options, arg[..., None], 2)[..., 0], arg.astype(np.int8)
+    a = arrive.reshape(2, *shape)
+    best = np.full_like(a, np.inf)
+    arg = np.zeros(a.shape, dtype=np.int8)
+    for move in range(6):
+        axis, step = 1 + move // 2, 1 if move % 2 == 0 else -1
+        cand = a.copy()  # blocked at the far face: the point itself
+        src = [slice(None)] * 4
+        dst = [slice(None)] * 4
+        src[axis], dst[axis] = (slice(1, None), slice(None, -1)) if step > 0 else (
+            slice(None, -1), slice(1, None))
+        cand[tuple(dst)] = a[tuple(src)]
+        better = cand < best
+        best = np.where(better, cand, best)
+        arg[better] = move
+    return best.reshape(2, -1), arg.reshape(2, -1)
+
+
+def _argmin_move(arrive: NDArray, next_point: NDArray, shape=None) -> NDArray:
+    return _best_move_arg(arrive, next_point, shape)[1]
 
 
 def _residual(new: NDArray, old: NDArray) -> float:
@@ -183,25 +209,48 @@ def _iterate(sweep, value: NDArray, dest: int, tol: float, max_iter: int, name: 
     raise RuntimeError(f"{name} did not converge in {max_iter} sweeps (residual {residual:.3g})")
 
 
+def _smart_step(arrive: NDArray, nxt: NDArray, shape, sc: float) -> tuple[NDArray, NDArray]:
+    """One Bellman sweep of smart: the best value (2, P) and action (2, P) in 0..11 (ties: the
+    lowest action; a switch only when strictly better)."""
+    move_value, move = _best_move_arg(arrive, nxt, shape)
+    switched = move_value[::-1] + sc
+    switch = switched < move_value
+    action = np.where(switch, move[::-1] + 6, move).astype(np.int8)
+    return np.where(switch, switched, move_value), action
+
+
 def plan_smart(next_point, dest_point, step_cost, time_cost: float, switch_cost: float,
-               max_iter: int = 100_000) -> SmartSolution:
+               max_iter: int = 100_000, horizon: int | None = None) -> SmartSolution:
     """Shortest path over (p, b): V(p, b) = min over 12 actions of time_cost + step_cost(b', p')
-    + switch_cost·[switch] + V(p', b') with b' = b XOR switch, p' = next_point[p, move]."""
+    + switch_cost·[switch] + V(p', b') with b' = b XOR switch, p' = next_point[p, move].
+
+    ``horizon`` = K: the time-constrained problem instead — exactly K sweeps; ``value`` is then
+    the least cost of arriving within K moves (+inf if impossible) and ``action`` is
+    (K, 2, P), ``action[k − 1]`` the best action with k moves left (the stationary policy can
+    plan paths longer than K when detours are cheap; ``multiuav.optimum.solve`` falls back to
+    this then)."""
     nxt, dest, tc, sc, (cost,) = _check(next_point, dest_point, time_cost, switch_cost,
                                         step_cost=step_cost)
     n, shape = nxt.shape[0], _lattice_shape(nxt)
     value = np.full((2, n), np.inf)
     value[:, dest] = 0.0
     base = tc + cost
+    if horizon is not None:
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+            raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+        actions = np.zeros((horizon, 2, n), dtype=np.int8)
+        for k in range(horizon):
+            value, actions[k] = _smart_step(base + value, nxt, shape, sc)
+            value[:, dest] = 0.0
+            actions[k, :, dest] = 0
+        return SmartSolution(value, actions, horizon)
+
     def sweep(value):
         move = _best_move(base + value, nxt, shape)  # (2, P): best move arriving on band b
         return np.minimum(move, move[::-1] + sc)  # keep the band, or switch then move
 
     value, it, _ = _iterate(sweep, value, dest, 0.0, max_iter, "plan_smart")
-    arrive = base + value
-    options = np.concatenate([np.stack([arrive[b][nxt] for b in range(2)]),
-                              np.stack([arrive[1 - b][nxt] + sc for b in range(2)])], axis=2)
-    action = options.argmin(axis=2).astype(np.int8)  # (2, P, 12) -> a = move + 6·switch
+    _, action = _smart_step(base + value, nxt, shape, sc)
     action[:, dest] = 0
     return SmartSolution(value, action, it)
 
@@ -226,7 +275,7 @@ def plan_blind(next_point, dest_point, step_cost, fail_prob, time_cost: float,
 
     u, it, residual = _iterate(lambda u: _best_move(arrive(u), nxt, shape), u, dest, tol,
                                max_iter, "plan_blind")
-    move = _argmin_move(arrive(u), nxt)  # (2, P): best move once on band b
+    move = _argmin_move(arrive(u), nxt, shape)  # (2, P): best move once on band b
     value = np.stack([np.stack([u[b], u[1 - b] + sc]) for b in range(2)])
     action = np.stack([np.stack([move[b], move[1 - b]]) for b in range(2)])
     value[:, :, dest] = 0.0
@@ -253,6 +302,6 @@ def plan_oracle(next_point, dest_point, step_cost, keep_prob, time_cost: float,
 
     value, it, residual = _iterate(lambda v: _best_move(arrive(v), nxt, shape), value, dest,
                                    tol, max_iter, "plan_oracle")
-    action = _argmin_move(arrive(value), nxt)
+    action = _argmin_move(arrive(value), nxt, shape)
     action[:, dest] = 0
     return OracleSolution(value, action, it, residual)

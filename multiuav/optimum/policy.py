@@ -5,7 +5,9 @@ The policy decodes the lattice point and the band from the observation and looks
 in the solution. The paper's observation of ``blind`` and ``optimal`` is the position only,
 which cannot carry the band (nor blind's pending switch), so these optima are flown in an env
 whose observation adds them (:data:`OPTIMUM_FEATURES`); observation features never change the
-dynamics, so it is the same MDP. Blind's pending flag is "the last step failed": from the
+dynamics, so it is the same MDP. A time-indexed smart solution (K-capped, see
+:func:`~multiuav.optimum.solve.solve`) reads the moves left from the ``time`` feature.
+Blind's pending flag is "the last step failed": from the
 ``rate`` feature (min(R / R_TH, 4) / 4 < 1/4) except at the episode's first step (``time``
 feature = 1), when nothing is pending. (The float32 feature rounds R / R_TH within 6e-8 below 1
 up to the threshold: such a step is read as passing, a probability ~1e-7 per step.)
@@ -22,7 +24,7 @@ __all__ = ["OPTIMUM_FEATURES", "OptimumPolicy"]
 
 #: Observation features the optimum of each band policy is flown with.
 OPTIMUM_FEATURES: dict[str, tuple[str, ...]] = {
-    "smart": ("position", "band"),
+    "smart": ("position", "band", "time"),  # time: read by a time-indexed (K-capped) solution
     "optimal": ("position", "band"),
     "blind": ("position", "band", "rate", "time"),
 }
@@ -33,7 +35,9 @@ class OptimumPolicy:
 
     def __init__(self, optimum: Optimum, obs_features: tuple[str, ...] | None = None) -> None:
         features = tuple(obs_features or OPTIMUM_FEATURES[optimum.policy])
-        needed = OPTIMUM_FEATURES[optimum.policy]
+        self._timed = optimum.action.ndim == 3 if optimum.policy == "smart" else False
+        needed = ("position", "band", "time") if self._timed else {
+            "smart": ("position", "band")}.get(optimum.policy, OPTIMUM_FEATURES[optimum.policy])
         missing = [f for f in needed if f not in features]
         if missing:
             raise ValueError(f"the {optimum.policy} optimum needs the observation features "
@@ -56,4 +60,8 @@ class OptimumPolicy:
             first = obs[:, self._slices["time"]][:, 0] >= 1.0
             pending = (failed & ~first).astype(np.int64)
             return action[band, pending, point].astype(np.int64), state
+        if self._timed:  # action[k − 1] with k = K − t moves left
+            horizon = action.shape[0]
+            left = np.rint(obs[:, self._slices["time"]][:, 0] * horizon).astype(np.int64)
+            return action[np.clip(left, 1, horizon) - 1, band, point].astype(np.int64), state
         return action[band, point].astype(np.int64), state

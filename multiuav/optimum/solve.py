@@ -117,7 +117,7 @@ def _save(path: Path, key: str, arrays: dict, meta: dict) -> None:
 
     def write(tmp: str) -> None:
         with open(tmp, "wb") as fh:
-            np.savez(fh, **payload)
+            np.savez_compressed(fh, **payload)  # a time-indexed policy is K copies
 
     atomic_write(path, write)
 
@@ -133,7 +133,9 @@ def _load(path: Path, key: str, shapes: dict) -> tuple[dict, dict] | None:
                 raise ValueError("the file's key does not match")
             arrays = {name: data[name] for name in shapes}
         for name, shape in shapes.items():
-            if arrays[name].shape != shape or not np.all(~np.isnan(arrays[name])):
+            got = arrays[name].shape
+            if got[len(got) - len(shape):] != shape or len(got) > len(shape) + 1 or np.isnan(
+                    arrays[name]).any():
                 raise ValueError(f"array {name} has shape {arrays[name].shape}, expected {shape}")
         return arrays, meta
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
@@ -164,7 +166,7 @@ def get_step_costs(scenario: Scenario, nodes: int = DEFAULT_NODES, cache_dir=Non
 
 
 def _plan(policy: str, objective: str, scenario: Scenario, costs: StepCosts, next_point,
-          dest: int):
+          dest: int, horizon: int | None = None):
     r = scenario.reward
     if objective == "reward":
         time_cost, switch_cost = r.time, r.switch
@@ -173,7 +175,7 @@ def _plan(policy: str, objective: str, scenario: Scenario, costs: StepCosts, nex
         time_cost, switch_cost = FAILURE_TRAVEL_COST, FAILURE_SWITCH_COST
         rate = costs.p_fail
     if policy == "smart":
-        return plan_smart(next_point, dest, rate, time_cost, switch_cost)
+        return plan_smart(next_point, dest, rate, time_cost, switch_cost, horizon=horizon)
     if policy == "blind":
         return plan_blind(next_point, dest, rate, costs.p_fail, time_cost, switch_cost)
     switch = costs.oracle_switch()
@@ -199,8 +201,14 @@ def solve(scenario: Scenario, policy: str = "smart", objective: str = "reward",
     :data:`OPTIMUM_POLICIES` and ``objective`` in :data:`OBJECTIVES` (module docstring).
 
     ``info``: ``costs_seconds``, ``costs_cached``, ``plan_seconds``, ``plan_cached``,
-    ``iterations``, ``nodes`` and ``max_planned_moves`` (smart: the longest planned path from
-    any start of the start region on either band; it must stay below the episode cap K).
+    ``iterations``, ``nodes``, ``max_planned_moves`` (smart: the longest planned path from any
+    start of the start region on either band) and ``horizon``. The planners solve the
+    stationary problem (no episode cap, the paper's observation has no time). Where a smart
+    plan is longer than the cap K (cheap detours, e.g. the ``failures`` objective), smart is
+    re-solved with the constraint "arrive within K moves" as a time-indexed policy
+    (``horizon`` = K, ``action`` (K, 2, P), flown with the ``time`` feature). Blind and optimal
+    paths are random: their arrival within K is measured by the evaluation (1.000 on
+    ``paper``, README).
     """
     if policy not in OPTIMUM_POLICIES:
         raise ValueError(f"policy must be one of {OPTIMUM_POLICIES}, got {policy!r}")
@@ -230,10 +238,19 @@ def solve(scenario: Scenario, policy: str = "smart", objective: str = "reward",
         started = time.perf_counter()
         solution = _plan(policy, objective, scenario, costs, sim._next_point, dest)
         value, action = solution.value, solution.action
-        info = {"plan_seconds": time.perf_counter() - started, "plan_cached": False,
-                "iterations": solution.iterations, "nodes": nodes,
+        longest = _max_planned_moves(sim, policy, action, dest)
+        info = {"iterations": solution.iterations, "nodes": nodes,
                 "costs_seconds": costs_info["seconds"], "costs_cached": costs_info["cached"],
-                "max_planned_moves": _max_planned_moves(sim, policy, action, dest)}
+                "max_planned_moves": longest, "horizon": None}
+        if longest is not None and not 0 < longest <= sim.max_moves:
+            # Some planned path is longer than the episode cap K: solve the time-constrained
+            # problem (arrive within K moves) with a time-indexed policy instead.
+            solution = _plan(policy, objective, scenario, costs, sim._next_point, dest,
+                             horizon=sim.max_moves)
+            value, action = solution.value, solution.action
+            info.update(horizon=sim.max_moves, stationary_max_planned_moves=longest,
+                        max_planned_moves=_max_planned_moves(sim, policy, action, dest))
+        info.update(plan_seconds=time.perf_counter() - started, plan_cached=False)
         if use_disk:
             _save(path, key, {"value": value, "action": action},
                   {k: v for k, v in info.items() if k != "plan_cached"})
@@ -255,13 +272,16 @@ def _start_points(sim: Simulator) -> NDArray:
 
 def _max_planned_moves(sim: Simulator, policy: str, action: NDArray, dest: int) -> int | None:
     """Smart: the longest planned path (moves) from any start, either band (None otherwise,
-    as blind / optimal paths are random); −1 if some start never arrives."""
+    as blind / optimal paths are random); −1 if some start never arrives (within K moves for
+    a time-indexed policy)."""
     if policy != "smart":
         return None
     point = np.tile(_start_points(sim), 2)
     band = np.repeat([0, 1], point.size // 2)
-    for moves in range(1, 4 * sim.max_moves + 1):
-        a = action[band, point]
+    timed = action.ndim == 3
+    limit = action.shape[0] if timed else 4 * sim.max_moves
+    for moves in range(1, limit + 1):
+        a = action[limit - moves, band, point] if timed else action[band, point]
         band = band ^ (a >= 6)
         point = sim._next_point[point, a % 6]
         live = point != dest

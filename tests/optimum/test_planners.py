@@ -173,3 +173,30 @@ def test_the_lattice_fast_path_equals_the_gather(shape):
     other = nxt.copy()
     other[0, :] = len(nxt) - 1  # no longer a lattice: the planners gather
     assert _lattice_shape(other) is None
+
+
+def test_argmin_fast_path_equals_the_gather():
+    from multiuav.optimum.planners import _best_move_arg
+
+    _, nxt = _build_move_table((4, 3, 2))
+    arrive = np.random.default_rng(2).integers(0, 3, size=(2, len(nxt))).astype(float)
+    fast, slow = _best_move_arg(arrive, nxt, (4, 3, 2)), _best_move_arg(arrive, nxt, None)
+    np.testing.assert_array_equal(fast[0], slow[0])
+    np.testing.assert_array_equal(fast[1], slow[1])  # ties: the lowest move in both
+
+
+def test_smart_horizon_is_the_time_constrained_optimum():
+    cost = np.ones((2, P)) * 0.1
+    cost[:, 2] = cost[:, 4] = 50.0
+    # with 3 moves left the cheap path of the test above fits
+    sol3 = plan_smart(NEXT, DEST, cost, 0.1, 0.1, horizon=3)
+    sol2 = plan_smart(NEXT, DEST, cost, 0.1, 0.1, horizon=2)
+    sol1 = plan_smart(NEXT, DEST, cost, 0.1, 0.1, horizon=1)
+    assert sol3.value[0, 0] == pytest.approx(0.6)
+    assert sol2.action.shape == (2, 2, P) and np.isinf(sol1.value[0, 0])
+    assert np.isinf(sol2.value[0, 0])  # (0, 0) is 3 moves from the destination
+    brute = _smart_brute(cost, 0.1, 0.1, 3)
+    np.testing.assert_allclose(sol3.value, brute)
+    stationary = plan_smart(NEXT, DEST, cost, 0.1, 0.1)
+    long = plan_smart(NEXT, DEST, cost, 0.1, 0.1, horizon=12)
+    np.testing.assert_array_equal(long.value, stationary.value)

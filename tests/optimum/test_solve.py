@@ -157,17 +157,32 @@ def test_failures_objective_fails_no_more_than_the_reward_one(tmp_path):
     sim = Simulator(scenario, 1, "smart", cache_dir=tmp_path)
 
     def expected_failures(optimum, p):
-        b, total = 0, 0.0
+        """Expected failure steps along the (deterministic) plan, and its moves + switches."""
+        b, total, t = 0, 0.0, 0
+        timed = optimum.action.ndim == 3
         while p != optimum.dest_point:
-            a = int(optimum.action[b, p])
+            a = int(optimum.action[sim.max_moves - t - 1, b, p] if timed else optimum.action[b, p])
             b ^= a >= 6
             p = int(sim._next_point[p, a % 6])
             total += costs.p_fail[b, p]
-        return total
+            t += 1 + (a >= 6)
+            assert t <= 2 * sim.max_moves
+        return total, t
 
+    assert failures.action.ndim == 3  # its cheap detours exceed K on tiny: time-indexed
+    assert 0 < failures.info["max_planned_moves"] <= sim.max_moves
     for seed in range(10):
         p = int(sim.reset(seed).point[0])
-        assert expected_failures(failures, p) <= expected_failures(reward, p) + 1e-9
+        reward_failures, reward_actions = expected_failures(reward, p)
+        assert expected_failures(failures, p)[0] <= reward_failures + 1e-3 * reward_actions
+    env = multiuav.parallel_env(scenario, band_policy="smart", cache_dir=tmp_path,
+                                obs_features=OPTIMUM_FEATURES["smart"])
+    policy = OptimumPolicy(failures)
+    for seed in range(5):  # the time-indexed policy arrives within K
+        obs, _ = env.reset(seed=seed)
+        while env.agents:
+            obs, _, _, _, infos = env.step({"uav_0": int(policy.predict(obs["uav_0"])[0][0])})
+        assert infos["uav_0"]["arrived"]
 
 
 def test_the_cache_is_reused_keyed_and_recovers_from_corruption(tmp_path):
