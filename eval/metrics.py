@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["METRICS", "Estimate", "bootstrap_ci", "bootstrap_contrast", "bootstrap_diff",
-           "cell_loads", "episode_table", "fmt_ci", "group_by", "jain_index", "summarise",
-           "summary_table"]
+__all__ = ["METRICS", "Estimate", "add_gap_columns", "bootstrap_ci", "bootstrap_contrast",
+           "bootstrap_diff", "cell_loads", "episode_table", "fmt_ci", "group_by", "jain_index",
+           "optimality_gap", "summarise", "summary_table"]
 
 
 def _failure_pct(r: dict[str, np.ndarray]) -> float:
@@ -98,21 +98,21 @@ def summarise(records: Sequence, metrics: Sequence[str] = tuple(METRICS), **kwar
 
 
 def _sums(rows: list[dict], seeds: list, episodes: list) -> np.ndarray:
-    """(training seeds, episodes, 7) sums of the ratio metrics' numerators and denominators."""
+    """(training seeds, episodes, 8) sums of the ratio metrics' numerators and denominators."""
     t_index = {t: i for i, t in enumerate(seeds)}
     e_index = {e: i for i, e in enumerate(episodes)}
-    out = np.zeros((len(seeds), len(episodes), 7))
+    out = np.zeros((len(seeds), len(episodes), 8))
     for r in rows:
         cell = out[t_index[r.get("training_seed")], e_index[r["episode_seed"]]]
         arrived = float(r["arrived"])
         cell += (r["failures"], r["steps"], r["switches"], arrived, r["steps"] * arrived, 1.0,
-                 r["mean_rate_bps"])
+                 r["mean_rate_bps"], r.get("episode_return", np.nan))
     return out
 
 
 _RATIO = {  # metric -> (numerator column, denominator column, scale) of _sums
     "failure_pct": (0, 1, 100.0), "switches": (2, 5, 1.0), "arrival_rate": (3, 5, 1.0),
-    "mission_steps": (4, 3, 1.0), "mean_rate_bps": (6, 5, 1.0),
+    "mission_steps": (4, 3, 1.0), "mean_rate_bps": (6, 5, 1.0), "return": (7, 5, 1.0),
 }
 
 
@@ -160,6 +160,47 @@ def bootstrap_diff(records_a: Sequence, records_b: Sequence, metric: str, n_boot
                    seed: int = 0, level: float = 0.95) -> Estimate:
     """metric(a) − metric(b) with the paired bootstrap of :func:`bootstrap_contrast`."""
     return bootstrap_contrast([records_a, records_b], [1.0, -1.0], metric, n_boot, seed, level)
+
+
+def optimality_gap(learned: Sequence, optimum: Sequence, metric: str = "failure_pct",
+                   n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> Estimate:
+    """Learned minus exact optimum (MODEL §14) of ``metric`` (``failure_pct``, ``return`` =
+    mean episode return, or any metric of :func:`bootstrap_contrast`), paired over the
+    evaluation episodes both have (common random numbers), with the paired bootstrap interval
+    (training seeds of the learned records resampled too). A failure gap > 0 and a return
+    gap < 0 are the learner's distance from the optimum."""
+    return bootstrap_diff(learned, optimum, metric, n_boot, seed, level)
+
+
+def add_gap_columns(table: Sequence[dict], records: Sequence[dict], reference: dict[str, str],
+                    by: Sequence[str] = ("method", "threshold"),
+                    metrics: Sequence[str] = ("failure_pct", "return"),
+                    n_boot: int = 2000) -> list[dict]:
+    """The rows of a :func:`summary_table` with ``gap_<metric>``, ``gap_<metric>_low`` and
+    ``gap_<metric>_high`` added: :func:`optimality_gap` of the row's records against those of
+    ``reference[row method]`` with the same other ``by`` values (e.g. ``{"smart": "smart
+    optimum"}``); NaN for methods without a reference or without common episodes."""
+    if "method" not in by:
+        raise ValueError(f"by must include 'method', got {by!r}")
+    groups = group_by([r if isinstance(r, dict) else r.as_dict() for r in records], by)
+    out = []
+    for row in table:
+        row = dict(row)
+        key = tuple(row[k] for k in by)
+        ref = reference.get(row["method"])
+        ref_key = tuple(ref if k == "method" else row[k] for k in by)
+        for metric in metrics:
+            est = None
+            if ref is not None and key in groups and ref_key in groups:
+                common = ({r["episode_seed"] for r in groups[key]}
+                          & {r["episode_seed"] for r in groups[ref_key]})
+                if common:
+                    est = optimality_gap(groups[key], groups[ref_key], metric, n_boot)
+            row.update({f"gap_{metric}": est.value if est else np.nan,
+                        f"gap_{metric}_low": est.low if est else np.nan,
+                        f"gap_{metric}_high": est.high if est else np.nan})
+        out.append(row)
+    return out
 
 
 # --------------------------------------------------------------------------- tables

@@ -5,7 +5,10 @@ The reproduction is a grid (:mod:`eval.grid`) of independent cells:
 * the nine trainings (smart / blind / optimal × T1 / T2 / T3) × ``seeds`` training seeds, each
   evaluated greedily at the end on the evaluation seeds (:mod:`eval.tasks`);
 * the no-learning references: the shortest lattice path flown with each band rule (blind,
-  optimal, sub6 only, mmWave only) at every threshold.
+  optimal, max_rate, sub6 only, mmWave only) at every threshold;
+* with ``Profile.optima`` (profiles ``full``, ``investigate``): the exact one-UAV optimum of
+  smart / blind / optimal (MODEL §14, :mod:`eval.optimum`) on the same evaluation episodes,
+  and the optimality gap (learned − optimum, paired) as ``gap_*`` columns of the summary.
 
 Every cell is cached under a key of what produced it, so re-running recomputes nothing that is
 done and an interrupted run resumes (a training cell resumes from its last checkpoint). From the
@@ -38,6 +41,7 @@ import numpy as np
 from eval.grid import BACKENDS, Cell, GridFailed
 from eval.metrics import (
     Estimate,
+    add_gap_columns,
     bootstrap_ci,
     bootstrap_contrast,
     bootstrap_diff,
@@ -51,8 +55,10 @@ from multiuav.fileio import atomic_write_text, save_figure
 __all__ = ["PROFILES", "Profile", "build_cells", "claims", "main", "reproduce"]
 
 METHODS = ("smart", "blind", "optimal")
-SCRIPTED = ("blind", "optimal", "sub6", "mmwave")
+SCRIPTED = ("blind", "optimal", "max_rate", "sub6", "mmwave")
 BOUND = "shortest path + per-step best band (bound)"  # eval.tasks.bound_eval
+#: Learned method -> its exact one-UAV optimum (eval.tasks.optimum_eval), for the gap columns.
+OPTIMUM_OF = {"smart": "smart optimum", "blind": "blind optimum", "optimal": "optimal optimum"}
 # Variants of smart (method name -> changes to its training config), see REPRODUCTION.md.
 INVESTIGATIONS = {
     "smart+rate": {"obs_features": ["position", "band", "rate"]},  # sees its last rate, as blind
@@ -75,6 +81,7 @@ class Profile:
     n_boot: int = 2000
     reduced: bool = True
     investigations: tuple[str, ...] = ()
+    optima: tuple[str, ...] = ()  # band policies whose exact optimum (MODEL §14) is a cell
 
     @property
     def label(self) -> str:
@@ -88,14 +95,18 @@ PROFILES = {
     "quick": Profile("quick", seeds=2, timesteps=50_000, eval_episodes=100,
                      scripted_episodes=100, eval_every=50_000),
     "full": Profile("full", seeds=3, timesteps=200_000, eval_episodes=200,
-                    scripted_episodes=200, eval_every=25_000, reduced=False),
+                    scripted_episodes=200, eval_every=25_000, reduced=False,
+                    optima=METHODS),
     # The full run plus the trainings that look into why smart does not beat blind.
     "investigate": Profile("investigate", seeds=3, timesteps=200_000, eval_episodes=200,
                            scripted_episodes=200, eval_every=25_000, reduced=False,
-                           investigations=tuple(INVESTIGATIONS)),
+                           investigations=tuple(INVESTIGATIONS), optima=METHODS),
     # For the test suite: every code path, seconds of work.
     "smoke": Profile("smoke", seeds=2, timesteps=600, eval_episodes=4, scripted_episodes=4,
                      eval_every=600, n_boot=200),
+    # The smoke grid with the exact optima and their gap columns (tests).
+    "smoke-optimum": Profile("smoke-optimum", seeds=1, timesteps=600, eval_episodes=4,
+                             scripted_episodes=4, eval_every=600, n_boot=100, optima=METHODS),
 }
 
 
@@ -148,10 +159,31 @@ def build_cells(profile: Profile, scenario: str = "paper",
         spec = {"scenario": scenario, "threshold": threshold,
                 "seeds": [EVAL_SEED_BASE, profile.scripted_episodes], "method": BOUND}
         cells.append(Cell("eval.tasks:bound_eval", spec, f"bound {threshold}"))
+    for policy in profile.optima:  # on the learned methods' evaluation episodes (paired gap)
+        for threshold in thresholds:
+            spec = {"scenario": scenario, "policy": policy, "threshold": threshold,
+                    "seeds": [EVAL_SEED_BASE, profile.eval_episodes], "trace": 1,
+                    "method": OPTIMUM_OF[policy]}
+            cells.append(Cell("eval.tasks:optimum_eval", spec, f"optimum {policy} {threshold}"))
     return cells
 
 
 # --------------------------------------------------------------------------- tables
+
+
+def gap_markdown(rows: list[dict]) -> str:
+    """The optimality gaps of a summary with gap columns (empty when there are none)."""
+    rows = [r for r in rows if not np.isnan(r.get("gap_failure_pct", np.nan))]
+    if not rows:
+        return ""
+    lines = ["", "Optimality gap, learned − exact one-UAV optimum (MODEL §14), paired over the "
+             "evaluation episodes; 95 % bootstrap CIs.", "",
+             "| method | threshold | optimum | gap % radio failures (points) | gap return |",
+             "|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['method']} | {r['threshold']} | {OPTIMUM_OF[r['method']]} | "
+                     f"{fmt_ci(r, 'gap_failure_pct')} | {fmt_ci(r, 'gap_return', 2)} |")
+    return "\n".join(lines) + "\n"
 
 
 def summary_markdown(rows: list[dict], label: str) -> str:
@@ -457,8 +489,11 @@ def reproduce(profile: Profile, out: str | os.PathLike, cache_dir: str | os.Path
     write_csv(out / "episodes.csv", episodes)
     write_csv(out / "steps.csv", steps)
     summary = summary_table(episodes, profile.n_boot)
+    if profile.optima:
+        summary = add_gap_columns(summary, episodes, OPTIMUM_OF, n_boot=profile.n_boot)
     write_csv(out / "summary.csv", summary)
-    atomic_write_text(out / "summary.md", summary_markdown(summary, profile.label))
+    atomic_write_text(out / "summary.md", summary_markdown(summary, profile.label)
+                      + gap_markdown(summary))
     found = claims(episodes, steps, profile.n_boot, thresholds)
     atomic_write_text(out / "claims.md", claims_markdown(found, profile.label))
     figures = write_figures(episodes, steps, summary, out, profile.label, scenario, thresholds)

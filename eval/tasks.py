@@ -35,8 +35,8 @@ import multiuav
 from multiuav.config import merge_overrides
 from multiuav.fileio import atomic_write_text
 
-__all__ = ["EVAL_SEED_BASE", "bound_eval", "collect", "read_csv", "run_cells", "run_manifest",
-           "scripted_eval", "train_eval", "write_csv"]
+__all__ = ["EVAL_SEED_BASE", "bound_eval", "collect", "optimum_eval", "read_csv", "run_cells",
+           "run_manifest", "scripted_eval", "train_eval", "write_csv"]
 
 EVAL_SEED_BASE = 2_000_000
 
@@ -249,3 +249,36 @@ def bound_eval(spec: dict, out_dir: Path) -> dict:
     write_csv(out_dir / "steps.csv", [])
     return {"files": ["episodes.csv", "steps.csv"], "kind": "bound", "method": method,
             "n_episode_rows": len(rows), "wall_s": time.perf_counter() - started}
+
+
+def optimum_eval(spec: dict, out_dir: Path) -> dict:
+    """The exact one-UAV optimum of a band policy (MODEL §14, :mod:`eval.optimum`) flown on
+    the evaluation seeds. Spec::
+
+        {"scenario": "paper", "overrides": {}, "policy": "smart", "objective": "reward",
+         "threshold": "T3", "seeds": [2000000, 100], "trace": 1, "method": "..."}
+
+    ``method`` defaults to ``"<policy> optimum"`` (``" (failures)"`` appended for that
+    objective); the solution is cached on disk (``multiuav.optimum.solve``)."""
+    from eval.optimum import evaluate_optimum, method_name
+
+    started = time.perf_counter()
+    policy, objective = spec.get("policy", "smart"), spec.get("objective", "reward")
+    seeds = _seeds(spec.get("seeds", [EVAL_SEED_BASE, 100]))
+    trace = int(spec.get("trace", 0))
+    episodes, steps, info = evaluate_optimum(
+        spec.get("scenario", "paper"), policy, spec.get("threshold"), objective, seeds,
+        spec.get("overrides", {}), trace=trace > 0)
+    method = spec.get("method", method_name(policy, objective))
+    scenario = multiuav.get_scenario(spec.get("scenario", "paper"),
+                                     merge_overrides(spec.get("overrides", {}),
+                                                     {"threshold": episodes[0].threshold}))
+    episodes = [type(r)(**{**r.as_dict(), "policy": method}) for r in episodes]
+    steps = [type(s)(**{**s.as_dict(), "policy": method}) for s in steps]
+    rows, traced = _records(episodes, steps, scenario, method, spec.get("eval", "default"), "",
+                            seeds[:trace])
+    write_csv(out_dir / "episodes.csv", rows)
+    write_csv(out_dir / "steps.csv", traced)
+    return {"files": ["episodes.csv", "steps.csv"], "kind": "optimum", "method": method,
+            "n_episode_rows": len(rows), "expected_return": info["expected_return"],
+            "solve": info["solve"], "wall_s": time.perf_counter() - started}

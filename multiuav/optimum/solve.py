@@ -55,6 +55,7 @@ OPTIMUM_POLICIES = ("smart", "blind", "optimal")
 OBJECTIVES = ("reward", "failures")
 FAILURE_TRAVEL_COST = 1e-3
 FAILURE_SWITCH_COST = 1e-3
+_PLANNER_VERSION = 2  # bump when the planners' results change (e.g. the K-capped fallback)
 _COST_FIELDS = ("p_fail", "c_rate", "pass_cost", "oracle_keep", "oracle_rate_cost")
 
 
@@ -101,7 +102,8 @@ def _cost_key_fields(scenario: Scenario, nodes: int) -> dict:
 
 def _solution_key_fields(scenario: Scenario, nodes: int, policy: str, objective: str) -> dict:
     r = scenario.reward
-    return {"costs": _sha(_cost_key_fields(scenario, nodes)), "policy": policy,
+    return {"costs": _sha(_cost_key_fields(scenario, nodes)), "planner": _PLANNER_VERSION,
+            "max_moves": scenario.episode.max_moves, "policy": policy,
             "objective": objective, "weights": [r.time, r.rate, r.switch],
             "failure_costs": [FAILURE_TRAVEL_COST, FAILURE_SWITCH_COST],
             "destination": list(scenario.episode.destination_m), "area": scenario.area.to_dict()}

@@ -27,19 +27,19 @@ def test_smoke_reproduction_on_tiny_writes_every_figure_and_table(tmp_path):
     summary = read_csv(out / "summary.csv")
     methods = {r["method"] for r in summary}
     assert methods == {"smart", "blind", "optimal", "shortest path + blind",
-                       "shortest path + optimal", "shortest path + sub6",
-                       "shortest path + mmwave", BOUND}
-    assert len(summary) == 8 * 3
+                       "shortest path + optimal", "shortest path + max_rate",
+                       "shortest path + sub6", "shortest path + mmwave", BOUND}
+    assert len(summary) == 9 * 3
     for r in summary:
         assert r["training_seeds"] == (1 if r["method"].startswith("shortest") else 2)
         assert r["failure_pct_low"] <= r["failure_pct"] <= r["failure_pct_high"]
     table = (out / "summary.md").read_text()
-    assert "REDUCED BUDGET" in table and table.count("\n| ") == 1 + 24
+    assert "REDUCED BUDGET" in table and table.count("\n| ") == 1 + 27
     verdicts = (out / "claims.md").read_text()
     for figure in ("Fig. 1a", "Fig. 1b", "Fig. 2a", "Fig. 2b"):
         assert figure in verdicts
     episodes = read_csv(out / "episodes.csv")
-    assert len(episodes) == 9 * 2 * 4 + 15 * 4  # trained cells x seeds x episodes + scripted
+    assert len(episodes) == 9 * 2 * 4 + 18 * 4  # trained cells x seeds x episodes + scripted
     assert {r["episode_seed"] for r in episodes} == set(range(2_000_000, 2_000_004))
     # Re-running recomputes nothing and gives the same table.
     again = reproduce(PROFILES["smoke"], tmp_path / "out2", cache, scenario="tiny",
@@ -53,7 +53,7 @@ def test_smoke_reproduction_on_tiny_writes_every_figure_and_table(tmp_path):
 def test_full_profile_is_the_paper_scale_grid():
     cells = build_cells(PROFILES["full"])
     trained = [c for c in cells if c.fn == "eval.tasks:train_eval"]
-    assert len(trained) == 9 * 3 and len(cells) == 27 + 12 + 3
+    assert len(trained) == 9 * 3 and len(cells) == 27 + 15 + 3 + 9  # + the exact optima
     assert {c.spec["train"]["total_timesteps"] for c in trained} == {200_000}
     assert len({c.key for c in cells}) == len(cells)
 
@@ -130,12 +130,14 @@ def test_per_step_best_band_bounds_every_band_rule(tmp_path):
     spec = {"scenario": "tiny", "threshold": "T3", "seeds": [2_000_000, 6]}
     bound_eval(spec, tmp_path)
     bound = {r["episode_seed"]: r for r in read_csv(tmp_path / "episodes.csv")}
-    for rule in ("blind", "optimal", "sub6", "mmwave"):
+    for rule in ("blind", "optimal", "max_rate", "sub6", "mmwave"):
         scripted_eval({**spec, "band_policy": rule}, tmp_path)
         for r in read_csv(tmp_path / "episodes.csv"):
             b = bound[r["episode_seed"]]
             assert b["steps"] == r["steps"]  # the same path
             assert b["failures"] <= r["failures"], (rule, r["episode_seed"])
+            if rule == "optimal":  # the failure-aware oracle reaches the bound
+                assert b["failures"] == r["failures"]
     assert sum(b["failures"] for b in bound.values()) < sum(
         r["failures"] for r in read_csv(tmp_path / "episodes.csv"))  # strictly, vs mmWave only
     with pytest.raises(ValueError, match="one UAV only"):
