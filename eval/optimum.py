@@ -8,9 +8,11 @@ solves the scenario (:func:`multiuav.optimum.solve`, cached on disk), flies the 
 table. Keys: ``failure_pct`` (failure steps / steps, pooled over episodes), ``switches`` (mean
 per episode), ``arrival`` (fraction of episodes that arrive), ``mission_steps`` (mean moves of
 the arrived episodes), ``return`` (mean episode return), each with ``<key>_ci`` (95 % bootstrap
-interval over episodes), ``expected_return`` (−value of the solution averaged over the episodes'
-starts: the planner's prediction of ``return``), ``episodes``, the settings and ``solve`` (cost
-build and planner seconds, cache hits, sweeps, quadrature nodes, longest planned path).
+interval over episodes), ``planned_value`` (the solution's value averaged over the episodes'
+starts) and, for the ``reward`` objective, ``expected_return`` = −``planned_value`` (the
+planner's prediction of ``return``), ``episodes``, the settings and ``solve`` (cost build and
+planner seconds, cache hits, sweeps, quadrature nodes, longest planned path, ``horizon`` = K when
+the smart plan had to be capped at K moves).
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ def evaluate_optimum(scenario: str = "paper", policy: str = "smart", threshold: 
                      overrides: dict | None = None, nodes: int = DEFAULT_NODES,
                      cache_dir=None, trace: bool = False, progress: bool = False):
     """Solve and fly the optimum; return ``(episode records, step records, info)``; ``info``
-    has ``solve`` (the solution's info, with ``seconds``) and ``expected_return``."""
+    has ``solve`` (the solution's info, with ``seconds``), ``planned_value`` and, for the
+    ``reward`` objective, ``expected_return``."""
     if policy not in OPTIMUM_POLICIES:
         raise ValueError(f"policy must be one of {OPTIMUM_POLICIES}, got {policy!r}")
     env = multiuav.parallel_env(scenario, band_policy=policy, threshold=threshold,
@@ -73,7 +76,10 @@ def evaluate_optimum(scenario: str = "paper", policy: str = "smart", threshold: 
         iterable = tqdm(seeds, desc=f"{policy} optimum", unit="episode", file=sys.stderr)
     episodes, steps = rollout(OptimumPolicy(optimum), lambda: env, iterable,
                               policy_name=method_name(policy, objective), trace=trace)
-    info = {"solve": solve_info, "expected_return": float(-np.mean(value[starts]))}
+    planned = float(np.mean(value[starts]))
+    info = {"solve": solve_info, "planned_value": planned}
+    if objective == "reward":
+        info["expected_return"] = -planned
     return episodes, steps, info
 
 
@@ -143,7 +149,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     for label, key, digits in rows:
         low, high = summary[f"{key}_ci"]
         print(f"  {label:<20} {summary[key]:.{digits}f}  [{low:.{digits}f}, {high:.{digits}f}]")
-    print(f"  {'expected return':<20} {summary['expected_return']:.3f} (planner)")
+    if "expected_return" in summary:
+        print(f"  {'expected return':<20} {summary['expected_return']:.3f} (planner)")
+    else:
+        print(f"  {'planned value':<20} {summary['planned_value']:.3f} (expected failure steps "
+              f"+ 0.001 per move and switch)")
     s = summary["solve"]
     print(f"  solve {s['seconds']:.1f} s (costs {s.get('costs_seconds', 0.0):.1f} s, "
           f"planner {s['plan_seconds']:.1f} s, cached: {s['plan_cached']}); "

@@ -251,6 +251,8 @@ def solve(scenario: Scenario, policy: str = "smart", objective: str = "reward",
                              horizon=sim.max_moves)
             value, action = solution.value, solution.action
             info.update(horizon=sim.max_moves, stationary_max_planned_moves=longest,
+                        stationary_iterations=info["iterations"],
+                        iterations=solution.iterations,
                         max_planned_moves=_max_planned_moves(sim, policy, action, dest))
         info.update(plan_seconds=time.perf_counter() - started, plan_cached=False)
         if use_disk:
