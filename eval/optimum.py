@@ -106,10 +106,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                "failure steps (+1e-3 per move and per switch). Solutions are cached "
                "($MULTIUAV_CACHE_DIR, default ~/.cache/multiuav).")
     parser.add_argument("--scenario", default="paper", help="scenario preset (default paper)")
-    parser.add_argument("--policy", choices=OPTIMUM_POLICIES, default="smart")
+    parser.add_argument("--policy", choices=OPTIMUM_POLICIES, default="smart",
+                        help="band policy whose optimum is solved (default smart; see below)")
     parser.add_argument("--threshold", default=None,
                         help="threshold set, e.g. T1 / T2 / T3 (default: the scenario's)")
-    parser.add_argument("--objective", choices=OBJECTIVES, default="reward")
+    parser.add_argument("--objective", choices=OBJECTIVES, default="reward",
+                        help="what the optimum minimises (default reward; see below)")
     parser.add_argument("--episodes", type=int, default=200, help="evaluation episodes")
     parser.add_argument("--seed-base", type=int, default=EVAL_SEED_BASE,
                         help="first evaluation seed (default 2000000)")

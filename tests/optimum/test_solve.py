@@ -223,7 +223,8 @@ def test_command_prints_one_json_object(capsys, tmp_path):
                          "--no-progress", "--cache-dir", str(tmp_path), "--n-boot", "50"]) == 0
     out = json.loads(capsys.readouterr().out)
     for key in ("failure_pct", "switches", "arrival", "mission_steps", "return",
-                "expected_return", "failure_pct_ci", "episodes", "solve", "threshold"):
+                "expected_return", "planned_value", "failure_pct_ci", "episodes", "solve",
+                "threshold"):
         assert key in out
     assert out["episodes"] == 4 and out["arrival"] == 1.0
     assert set(out["solve"]) >= {"plan_seconds", "costs_seconds", "iterations", "seconds"}
