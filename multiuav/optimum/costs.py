@@ -23,17 +23,25 @@ transform of Y and μ_k its exponentially tilted moments, from the tilted cumula
 κ_1 = N + Σ_j I_j / (1 + s I_j / m_j), κ_n = (n−1)! Σ_j m_j (I_j/m_j / (1 + s I_j/m_j))^n by the
 moment recursion μ_n = Σ_{k<n} C(n−1, k) κ_{k+1} μ_{n−1−k} (every term is positive, so there is
 no cancellation; sums are taken in log space). For m_0 = 1 (sub-6, Rayleigh) this is
-exp(−γN/S) Π_j 1/(1 + γ I_j/S). ``p_fail`` is therefore exact to rounding; the integrals are
-Gauss–Legendre quadratures in t (``nodes`` per part) and, for the oracle's both-fail terms,
-trapezoidal Stieltjes sums on a uniform grid of ``grid`` intervals of u ∈ [0, 1] (1 / c_max
-added as a node; the trapezoid keeps P(X_o < X_b < 1) + P(X_b < X_o < 1) = G_b(1) G_o(1)
-exact). :func:`quadrature_error` reports the change when ``nodes`` and ``grid`` double; on
-``paper`` it is below 1e-6 for every cost (``benchmarks/bench_optimum.py`` prints it).
+exp(−γN/S) Π_j 1/(1 + γ I_j/S). ``p_fail`` is therefore exact to rounding. The expectations
+are integrals over the law of ln SINR, whose density follows from the same moments
+(γ dP(SINR < γ)/dγ = L(s) s^{m_0} μ_{m_0} / (m_0 − 1)!): per point and band, bisection finds ln
+SINR brackets of the ε- and (1 − ε)-quantiles (ε = 1e-9), and ``nodes``-point Gauss–Legendre
+rules integrate over the passing part, the failing part with 1/c_max ≤ X < 1 and, for the
+oracle's both-fail terms (which need the other band's CDF at the same X), X < 1/c_max too; the
+probability mass left outside the brackets is ≤ 2ε (brackets are searched within −60 … +120
+dB SINR; below, every cost is the cap, which P(X < 1/c_max) accounts for exactly).
+
+Error: doubling ``nodes`` from 16 (the default) to 32 on ``paper`` T3 changes ``c_rate``,
+``pass_cost`` and ``oracle_rate_cost`` by at most 1.3e-4 and ``oracle_keep`` by 1.1e-4 at the
+worst of the 565 614 (band, point) pairs (99.9 % of them below 4e-5), ``p_fail`` not at all
+(:func:`quadrature_error`; ``benchmarks/bench_optimum.py --check-nodes`` also flies both
+solutions).
 
 Fading off (``channel.fading = False``): X is deterministic and the costs are the indicator /
 capped ratio themselves. Not implemented (``NotImplementedError`` naming the setting): the
-ergodic rate (``channel.rate = "ergodic"``, a mean over draws has no closed-form law) and
-non-integer Nakagami m.
+ergodic rate (``channel.rate = "ergodic"``, a mean over draws has no closed-form law),
+non-integer Nakagami m, and ``reward.rate_cost_cap`` < 1 with fading.
 """
 
 from __future__ import annotations
