@@ -54,12 +54,14 @@ class MultiUAVParallelEnv(ParallelEnv):
 
     Action space
         ``band_policy="smart"``: ``Discrete(12)``, move = a mod 6, switch = a div 6.
-        ``blind`` / ``optimal`` / ``sub6`` / ``mmwave``: ``Discrete(6)``, the move only; the band
-        follows the policy (blind: switch for the next step after a failure; optimal: each step
-        the band with the higher instantaneous rate at the new position, others' bands held
-        fixed; sub6 / mmwave: never switch). Moves: 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down. A move
-        that would leave the area or the height band leaves the UAV in place (``blocked_move``
-        in info).
+        ``blind`` / ``optimal`` / ``max_rate`` / ``sub6`` / ``mmwave``: ``Discrete(6)``, the move
+        only; the band follows the policy (blind: switch for the next step after a failure;
+        optimal: the failure-aware oracle — with both instantaneous rates at the new position
+        known, keep the current band if it meets its threshold, else the other band if that one
+        does, else the band with the higher R / R_TH; max_rate: each step the band with the
+        higher instantaneous rate; both with the other UAVs' bands held fixed; sub6 / mmwave:
+        never switch). Moves: 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down. A move that would leave the
+        area or the height band leaves the UAV in place (``blocked_move`` in info).
 
     Observation space
         float32 ``Box`` of normalised features (see :mod:`multiuav.envs.codec` for the table and
@@ -161,7 +163,11 @@ class MultiUAVParallelEnv(ParallelEnv):
         ``band`` is an index into ``BAND_NAMES`` (was the name); ``serving_cell`` (du, sector)
         became ``serving_du`` and ``serving_sector``; the dicts ``reward_terms`` and
         ``rates_bps`` became the flat keys ``reward_<term>`` and ``rate_bps_<band>``. The
-        Gymnasium id is ``multiuav/SingleUAV-v1``. Dynamics, spaces and rewards are unchanged.
+        Gymnasium id is ``multiuav/SingleUAV-v1``. ``band_policy="optimal"`` changed meaning: it
+        is now the failure-aware oracle of docs/MODEL.md §10 / A14 (keep the current band if it
+        meets its threshold, else the other if it does, else the higher R / R_TH); the former
+        rule (the band with the higher instantaneous rate) is ``band_policy="max_rate"``. Other
+        dynamics, spaces and rewards are unchanged.
         v0 (multiuav 0.1.0): initial release.
     """
 
