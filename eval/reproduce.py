@@ -563,6 +563,8 @@ PROFILE_PURPOSE = {
     "investigate": "full + the smart variants that look into why smart does not beat blind "
                    f"({', '.join(INVESTIGATIONS)})",
     "smoke": "the test suite: every code path in seconds; the numbers mean nothing",
+    "smoke-optimum": "the test suite: the smoke grid with the exact optima and their gap "
+                     "columns; the numbers mean nothing",
 }
 
 

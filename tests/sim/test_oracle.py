@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 import multiuav
+from multiuav.config import BAND_NAMES
+from multiuav.envs.parallel import RATE_INFO_KEYS
 from multiuav.sim.core import oracle_band
 
 TH = np.array([400e3, 4e6])  # T3: sub-6, mmWave
@@ -43,6 +45,12 @@ def test_vectorised_over_uavs_others_fixed_and_not_acted_keep():
     np.testing.assert_array_equal(oracle_band(rates, band, TH, acted), [0, 1, 1, 0])
 
 
+def _named(info: dict) -> dict:
+    """The step info with the band as its name and the per-band rates as a dict by name."""
+    rates = {b: info[k] for b, k in zip(BAND_NAMES, RATE_INFO_KEYS, strict=True)}
+    return {**info, "band": BAND_NAMES[info["band"]], "rates_bps": rates}
+
+
 def _oracle_steps(policy, n_uavs, seed):
     env = multiuav.parallel_env("tiny", n_uavs=n_uavs, band_policy=policy)
     _, infos = env.reset(seed=seed)
@@ -53,6 +61,7 @@ def _oracle_steps(policy, n_uavs, seed):
     while env.agents:
         live = list(env.agents)
         _, _, _, _, infos = env.step({a: int(rng.integers(6)) for a in live})
+        infos = {a: _named(info) for a, info in infos.items()}
         out.append((live, dict(bands), infos, th))
         bands.update({a: infos[a]["band"] for a in live})
     return out
