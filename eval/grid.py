@@ -66,7 +66,9 @@ __all__ = [
     "run_grid",
 ]
 
-GRID_FORMAT = 1
+#: Bumped whenever code changes what a cell computes. 2: ``optimal`` is the failure-aware oracle
+#: (its cached trainings and scripted cells of format 1 were of the max-rate rule), numeric infos.
+GRID_FORMAT = 2
 BACKENDS = ("serial", "local", "ray")
 RESULT_FILE = "result.json"
 
