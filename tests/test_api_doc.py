@@ -13,7 +13,8 @@ MODULES = ["multiuav", "multiuav.config", "multiuav.scenarios", "multiuav.envs",
            "multiuav.policies", "multiuav.sim", "multiuav.sim.reward", "multiuav.sim.coupling",
            "multiuav.physics.channel", "multiuav.physics.antenna", "multiuav.physics.city",
            "multiuav.physics.linkbudget", "multiuav.physics.radiomap", "multiuav.physics.scene",
-           "multiuav.maps", "multiuav.seeding", "multiuav.fileio", "multiuav.extras"]
+           "multiuav.maps", "multiuav.seeding", "multiuav.fileio", "multiuav.extras",
+           "multiuav.optimum", "multiuav.envs.vector", "multiuav.sim.core"]
 
 
 @pytest.mark.parametrize("name", MODULES)
