@@ -1,0 +1,434 @@
+"""Dyna Double DQN with a learned radio map (SNARM's idea, Zeng et al.) for one smart UAV.
+
+    python -m train.dyna --config dyna/paper_smart_T3
+    python -m train.dyna --config dyna/tiny_smart --set measurements=200000 --name quick
+
+The learner alternates three things, all seeded from ``seed`` (same seed, same run):
+
+1. **Flights** (:class:`train.radio_model.Flights`): B one-UAV episodes flown ε-greedily around
+   the current plan. Each step measures the rate of the band the UAV flew on (only that band,
+   as a real smart UAV would; ``measure_both`` makes it an oracle that also sees the other
+   band) and adds the rate cost min(R_TH / R, c_max) and the failure to the
+   :class:`~train.radio_model.RadioMapEstimate`.
+2. **Planning**: every ``replan_every`` measurements the shortest path over (point, band)
+   (MODEL §14) is recomputed on the *estimated* costs (prior for rarely seen points).
+3. **Double DQN updates** of :class:`train.double_dqn.DoubleDQN` (SB3), on minibatches of
+   model experience: a visited state, a uniform action, then ``rollout_steps`` steps simulated
+   on the learned map along the plan (rewards from the learned map, moves and switches
+   deterministic as in the env); the TD target is the n-step return plus the Double DQN
+   bootstrap (online argmax, target evaluation) where the rollout has not arrived. A share
+   ``real_fraction`` of each minibatch are real one-step transitions (measured rewards).
+   The target network follows the online one by Polyak averaging (``tau`` per update).
+
+What is evaluated is the Q-network's greedy policy in the env (``eval.csv``: greedy arrival,
+% failures, return on the evaluation seeds), as for every other run; the plan's own greedy
+policy is evaluated beside it (``plan_*`` columns) as a diagnostic.
+
+The planner is a callable ``planner(next_point, dest_point, step_cost, time_cost,
+switch_cost) -> (value (2, P), action (2, P))`` (the signature of
+``multiuav.optimum.plan_smart``, the default). Runs do not resume: an interrupted run is
+started again under its name (it is minutes long).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from multiuav.fileio import atomic_write, atomic_write_text
+from multiuav.sim.reward import reward_weights
+from train.config import CONFIG_DIR, TrainConfig
+from train.radio_model import Flights, RadioMapEstimate
+
+__all__ = ["DYNA_CONFIG_DIR", "DynaConfig", "PlanPolicy", "train_dyna"]
+
+DYNA_CONFIG_DIR = CONFIG_DIR / "dyna"
+
+
+@dataclass(frozen=True)
+class DynaConfig:
+    """Settings of one Dyna run; ``ddqn`` holds :class:`~train.config.TrainConfig` fields
+    (scenario, threshold, seed, network, learning rate, γ, batch, reward shaping, evaluation
+    seeds); the other fields are the model-based part."""
+
+    name: str = "dyna_paper_smart_T3"
+    """Run name: the run directory is ``<runs_dir>/<name>``."""
+    ddqn: dict = field(default_factory=dict)
+    """TrainConfig fields (``name`` is ignored). Their defaults apply to the rest."""
+    measurements: int = 2_000_000
+    """Real flight steps (slot-steps) in the run: the budget."""
+    n_flights: int = 256
+    """UAVs flown in parallel (each alone in its own world)."""
+    flight_eps: float = 0.1
+    """Probability that a flight takes a uniform random action instead of the plan's."""
+    measure_both: bool = False
+    """Oracle measurements (both bands' rates each step). False: the flown band only."""
+    replan_every: int = 250_000
+    """Measurements between two plans on the learned map."""
+    prior_weight: float = 1.0
+    """Pseudo-count of the prior in the cost estimate (``RadioMapEstimate.cost``)."""
+    optimism: float = 0.5
+    """The prior is (1 − optimism) × the block mean: optimism sends the plan to rarely seen
+    points."""
+    prior_block: int = 5
+    """Side (lattice points) of the horizontal blocks whose mean is the prior."""
+    rollout_steps: int = 0
+    """Steps of each simulated rollout along the plan (1 = one-step Dyna). 0 = the whole way
+    to the destination: the return is read from the planner's value (the same number a
+    rollout to the destination sums, without the loop; needs γ = 1), no bootstrap."""
+    real_fraction: float = 0.0
+    """Share of every minibatch drawn from real one-step transitions."""
+    updates_per_step: int = 2
+    """Gradient steps per flight step (one flight step = ``n_flights`` measurements)."""
+    tau: float = 0.01
+    """Polyak coefficient of the target network per gradient step."""
+    state_buffer: int = 200_000
+    """Recently visited (point, band) states (and real transitions) kept for sampling."""
+    eval_every: int = 250_000
+    """Measurements between greedy evaluations."""
+    eval_plan: bool = True
+    """Also evaluate the plan's own greedy policy (``plan_*`` columns of ``eval.csv``)."""
+
+    def __post_init__(self) -> None:
+        for name in ("measurements", "n_flights", "replan_every", "prior_block",
+                     "updates_per_step", "state_buffer", "eval_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"dyna config {name} must be an integer >= 1, got {value!r}")
+        for name in ("flight_eps", "optimism", "real_fraction"):
+            value = getattr(self, name)
+            if not 0 <= value <= 1:
+                raise ValueError(f"dyna config {name} must be in [0, 1], got {value!r}")
+        if not 0 < self.tau <= 1:
+            raise ValueError(f"dyna config tau must be in (0, 1], got {self.tau!r}")
+        if isinstance(self.rollout_steps, bool) or not isinstance(self.rollout_steps, int) \
+                or self.rollout_steps < 0:
+            raise ValueError(f"dyna config rollout_steps must be an integer >= 0, got "
+                             f"{self.rollout_steps!r}")
+        if self.rollout_steps == 0 and self.train_config().gamma != 1:
+            raise ValueError("dyna config rollout_steps = 0 (to the destination) needs "
+                             "ddqn.gamma = 1")
+        if self.prior_weight < 0:
+            raise ValueError(f"dyna config prior_weight must be >= 0, got {self.prior_weight!r}")
+        self.train_config()  # validates the DDQN part
+
+    def train_config(self) -> TrainConfig:
+        """The DDQN settings as a TrainConfig (its ``name`` is this run's)."""
+        return TrainConfig.from_dict({**self.ddqn, "name": self.name})
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> DynaConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown dyna config field {unknown[0]!r}; known: {sorted(known)}")
+        return cls(**data)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> DynaConfig:
+        path = Path(path)
+        for candidate in (path, CONFIG_DIR / path, CONFIG_DIR / f"{path}.json"):
+            if candidate.is_file():
+                path = candidate
+                break
+        else:
+            raise ValueError(f"no dyna config {str(path)!r} (configs: "
+                             f"{sorted('dyna/' + p.stem for p in DYNA_CONFIG_DIR.glob('*.json'))})")
+        try:
+            return cls.from_dict(json.loads(path.read_text()))
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"dyna config {str(path)!r} is not valid JSON: {exc}") from None
+
+    def replace(self, **changes) -> DynaConfig:
+        ddqn = {**self.ddqn, **changes.pop("ddqn", {})}
+        return DynaConfig.from_dict({**self.to_dict(), **changes, "ddqn": ddqn})
+
+
+class PlanPolicy:
+    """A table of actions per (band, point) as a policy with ``predict`` (smart observations
+    ``position`` and ``band``, as the env encodes them)."""
+
+    def __init__(self, action: np.ndarray, obs_codec, shape: tuple[int, int, int]) -> None:
+        self.action = np.asarray(action)
+        self._pos = obs_codec.slices["position"]
+        self._band = obs_codec.slices["band"].start
+        self._span = np.array(shape) - 1
+        self._strides = np.array([shape[1] * shape[2], shape[2], 1])
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = np.atleast_2d(np.asarray(observation))
+        pos = np.rint(obs[:, self._pos] * self._span).astype(np.intp)
+        band = np.rint(obs[:, self._band]).astype(np.intp)
+        return self.action[band, pos @ self._strides], state
+
+
+class _ModelExperience:
+    """Minibatches for ``DoubleDQN.train``: simulated n-step rollouts on the learned map plus
+    real one-step transitions (stands in for SB3's replay buffer; ``sample`` is all it uses)."""
+
+    def __init__(self, flights: Flights, obs_codec, weights: np.ndarray, gamma: float,
+                 config: DynaConfig, rng: np.random.Generator, device) -> None:
+        self.flights, self.codec, self.rng = flights, obs_codec, rng
+        self.weights, self.gamma, self.config, self.device = weights, gamma, config, device
+        size = config.state_buffer
+        self.size, self.full, self.head = size, False, 0
+        self.point = np.zeros(size, dtype=np.intp)
+        self.band = np.zeros(size, dtype=np.int64)
+        self.action = np.zeros(size, dtype=np.int64)
+        self.next_point = np.zeros(size, dtype=np.intp)
+        self.next_band = np.zeros(size, dtype=np.int64)
+        self.reward = np.zeros(size)
+        self.done = np.zeros(size, dtype=bool)
+        self.cost = None  # (2, P) learned rate cost
+        self.plan = None  # (2, P) plan actions
+        self.plan_return = None  # (2, P) return of following the plan to the destination
+        dest = flights.coords[flights.dest_point]
+        self.distance = np.abs(flights.coords - dest).sum(axis=1)  # lattice Manhattan (F4)
+
+    def add(self, step: dict, reward: np.ndarray) -> None:
+        n = len(reward)
+        idx = (self.head + np.arange(n)) % self.size
+        self.point[idx], self.band[idx] = step["point"], step["band"]
+        self.action[idx] = step["action"]
+        self.next_point[idx], self.next_band[idx] = step["next_point"], step["next_band"]
+        self.reward[idx], self.done[idx] = reward, step["arrived"]
+        self.full = self.full or self.head + n >= self.size
+        self.head = (self.head + n) % self.size
+
+    def reward_of(self, point, next_point, next_band, switched, rate_cost) -> np.ndarray:
+        """The env's reward (MODEL §10 with the config's F4 / F5 weights) of the given steps."""
+        terms = np.empty((len(point), 5))
+        terms[:, 0] = -1.0
+        terms[:, 1] = -rate_cost
+        terms[:, 2] = -np.asarray(switched, dtype=float)
+        terms[:, 3] = self.distance[point] - self.distance[next_point]
+        terms[:, 4] = next_point == self.flights.dest_point
+        return terms @ self.weights
+
+    def _encode(self, point, band) -> np.ndarray:
+        pos = self.flights.coords[point]
+        return self.codec.encode(pos, pos, band, None, 0, np.ones(len(point), dtype=bool))
+
+    def sample(self, batch_size: int, env=None):
+        import torch as th
+        from stable_baselines3.common.type_aliases import ReplayBufferSamples
+
+        stored = self.size if self.full else self.head
+        n_real = int(round(self.config.real_fraction * batch_size))
+        n_sim = batch_size - n_real
+        f, nxt = self.flights, self.flights.next_point
+        # simulated: visited state, uniform action, then the plan on the learned map
+        idx = self.rng.integers(stored, size=n_sim)
+        p0, b0 = self.point[idx], self.band[idx]
+        a0 = self.rng.integers(12, size=n_sim)
+        p, b = p0.copy(), b0.copy()
+        ret = np.zeros(n_sim)
+        disc = np.ones(n_sim)
+        done = np.zeros(n_sim, dtype=bool)
+        if self.config.rollout_steps == 0:  # first step, then the plan's return from there
+            switched = a0 >= 6
+            b, p = b0 ^ switched, nxt[p0, a0 % 6]
+            ret = self.reward_of(p0, p, b, switched, self.cost[b, p]) + self.plan_return[b, p]
+            done[:] = True
+        for k in range(self.config.rollout_steps):
+            a = a0 if k == 0 else self.plan[b, p]
+            switched = a >= 6
+            b2 = b ^ switched
+            p2 = nxt[p, a % 6]
+            r = self.reward_of(p, p2, b2, switched, self.cost[b2, p2])
+            live = ~done
+            ret += np.where(live, disc * r, 0.0)
+            disc = np.where(live, disc * self.gamma, disc)
+            p, b = np.where(live, p2, p), np.where(live, b2, b)
+            done = done | (live & (p2 == f.dest_point))
+            if done.all():
+                break
+        # real one-step transitions
+        jdx = self.rng.integers(stored, size=n_real)
+        obs = np.concatenate([self._encode(p0, b0), self._encode(self.point[jdx],
+                                                                  self.band[jdx])])
+        next_obs = np.concatenate([self._encode(p, b), self._encode(self.next_point[jdx],
+                                                                    self.next_band[jdx])])
+        actions = np.concatenate([a0, self.action[jdx]])
+        rewards = np.concatenate([ret, self.reward[jdx]])
+        dones = np.concatenate([done, self.done[jdx]])
+        discounts = np.concatenate([disc, np.full(n_real, self.gamma)])
+
+        def t(x, dtype=th.float32):
+            return th.as_tensor(np.asarray(x), dtype=dtype, device=self.device)
+
+        return ReplayBufferSamples(t(obs), t(actions[:, None], th.int64), t(next_obs),
+                                   t(dones[:, None]), t(rewards[:, None]),
+                                   t(discounts[:, None]))
+
+
+def _default_planner() -> Callable:
+    from multiuav.optimum import plan_smart
+
+    return plan_smart
+
+
+def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | None = None,
+               progress: bool = True) -> Path:
+    """Run ``config``; return the run directory (``config.json``, ``eval.csv``,
+    ``model.zip`` — the final DDQN, loadable by ``train.policy.TrainedPolicy`` —, and
+    ``radio_map_estimate.npz``, the learned map's counts and sums)."""
+    import torch as th
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.utils import polyak_update
+
+    from train.bridge import make_vec_env
+    from train.run import _build_model, evaluate_greedy, make_env_fn
+
+    planner = planner or _default_planner()
+    tc = config.train_config()
+    if tc.band_policy != "smart" or tc.n_uavs != 1:
+        raise ValueError("the Dyna learner flies one smart UAV (band_policy 'smart', n_uavs 1)")
+    th.set_num_threads(tc.torch_threads)
+    run_dir = Path(runs_dir) / config.name
+    if run_dir.exists() and any(run_dir.glob("*.zip")):
+        raise ValueError(f"run directory {run_dir} already holds a run; choose another --name")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
+    env_fn = make_env_fn(tc)
+    env = env_fn()
+    scenario = env.scenario
+    atomic_write_text(run_dir / "scenario.json", scenario.to_json())
+
+    venv = make_vec_env(env_fn, n_copies=1, seed=tc.seed)  # spaces for SB3 only
+    model = _build_model(tc, venv)
+    model.set_logger(configure(str(run_dir), ["csv"]))
+    flights = Flights(scenario, config.n_flights, seed=int(
+        np.random.SeedSequence([tc.seed, 1]).generate_state(1)[0]), radio_map=env.sim.radio_map)
+    rng = np.random.default_rng([tc.seed, 2])
+    radio = RadioMapEstimate(scenario.area.shape, scenario.reward.rate_cost_cap)
+    experience = _ModelExperience(flights, env.obs_codec, reward_weights(scenario.reward),
+                                  tc.gamma, config, rng, model.device)
+    model.replay_buffer = experience
+    w = scenario.reward
+
+    def replan():
+        cost = radio.cost(config.prior_weight, config.optimism, config.prior_block)
+        value, action = planner(flights.next_point, flights.dest_point, w.rate * cost, w.time,
+                                w.switch)
+        experience.cost, experience.plan = cost, np.asarray(action)
+        # The plan's return to the destination under the env's reward: −(its cost) plus the
+        # F4 potential (distance left) and the F5 bonus still to come (γ = 1).
+        arrive = np.arange(flights.n_points) != flights.dest_point
+        experience.plan_return = (-np.asarray(value) + w.progress * experience.distance
+                                  + w.arrival * arrive)
+
+    seeds = range(tc.eval_seed_base, tc.eval_seed_base + tc.n_eval_episodes)
+    history: list[dict] = []
+    started = time.perf_counter()
+    replan()
+    done_steps, next_replan, next_eval = 0, config.replan_every, config.eval_every
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=config.measurements, desc=config.name, unit="step", dynamic_ncols=True)
+    rows = np.arange(config.n_flights)
+    while done_steps < config.measurements:
+        plan_action = experience.plan[flights.band, flights.point]
+        explore = rng.random(config.n_flights) < config.flight_eps
+        actions = np.where(explore, rng.integers(12, size=config.n_flights), plan_action)
+        step = flights.step(actions)
+        cost, failure = step["cost"], step["failure"]
+        radio.update(step["next_band"], step["next_point"], cost, failure)
+        if config.measure_both:
+            other = 1 - step["next_band"]
+            c2, f2 = flights.step_cost(step["rates"][rows, other], other)
+            radio.update(other, step["next_point"], c2, f2)
+        experience.add(step, experience.reward_of(step["point"], step["next_point"],
+                                                  step["next_band"], step["switched"], cost))
+        done_steps += config.n_flights
+        model.train(config.updates_per_step, tc.batch_size)
+        polyak_update(model.q_net.parameters(), model.q_net_target.parameters(), config.tau)
+        if done_steps >= next_replan:
+            next_replan += config.replan_every
+            replan()
+        if done_steps >= next_eval or done_steps >= config.measurements:
+            next_eval += config.eval_every
+            row = {"timesteps": done_steps,
+                   **evaluate_greedy(model, env_fn, seeds).as_dict()}
+            if config.eval_plan:
+                plan_result = evaluate_greedy(PlanPolicy(experience.plan, env.obs_codec,
+                                                         scenario.area.shape), env_fn, seeds)
+                row.update({f"plan_{k}": v for k, v in plan_result.as_dict().items()
+                            if k in ("arrival_rate", "failure_pct", "episode_return")})
+            row["seen_fraction"] = float((radio.count > 0).mean())
+            row["gradient_steps"] = float(model._n_updates)
+            row["wall_s"] = time.perf_counter() - started
+            history.append(row)
+            _write_rows(run_dir / "eval.csv", history)
+            atomic_write(run_dir / "model.zip", model.save)
+            if bar is not None:
+                bar.set_postfix(arrival=f"{row['arrival_rate']:.2f}",
+                                fail=f"{row['failure_pct']:.1f}%")
+        if bar is not None:
+            bar.n = min(done_steps, config.measurements)
+            bar.refresh()
+    if bar is not None:
+        bar.close()
+
+    def save_map(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, count=radio.count, cost_sum=radio.cost_sum, fail_sum=radio.fail_sum)
+
+    atomic_write(run_dir / "radio_map_estimate.npz", save_map)
+    venv.close()
+    return run_dir
+
+
+def _write_rows(path: Path, rows: list[dict]) -> None:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows({k: f"{v:.6g}" for k, v in row.items()} for row in rows)
+    atomic_write_text(path, buffer.getvalue())
+
+
+def main(argv: list[str] | None = None) -> int:
+    from train.__main__ import _parse_set
+
+    parser = argparse.ArgumentParser(prog="python -m train.dyna", description=__doc__.split(
+        "\n")[0])
+    parser.add_argument("--config", default="dyna/paper_smart_T3",
+                        help="a JSON file or the name of one in train/configs/ (dyna/...)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a field (JSON value); ddqn.FIELD=VALUE for the DDQN part")
+    parser.add_argument("--name", help="run name (default: the config's name)")
+    parser.add_argument("--runs-dir", default="runs")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    try:
+        config = DynaConfig.from_file(args.config)
+        changes = _parse_set(args.set)
+        ddqn = {k.removeprefix("ddqn."): v for k, v in changes.items() if k.startswith("ddqn.")}
+        changes = {k: v for k, v in changes.items() if not k.startswith("ddqn.")}
+        if args.name:
+            changes["name"] = args.name
+        config = config.replace(**changes, ddqn=ddqn)
+        run_dir = train_dyna(config, runs_dir=args.runs_dir, progress=not args.no_progress)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"run written to {run_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
