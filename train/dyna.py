@@ -24,9 +24,8 @@ What is evaluated is the Q-network's greedy policy in the env (``eval.csv``: gre
 % failures, return on the evaluation seeds), as for every other run; the plan's own greedy
 policy is evaluated beside it (``plan_*`` columns) as a diagnostic.
 
-The planner is a callable ``planner(next_point, dest_point, step_cost, time_cost,
-switch_cost) -> (value (2, P), action (2, P))`` (the signature of
-``multiuav.optimum.plan_smart``, the default). Runs do not resume: an interrupted run is
+The planner is ``multiuav.optimum.plan_smart`` (or any callable with its signature and a
+result with ``value`` and ``action`` (2, P)). Runs do not resume: an interrupted run is
 started again under its name (it is minutes long).
 """
 
@@ -49,7 +48,7 @@ from multiuav.sim.reward import reward_weights
 from train.config import CONFIG_DIR, TrainConfig
 from train.radio_model import Flights, RadioMapEstimate
 
-__all__ = ["DYNA_CONFIG_DIR", "DynaConfig", "PlanPolicy", "train_dyna"]
+__all__ = ["DYNA_CONFIG_DIR", "DynaConfig", "plan_policy", "train_dyna"]
 
 DYNA_CONFIG_DIR = CONFIG_DIR / "dyna"
 
@@ -156,22 +155,13 @@ class DynaConfig:
         return DynaConfig.from_dict({**self.to_dict(), **changes, "ddqn": ddqn})
 
 
-class PlanPolicy:
-    """A table of actions per (band, point) as a policy with ``predict`` (smart observations
-    ``position`` and ``band``, as the env encodes them)."""
+def plan_policy(scenario, value, action, dest_point: int):
+    """A plan (value and action per (band, point)) as a policy with ``predict``: the exact
+    optimum's :class:`~multiuav.optimum.OptimumPolicy` flying the learner's plan."""
+    from multiuav.optimum import Optimum, OptimumPolicy
 
-    def __init__(self, action: np.ndarray, obs_codec, shape: tuple[int, int, int]) -> None:
-        self.action = np.asarray(action)
-        self._pos = obs_codec.slices["position"]
-        self._band = obs_codec.slices["band"].start
-        self._span = np.array(shape) - 1
-        self._strides = np.array([shape[1] * shape[2], shape[2], 1])
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs = np.atleast_2d(np.asarray(observation))
-        pos = np.rint(obs[:, self._pos] * self._span).astype(np.intp)
-        band = np.rint(obs[:, self._band]).astype(np.intp)
-        return self.action[band, pos @ self._strides], state
+    return OptimumPolicy(Optimum(scenario, "smart", "reward", np.asarray(value),
+                                 np.asarray(action), int(dest_point)))
 
 
 class _ModelExperience:
@@ -193,6 +183,7 @@ class _ModelExperience:
         self.done = np.zeros(size, dtype=bool)
         self.cost = None  # (2, P) learned rate cost
         self.plan = None  # (2, P) plan actions
+        self.value = None  # (2, P) the plan's cost to go
         self.plan_return = None  # (2, P) return of following the plan to the destination
         dest = flights.coords[flights.dest_point]
         self.distance = np.abs(flights.coords - dest).sum(axis=1)  # lattice Manhattan (F4)
@@ -226,7 +217,7 @@ class _ModelExperience:
         from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
         stored = self.size if self.full else self.head
-        n_real = int(round(self.config.real_fraction * batch_size))
+        n_real = round(self.config.real_fraction * batch_size)
         n_sim = batch_size - n_real
         f, nxt = self.flights, self.flights.next_point
         # simulated: visited state, uniform action, then the plan on the learned map
@@ -274,16 +265,11 @@ class _ModelExperience:
                                    t(discounts[:, None]))
 
 
-def _default_planner() -> Callable:
-    from multiuav.optimum import plan_smart
-
-    return plan_smart
-
-
 def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | None = None,
                progress: bool = True) -> Path:
-    """Run ``config``; return the run directory (``config.json``, ``eval.csv``,
-    ``model.zip`` — the final DDQN, loadable by ``train.policy.TrainedPolicy`` —, and
+    """Run ``config``; return the run directory (``dyna.json``, ``config.json`` — the DDQN
+    part as a TrainConfig —, ``eval.csv``, ``model.zip`` — the final DDQN, loadable by
+    ``train.policy.TrainedPolicy`` —, and
     ``radio_map_estimate.npz``, the learned map's counts and sums)."""
     import torch as th
     from stable_baselines3.common.logger import configure
@@ -292,7 +278,8 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
     from train.bridge import make_vec_env
     from train.run import _build_model, evaluate_greedy, make_env_fn
 
-    planner = planner or _default_planner()
+    if planner is None:
+        from multiuav.optimum import plan_smart as planner
     tc = config.train_config()
     if tc.band_policy != "smart" or tc.n_uavs != 1:
         raise ValueError("the Dyna learner flies one smart UAV (band_policy 'smart', n_uavs 1)")
@@ -301,7 +288,8 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
     if run_dir.exists() and any(run_dir.glob("*.zip")):
         raise ValueError(f"run directory {run_dir} already holds a run; choose another --name")
     run_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
+    atomic_write_text(run_dir / "dyna.json", json.dumps(config.to_dict(), indent=1))
+    atomic_write_text(run_dir / "config.json", json.dumps(tc.to_dict(), indent=1))
     env_fn = make_env_fn(tc)
     env = env_fn()
     scenario = env.scenario
@@ -321,18 +309,19 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
 
     def replan():
         cost = radio.cost(config.prior_weight, config.optimism, config.prior_block)
-        value, action = planner(flights.next_point, flights.dest_point, w.rate * cost, w.time,
-                                w.switch)
-        experience.cost, experience.plan = cost, np.asarray(action)
+        solution = planner(flights.next_point, flights.dest_point, w.rate * cost, w.time,
+                           w.switch)
+        value, action = np.asarray(solution.value), np.asarray(solution.action, dtype=np.int64)
+        experience.cost, experience.plan, experience.value = cost, action, value
         # The plan's return to the destination under the env's reward: −(its cost) plus the
         # F4 potential (distance left) and the F5 bonus still to come (γ = 1).
         arrive = np.arange(flights.n_points) != flights.dest_point
-        experience.plan_return = (-np.asarray(value) + w.progress * experience.distance
+        experience.plan_return = (-value + w.progress * experience.distance
                                   + w.arrival * arrive)
 
     seeds = range(tc.eval_seed_base, tc.eval_seed_base + tc.n_eval_episodes)
     history: list[dict] = []
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     replan()
     done_steps, next_replan, next_eval = 0, config.replan_every, config.eval_every
     bar = None
@@ -365,13 +354,15 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
             row = {"timesteps": done_steps,
                    **evaluate_greedy(model, env_fn, seeds).as_dict()}
             if config.eval_plan:
-                plan_result = evaluate_greedy(PlanPolicy(experience.plan, env.obs_codec,
-                                                         scenario.area.shape), env_fn, seeds)
+                policy = plan_policy(scenario, experience.value, experience.plan,
+                                     flights.dest_point)
+                plan_result = evaluate_greedy(policy, env_fn, seeds)
                 row.update({f"plan_{k}": v for k, v in plan_result.as_dict().items()
                             if k in ("arrival_rate", "failure_pct", "episode_return")})
             row["seen_fraction"] = float((radio.count > 0).mean())
             row["gradient_steps"] = float(model._n_updates)
             row["wall_s"] = time.perf_counter() - started
+            row["cpu_s"] = time.process_time() - cpu_started
             history.append(row)
             _write_rows(run_dir / "eval.csv", history)
             atomic_write(run_dir / "model.zip", model.save)

@@ -48,7 +48,8 @@ def optimum_failure_pct(spec: str, episodes: int = 200, seed_base: int = 2_000_0
     try:
         scenario, policy, threshold = spec.split("/")
     except ValueError:
-        raise ValueError(f"--optimum-from expects SCENARIO/POLICY/THRESHOLD, got {spec!r}")
+        raise ValueError(f"--optimum-from expects SCENARIO/POLICY/THRESHOLD, got "
+                         f"{spec!r}") from None
     cmd = [sys.executable, "-m", "eval.optimum", "--scenario", scenario, "--policy", policy,
            "--threshold", threshold, "--episodes", str(episodes), "--json"]
     done = subprocess.run(cmd, capture_output=True, text=True)

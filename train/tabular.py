@@ -79,7 +79,7 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
                 out: str | Path | None = None) -> list[dict]:
     """Train for ``samples`` flight steps; return the evaluation rows (and write ``eval.csv``
     into ``out`` when given)."""
-    from train.dyna import PlanPolicy
+    from train.dyna import plan_policy
     from train.radio_model import Flights
     from train.run import evaluate_greedy
 
@@ -93,7 +93,8 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
     w = env.scenario.reward
     seeds = range(eval_seed_base, eval_seed_base + eval_episodes)
     rows: list[dict] = []
-    started, done_steps, next_eval = time.perf_counter(), 0, eval_every
+    started, cpu_started = time.perf_counter(), time.process_time()
+    done_steps, next_eval = 0, eval_every
     while done_steps < samples:
         greedy = learner.greedy(flights.band, flights.point)
         explore = rng.random(n_flights) < eps
@@ -104,11 +105,13 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
         done_steps += n_flights
         if done_steps >= next_eval or done_steps >= samples:
             next_eval += eval_every
-            policy = PlanPolicy(learner.policy_table(), env.obs_codec, env.scenario.area.shape)
+            table = learner.policy_table()
+            policy = plan_policy(env.scenario, np.zeros(table.shape), table, flights.dest_point)
             result = evaluate_greedy(policy, env_fn, seeds)
             rows.append({"timesteps": done_steps, **result.as_dict(),
                          "seen_fraction": float((learner.n.sum(axis=(0, 3)) > 0).mean()),
-                         "wall_s": time.perf_counter() - started})
+                         "wall_s": time.perf_counter() - started,
+                         "cpu_s": time.process_time() - cpu_started})
             print(json.dumps(rows[-1]), flush=True)
             if out is not None:
                 Path(out).mkdir(parents=True, exist_ok=True)

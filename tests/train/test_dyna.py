@@ -1,0 +1,197 @@
+"""The model-based learners: one-UAV flights, the learned radio map, Dyna DDQN, tabular
+Double Q-learning, and the learning-curve helpers."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+import multiuav
+from multiuav.optimum import plan_smart, step_costs
+from train.dyna import DynaConfig, _ModelExperience, plan_policy, train_dyna
+from train.radio_model import Flights, RadioMapEstimate
+from train.tabular import TabularDoubleQ, run_tabular
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return multiuav.get_scenario("tiny")
+
+
+def test_flight_rates_are_the_env_rates_without_fading():
+    scenario = multiuav.get_scenario("tiny", {"channel": {"fading": False}})
+    env = multiuav.parallel_env(scenario, band_policy="smart")
+    flights = Flights(scenario, n_flights=2, seed=0)
+    env.reset(seed=5)
+    strides = env.sim._lattice_strides
+    for action in (0, 2, 8, 3):  # moves, one with a band switch
+        _, _, _, _, infos = env.step({"uav_0": action})
+        point = np.array([env.state.pos[0] @ strides])
+        rates = infos["uav_0"]["rates_bps"]
+        np.testing.assert_allclose(flights.rates(point)[0], [rates["sub6"], rates["mmwave"]],
+                                   rtol=1e-12)
+
+
+def test_flight_costs_average_to_the_exact_expected_costs(tiny):
+    flights = Flights(tiny, n_flights=4000, seed=1)
+    exact = step_costs(tiny)
+    points = np.array([0, 777, 3000, 5000])
+    for p in points:
+        rates = flights.rates(np.full(4000, p))
+        for b in range(2):
+            cost, failure = flights.step_cost(rates[:, b], np.full(4000, b))
+            se = cost.std() / np.sqrt(len(cost))
+            assert abs(cost.mean() - exact.c_rate[b, p]) < 5 * se + 1e-3
+            assert abs(failure.mean() - exact.p_fail[b, p]) < 0.03
+
+
+def test_flight_step_moves_switches_and_restarts(tiny):
+    flights = Flights(tiny, n_flights=3, seed=2)
+    point, band = flights.point.copy(), flights.band.copy()
+    out = flights.step(np.array([0, 6, 11]))
+    np.testing.assert_array_equal(out["next_point"], flights.next_point[point, [0, 0, 5]])
+    np.testing.assert_array_equal(out["next_band"], band ^ np.array([0, 1, 1]))
+    np.testing.assert_array_equal(out["cost"] > 0, True)
+    # a flight next to the destination arrives and restarts from a drawn start
+    dest = flights.dest_point
+    into = np.flatnonzero(flights.next_point[:, 1] == dest)[0]
+    flights.point[0] = into
+    out = flights.step(np.array([1, 0, 0]))
+    assert out["arrived"][0] and flights.t[0] == 0 and flights.point[0] != dest
+    with pytest.raises(ValueError, match="shape"):
+        flights.step(np.zeros(2, dtype=int))
+
+
+def test_radio_map_estimate_means_and_prior():
+    est = RadioMapEstimate((4, 4, 1), cost_cap=5.0)
+    est.update(np.array([0, 0, 1]), np.array([3, 3, 3]), np.array([1.0, 2.0, 4.0]),
+               np.array([True, False, True]))
+    cost = est.cost(prior_weight=0.0)
+    assert cost[0, 3] == pytest.approx(1.5) and cost[1, 3] == pytest.approx(4.0)
+    assert est.cost(prior_weight=0.0, failures=True)[0, 3] == pytest.approx(0.5)
+    # an unvisited point in the same 2 x 2 block gets the block mean, shrunk by optimism
+    block = est.cost(prior_weight=1.0, optimism=0.5, block=2)
+    assert block[0, 2] == pytest.approx(0.5 * 1.5)
+    # outside any measured block: the band's overall mean
+    assert est.cost(prior_weight=1.0, block=2)[0, 15] == pytest.approx(1.5)
+    with pytest.raises(ValueError, match="optimism"):
+        est.cost(optimism=2.0)
+
+
+def _experience(tiny, rollout_steps, seed=0):
+    config = DynaConfig(ddqn={"scenario": "tiny"}, rollout_steps=rollout_steps)
+    env = multiuav.parallel_env(tiny, band_policy="smart", reward={"progress": 1.0,
+                                                                   "arrival": 2.0})
+    flights = Flights(env.scenario, n_flights=8, seed=seed)
+    w = env.scenario.reward
+    exp = _ModelExperience(flights, env.obs_codec,
+                           np.array([w.time, w.rate, w.switch, w.progress, w.arrival]), 1.0,
+                           config, np.random.default_rng(seed), "cpu")
+    cost = np.random.default_rng(3).uniform(0.1, 5.0, size=(2, flights.n_points))
+    sol = plan_smart(flights.next_point, flights.dest_point, w.rate * cost, w.time, w.switch)
+    exp.cost, exp.plan, exp.value = cost, np.asarray(sol.action, dtype=np.int64), sol.value
+    exp.plan_return = (-sol.value + w.progress * exp.distance
+                       + w.arrival * (np.arange(flights.n_points) != flights.dest_point))
+    for _ in range(5):
+        step = flights.step(np.random.default_rng(4).integers(12, size=8))
+        exp.add(step, exp.reward_of(step["point"], step["next_point"], step["next_band"],
+                                    step["switched"], step["cost"]))
+    return exp
+
+
+def test_dyna_targets_to_the_destination_equal_a_long_rollout(tiny):
+    short, long = _experience(tiny, 0), _experience(tiny, 500)
+    a, b = short.sample(64), long.sample(64)
+    np.testing.assert_array_equal(a.observations.numpy(), b.observations.numpy())
+    np.testing.assert_allclose(a.rewards.numpy(), b.rewards.numpy(), atol=1e-9)
+    assert a.dones.numpy().all() and b.dones.numpy().all()
+    one = _experience(tiny, 1).sample(64)  # one step: bootstrap unless it arrived
+    assert not one.dones.numpy().all()
+    np.testing.assert_allclose(one.discounts.numpy(), 1.0)
+
+
+def test_dyna_config_validation():
+    with pytest.raises(ValueError, match="rollout_steps = 0"):
+        DynaConfig(ddqn={"gamma": 0.99})
+    with pytest.raises(ValueError, match="flight_eps"):
+        DynaConfig(flight_eps=1.5)
+    with pytest.raises(ValueError, match="unknown train config field"):
+        DynaConfig(ddqn={"nope": 1})
+    assert DynaConfig.from_file("dyna/tiny_smart").train_config().scenario == "tiny"
+
+
+QUICK_DYNA = {"measurements": 1280, "n_flights": 64, "eval_every": 640, "replan_every": 640,
+              "updates_per_step": 1}
+
+
+def test_train_dyna_runs_and_is_deterministic(tmp_path):
+    config = DynaConfig.from_file("dyna/tiny_smart").replace(
+        **QUICK_DYNA, ddqn={"n_eval_episodes": 3, "batch_size": 32})
+    rows = []
+    for name in ("a", "b"):
+        run = train_dyna(config.replace(name=name), runs_dir=tmp_path, progress=False)
+        with (run / "eval.csv").open() as fh:
+            rows.append([{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")}
+                         for r in csv.DictReader(fh)])
+        assert (run / "model.zip").is_file() and (run / "radio_map_estimate.npz").is_file()
+    assert rows[0] == rows[1] and len(rows[0]) == 2
+    assert {"arrival_rate", "failure_pct", "plan_failure_pct"} <= set(rows[0][0])
+    from train.policy import TrainedPolicy
+
+    policy = TrainedPolicy.load(tmp_path / "a")
+    assert policy.config.scenario == "tiny"
+    with pytest.raises(ValueError, match="already holds a run"):
+        train_dyna(config.replace(name="a"), runs_dir=tmp_path, progress=False)
+
+
+def test_plan_policy_flies_the_exact_optimum_like_eval(tiny):
+    from multiuav.optimum import solve
+    from train.run import evaluate_greedy
+
+    opt = solve(tiny, "smart", use_disk=False)
+    policy = plan_policy(tiny, opt.value, opt.action, opt.dest_point)
+
+    def env_fn():
+        return multiuav.parallel_env(tiny, band_policy="smart")
+
+    result = evaluate_greedy(policy, env_fn, range(2_000_000, 2_000_010))
+    assert result.arrival_rate == 1.0
+
+
+def test_tabular_double_q_update():
+    q = TabularDoubleQ(n_points=3, gamma=1.0, alpha_power=1.0, q_init=0.0, seed=0)
+    q.q[:, 0, 1, :] = -2.0
+    q.q[:, 0, 1, 4] = -1.0  # best action at the next state
+    band, point, action = np.array([0]), np.array([0]), np.array([3])
+    q.update(band, point, action, np.array([-0.5]), np.array([0]), np.array([1]),
+             np.array([False]))
+    updated = q.q[:, 0, 0, 3]
+    # step 1 / (1 + 1) towards -0.5 + (-1.0) in exactly one of the two tables
+    assert sorted(updated.tolist()) == [-0.75, 0.0]
+    q.update(band, point, action, np.array([-0.5]), np.array([0]), np.array([1]),
+             np.array([True]))
+    assert q.n[:, 0, 0, 3].sum() == 2
+    assert q.policy_table().shape == (2, 3)
+
+
+def test_run_tabular_reports_rows(tmp_path):
+    rows = run_tabular("tiny", "T3", samples=2048, n_flights=1024, eval_every=1024,
+                       eval_episodes=2, out=tmp_path)
+    assert len(rows) == 2 and (tmp_path / "eval.csv").is_file()
+    assert 0 <= rows[-1]["arrival_rate"] <= 1
+
+
+def test_arrival_holds_and_optimum_line(tmp_path):
+    from train.plot import arrival_holds, plot_learning_curves
+
+    assert arrival_holds({"arrival_rate": [0.2, 1.0, 1.0, 0.995]})
+    assert not arrival_holds({"arrival_rate": [0.2, 1.0, 0.9, 1.0]})
+    assert arrival_holds({"arrival_rate": [0.2, 0.5]})  # never reached: vacuous
+    data = {"timesteps": [1, 2], "arrival_rate": [0.5, 1], "failure_pct": [20, 10],
+            "wall_s": [3, 6]}
+    fig = plot_learning_curves({"r": data}, optimum=4.0)
+    assert len(fig.axes) == 3
+    labels = [t.get_text() for t in fig.axes[2].get_legend().get_texts()]
+    assert any("exact optimum" in s for s in labels)
