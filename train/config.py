@@ -50,6 +50,9 @@ class TrainConfig:
     """Seeds the network, the replay sampling, exploration and every env copy."""
     learning_rate: float = 2.5e-4
     """Adam step size (not given by the paper)."""
+    learning_rate_final: float | None = None
+    """None: constant ``learning_rate``. Else the step size falls linearly from
+    ``learning_rate`` to this value over the run (SB3 ``get_linear_fn``)."""
     buffer_size: int = 100_000
     """Replay capacity in real transitions (paper)."""
     batch_size: int = 32
@@ -69,6 +72,9 @@ class TrainConfig:
     """Slot-steps between hard target-network updates (C, not given by the paper). With 2 000
     (≈ 125 gradient steps) the paper runs learned to arrive and then unlearned it; 20 000
     (≈ 1 250 gradient steps) reached 100 % arrival (README "Training")."""
+    target_tau: float = 1.0
+    """Target-network update every ``target_update_interval`` slot-steps: θ⁻ ← τ θ + (1 − τ) θ⁻
+    (SB3 ``tau``; 1 = a hard copy, < 1 = Polyak averaging)."""
     exploration_initial_eps: float = 0.4
     """ε at the start (paper: constant 0.4)."""
     exploration_final_eps: float = 0.4
@@ -110,6 +116,12 @@ class TrainConfig:
         if not 0 < self.learning_rate < 1:
             raise ValueError(f"train config learning_rate must be in (0, 1), got "
                              f"{self.learning_rate!r}")
+        if self.learning_rate_final is not None and not 0 <= self.learning_rate_final < 1:
+            raise ValueError(f"train config learning_rate_final must be None or in [0, 1), got "
+                             f"{self.learning_rate_final!r}")
+        if not 0 < self.target_tau <= 1:
+            raise ValueError(f"train config target_tau must be in (0, 1], got "
+                             f"{self.target_tau!r}")
         if not 0 < self.gamma <= 1:
             raise ValueError(f"train config gamma must be in (0, 1], got {self.gamma!r}")
         for name in ("exploration_initial_eps", "exploration_final_eps", "exploration_fraction"):

@@ -122,15 +122,19 @@ def _policy_kwargs(config: TrainConfig) -> dict:
 
 
 def _build_model(config: TrainConfig, venv):
+    from stable_baselines3.common.utils import get_linear_fn
+
     from train.bridge import SlotReplayBuffer
     from train.double_dqn import DoubleDQN
 
+    learning_rate = config.learning_rate if config.learning_rate_final is None else \
+        get_linear_fn(config.learning_rate, config.learning_rate_final, 1.0)
     return DoubleDQN(
-        "MlpPolicy", venv, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
+        "MlpPolicy", venv, learning_rate=learning_rate, buffer_size=config.buffer_size,
         learning_starts=config.learning_starts, batch_size=config.batch_size,
         gamma=config.gamma, train_freq=config.train_freq,
         gradient_steps=config.gradient_steps,
-        target_update_interval=config.target_update_interval,
+        target_update_interval=config.target_update_interval, tau=config.target_tau,
         exploration_fraction=config.exploration_fraction,
         exploration_initial_eps=config.exploration_initial_eps,
         exploration_final_eps=config.exploration_final_eps,

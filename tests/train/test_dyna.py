@@ -195,3 +195,22 @@ def test_arrival_holds_and_optimum_line(tmp_path):
     assert len(fig.axes) == 3
     labels = [t.get_text() for t in fig.axes[2].get_legend().get_texts()]
     assert any("exact optimum" in s for s in labels)
+
+
+def test_train_config_learning_rate_schedule_and_soft_target():
+    from train.bridge import make_vec_env
+    from train.config import TrainConfig
+    from train.run import _build_model, make_env_fn
+
+    config = TrainConfig(scenario="tiny", learning_rate=1e-3, learning_rate_final=1e-5,
+                         target_tau=0.01, target_update_interval=16)
+    venv = make_vec_env(make_env_fn(config), n_copies=1, seed=0)
+    model = _build_model(config, venv)
+    assert model.tau == 0.01
+    assert model.lr_schedule(1.0) == pytest.approx(1e-3)
+    assert model.lr_schedule(0.0) == pytest.approx(1e-5)
+    venv.close()
+    for bad, match in (({"target_tau": 0.0}, "target_tau"),
+                       ({"learning_rate_final": -1.0}, "learning_rate_final")):
+        with pytest.raises(ValueError, match=match):
+            TrainConfig(**bad)
