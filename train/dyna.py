@@ -344,6 +344,8 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
         experience.add(step, experience.reward_of(step["point"], step["next_point"],
                                                   step["next_band"], step["switched"], cost))
         done_steps += config.n_flights
+        # SB3's learning-rate schedule runs on the share of the budget left
+        model._current_progress_remaining = max(1.0 - done_steps / config.measurements, 0.0)
         model.train(config.updates_per_step, tc.batch_size)
         polyak_update(model.q_net.parameters(), model.q_net_target.parameters(), config.tau)
         if done_steps >= next_replan:
