@@ -137,6 +137,13 @@ def test_train_dyna_runs_and_is_deterministic(tmp_path):
                          for r in csv.DictReader(fh)])
         assert (run / "model.zip").is_file() and (run / "radio_map_estimate.npz").is_file()
     assert rows[0] == rows[1] and len(rows[0]) == 2
+    counts = np.load(tmp_path / "a" / "radio_map_estimate.npz")["count"]
+    assert counts.sum() == QUICK_DYNA["measurements"]  # the flown band only
+    oracle = train_dyna(config.replace(name="oracle", measure_both=True, eval_plan=False),
+                        runs_dir=tmp_path, progress=False)
+    both = np.load(oracle / "radio_map_estimate.npz")["count"]
+    assert both.sum() == 2 * QUICK_DYNA["measurements"]
+    np.testing.assert_array_equal(both[0] > 0, both[1] > 0)
     assert {"arrival_rate", "failure_pct", "plan_failure_pct"} <= set(rows[0][0])
     from train.policy import TrainedPolicy
 
