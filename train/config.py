@@ -52,7 +52,7 @@ class TrainConfig:
     """Adam step size (not given by the paper)."""
     learning_rate_final: float | None = None
     """None: constant ``learning_rate``. Else the step size falls linearly from
-    ``learning_rate`` to this value over the run (SB3 ``get_linear_fn``)."""
+    ``learning_rate`` to this value over the run (SB3 ``LinearSchedule``)."""
     buffer_size: int = 100_000
     """Replay capacity in real transitions (paper)."""
     batch_size: int = 32

@@ -122,13 +122,13 @@ def _policy_kwargs(config: TrainConfig) -> dict:
 
 
 def _build_model(config: TrainConfig, venv):
-    from stable_baselines3.common.utils import get_linear_fn
+    from stable_baselines3.common.utils import LinearSchedule
 
     from train.bridge import SlotReplayBuffer
     from train.double_dqn import DoubleDQN
 
     learning_rate = config.learning_rate if config.learning_rate_final is None else \
-        get_linear_fn(config.learning_rate, config.learning_rate_final, 1.0)
+        LinearSchedule(config.learning_rate, config.learning_rate_final, 1.0)
     return DoubleDQN(
         "MlpPolicy", venv, learning_rate=learning_rate, buffer_size=config.buffer_size,
         learning_starts=config.learning_starts, batch_size=config.batch_size,
