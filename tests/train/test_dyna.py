@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import multiuav
+from multiuav.envs.parallel import RATE_INFO_KEYS
 from multiuav.optimum import plan_smart, step_costs
 from train.dyna import DynaConfig, _ModelExperience, plan_policy, train_dyna
 from train.radio_model import Flights, RadioMapEstimate
@@ -29,9 +30,8 @@ def test_flight_rates_are_the_env_rates_without_fading():
     for action in (0, 2, 8, 3):  # moves, one with a band switch
         _, _, _, _, infos = env.step({"uav_0": action})
         point = np.array([env.state.pos[0] @ strides])
-        rates = infos["uav_0"]["rates_bps"]
-        np.testing.assert_allclose(flights.rates(point)[0], [rates["sub6"], rates["mmwave"]],
-                                   rtol=1e-12)
+        rates = [infos["uav_0"][key] for key in RATE_INFO_KEYS]  # sub-6, mmWave
+        np.testing.assert_allclose(flights.rates(point)[0], rates, rtol=1e-12)
 
 
 def test_flight_costs_average_to_the_exact_expected_costs(tiny):
