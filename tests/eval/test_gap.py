@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -59,3 +61,15 @@ def test_gap_columns_on_a_summary_table():
     assert np.isnan(rows["smart optimum"]["gap_return"])
     with pytest.raises(ValueError, match="method"):
         add_gap_columns(table, records, {}, by=("threshold",))
+
+
+def test_optimum_claims_command_prints_every_contrast(capsys):
+    from eval.optimum_claims import main
+
+    assert main(["--scenario", "tiny", "--episodes", "3"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for t in ("T1", "T2", "T3"):
+        for key in ("failures smart-blind", "failures optimal-smart", "switches smart-blind"):
+            low_value_high = out[f"{key} {t}"]
+            assert low_value_high[1] <= low_value_high[0] <= low_value_high[2]
+    assert "growth smart-blind T1->T3" in out

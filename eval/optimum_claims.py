@@ -1,0 +1,70 @@
+"""The paper's Fig. 2a / 2b claims judged at the exact one-UAV optima (docs/MODEL.md §12, §14).
+
+    python -m eval.optimum_claims [--scenario paper] [--episodes 200]
+
+Solves (or loads from the cache) the smart, blind and optimal optima at T1, T2, T3, flies each on
+the evaluation seeds 2 000 000 + i and prints, as one JSON object, the paired differences the
+claims are about (value, low, high of the 95 % paired bootstrap interval; failures in points,
+switches per episode). REPRODUCTION.md "Against the exact optima" reports its output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from eval.metrics import bootstrap_contrast, bootstrap_diff
+from eval.optimum import evaluate_optimum
+from eval.tasks import EVAL_SEED_BASE
+
+THRESHOLDS = ("T1", "T2", "T3")
+POLICIES = ("smart", "blind", "optimal")
+
+
+def claims_at_optimum(scenario: str = "paper", episodes: int = 200) -> dict:
+    seeds = range(EVAL_SEED_BASE, EVAL_SEED_BASE + episodes)
+    recs = {}
+    for policy in POLICIES:
+        for threshold in THRESHOLDS:
+            records, _, _ = evaluate_optimum(scenario, policy, threshold, "reward", seeds)
+            recs[policy, threshold] = records
+            print(f"{policy} {threshold} flown", file=sys.stderr, flush=True)
+
+    def est(e) -> list[float]:
+        return [round(e.value, 2), round(e.low, 2), round(e.high, 2)]
+
+    out = {}
+    for t in THRESHOLDS:
+        out[f"failures smart-blind {t}"] = est(bootstrap_diff(recs["smart", t], recs["blind", t],
+                                                              "failure_pct"))
+        out[f"failures optimal-smart {t}"] = est(bootstrap_diff(recs["optimal", t],
+                                                                recs["smart", t], "failure_pct"))
+        out[f"failures optimal-blind {t}"] = est(bootstrap_diff(recs["optimal", t],
+                                                                recs["blind", t], "failure_pct"))
+        out[f"switches smart-blind {t}"] = est(bootstrap_diff(recs["smart", t], recs["blind", t],
+                                                              "switches"))
+    for policy in ("smart", "blind"):
+        out[f"growth {policy} T1->T3"] = est(bootstrap_diff(recs[policy, "T3"], recs[policy, "T1"],
+                                                            "failure_pct"))
+    groups = [recs["smart", "T3"], recs["smart", "T1"], recs["blind", "T3"], recs["blind", "T1"]]
+    out["growth smart-blind T1->T3"] = est(bootstrap_contrast(groups, [1, -1, -1, 1],
+                                                              "failure_pct"))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eval.optimum_claims",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenario", default="paper", help="a preset with a fixed destination")
+    parser.add_argument("--episodes", type=int, default=200,
+                        help="evaluation episodes (seeds 2 000 000 + i)")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error("--episodes must be >= 1")
+    print(json.dumps(claims_at_optimum(args.scenario, args.episodes), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
