@@ -95,7 +95,7 @@ class Profile:
 
 PROFILES = {
     "quick": Profile("quick", seeds=2, timesteps=50_000, eval_episodes=100,
-                     scripted_episodes=100, eval_every=50_000),
+                     scripted_episodes=100, eval_every=50_000, optima=METHODS),
     "full": Profile("full", seeds=3, timesteps=200_000, eval_episodes=200,
                     scripted_episodes=200, eval_every=25_000, reduced=False,
                     optima=METHODS),
