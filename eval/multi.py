@@ -50,6 +50,7 @@ from eval.metrics import (
 from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
 from multiuav.extras import missing_extra_message
 from multiuav.fileio import atomic_write_text, save_figure
+from multiuav.sim.band_rules import band_rule
 
 __all__ = ["FEATURE_SETS", "STUDY_PROFILES", "StudyProfile", "build_cells", "main", "study"]
 
@@ -101,7 +102,8 @@ def _copies(n: int) -> int:
 
 
 def _features(name: str, band_policy: str) -> list[str]:
-    return [f for f in FEATURE_SETS[name] if f != "band" or band_policy == "smart"]
+    observes_band = band_rule(band_policy).observes_band
+    return [f for f in FEATURE_SETS[name] if f != "band" or observes_band]
 
 
 def build_cells(p: StudyProfile) -> list[Cell]:

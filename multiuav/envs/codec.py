@@ -27,6 +27,8 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from multiuav.config import Scenario
+from multiuav.sim.band_rules import band_rule
+from multiuav.sim.core import MOVES
 
 __all__ = ["FEATURES", "ActionCodec", "ObservationCodec", "default_features"]
 
@@ -36,9 +38,10 @@ RATE_RATIO_CAP = 4.0
 
 
 def default_features(scenario: Scenario, band_policy: str) -> tuple[str, ...]:
-    """The paper's state: (q, w) for smart, q otherwise; + destination when it varies."""
+    """The paper's state: (q, w) for smart (rules that observe the band), q otherwise;
+    + destination when it varies."""
     features = ["position"]
-    if band_policy == "smart":
+    if band_rule(band_policy).observes_band:
         features.append("band")
     if scenario.episode.destination_m is None:
         features.append("destination")
@@ -46,19 +49,20 @@ def default_features(scenario: Scenario, band_policy: str) -> tuple[str, ...]:
 
 
 class ActionCodec:
-    """Discrete action <-> (move, switch)."""
+    """Discrete action <-> (move, switch): ``len(MOVES)`` moves × the rule's switch actions."""
 
     def __init__(self, band_policy: str) -> None:
-        self.with_switch = band_policy == "smart"
-        self.n = 12 if self.with_switch else 6
+        self.n_moves = len(MOVES)
+        self.with_switch = band_rule(band_policy).switch_actions == 2
+        self.n = self.n_moves * band_rule(band_policy).switch_actions
         self.space = spaces.Discrete(self.n)
 
     def decode(self, actions: NDArray) -> tuple[NDArray, NDArray]:
         """(N,) ints -> moves (N,), switch requests (N,) bool."""
-        return actions % 6, actions >= 6
+        return actions % self.n_moves, actions >= self.n_moves
 
     def encode(self, move: int, switch: bool = False) -> int:
-        return int(move) + (6 if (switch and self.with_switch) else 0)
+        return int(move) + (self.n_moves if (switch and self.with_switch) else 0)
 
 
 class ObservationCodec:

@@ -300,7 +300,8 @@ class MultiUAVParallelEnv(ParallelEnv):
                 if name not in BAND_NAMES:
                     raise ValueError(f"reset option 'band' for {agent}: must be one of "
                                      f"{BAND_NAMES}, got {name!r}")
-                if self.band_policy in BAND_NAMES and name != self.band_policy:
+                fixed = self.sim.rule.fixed_band
+                if fixed is not None and name != BAND_NAMES[fixed]:
                     raise ValueError(f"reset option 'band' for {agent}: the {self.band_policy!r} "
                                      f"policy never leaves its band, got {name!r}")
                 band_out[slot] = BAND_NAMES.index(name)

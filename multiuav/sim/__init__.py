@@ -1,5 +1,7 @@
-"""The simulator core shared by every view (MODEL §7–§10)."""
+"""The simulator core (no agents, no spaces): :class:`Simulator` and its band rules."""
 
+from multiuav.sim.band_rules import BAND_RULES, BandRule, band_rule, register
 from multiuav.sim.core import BAND_POLICIES, MOVES, SimState, Simulator, StepResult
 
-__all__ = ["BAND_POLICIES", "MOVES", "SimState", "Simulator", "StepResult"]
+__all__ = ["BAND_POLICIES", "BAND_RULES", "MOVES", "BandRule", "SimState", "Simulator",
+           "StepResult", "band_rule", "register"]

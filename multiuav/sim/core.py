@@ -5,7 +5,7 @@ baselines). It knows nothing about agents' names or spaces; it works on arrays i
 
 Step order (MODEL §10): apply the switch (``smart``) or the pending switch (``blind``); move;
 evaluate the link at the new position on the resulting band (``optimal`` / ``max_rate`` choose
-the band here);
+the band here; each policy is a :mod:`multiuav.sim.band_rules` rule);
 count failure and switch; reward; arrivals terminate, the K-th move truncates.
 
 Random streams per episode (``multiuav.seeding.named_rng(episode_seed, name)``): ``"starts"``
@@ -28,13 +28,14 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from multiuav.config import BAND_NAMES, Scenario
+from multiuav.config import Scenario
 from multiuav.physics.antenna import array_gain_dbi, sector_angles
 from multiuav.physics.channel import noise_power_dbm
 from multiuav.physics.linkbudget import db_to_linear, interference_mask
 from multiuav.physics.radiomap import RadioMap, get_radio_map
 from multiuav.physics.scene import du_positions_m, sector_azimuths_deg
 from multiuav.seeding import named_rng
+from multiuav.sim.band_rules import BAND_RULES, BandRule, band_rule, oracle_band
 from multiuav.sim.coupling import LinkEvaluation, evaluate
 from multiuav.sim.reward import reward_terms, reward_weights
 
@@ -45,32 +46,8 @@ __all__ = ["BAND_POLICIES", "MOVES", "BatchState", "SimState", "Simulator", "Ste
 MOVES = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
 )
-BAND_POLICIES: tuple[str, ...] = ("smart", "blind", "optimal", "max_rate", "sub6", "mmwave")
-SUB6, MMWAVE = 0, 1
-
-
-def oracle_band(rates_bps: NDArray, band: NDArray, threshold_bps: NDArray,
-                acted: NDArray) -> NDArray:
-    """The ``optimal`` policy's band (MODEL §10, A14): the failure-aware oracle.
-
-    Keep the current band if its rate meets its threshold, else take the other band if that one
-    meets its threshold, else the band with the higher R / R_TH (a tie keeps the current band).
-
-    Args:
-        rates_bps: (N, 2) each UAV's instantaneous rate on each band at its new position, the
-            other UAVs' bands held fixed (``LinkEvaluation.rate_bps``).
-        band: (N,) current band (0 sub-6, 1 mmWave).  threshold_bps: (2,) R_TH per band.
-        acted: (N,) bool, UAVs that moved this step (the others keep their band).
-    Returns:
-        (N,) int, the band each UAV transmits on this step.
-    """
-    uav = np.arange(len(band))
-    other = 1 - band
-    r_cur, r_oth = rates_bps[uav, band], rates_bps[uav, other]
-    t_cur, t_oth = threshold_bps[band], threshold_bps[other]
-    # R_o / T_o > R_b / T_b, cross-multiplied (thresholds are > 0) so R = 0 needs no division.
-    switch = acted & (r_cur < t_cur) & ((r_oth >= t_oth) | (r_oth * t_cur > r_cur * t_oth))
-    return np.where(switch, other, band)
+#: The registered band policies (:data:`multiuav.sim.band_rules.BAND_RULES`) at import.
+BAND_POLICIES: tuple[str, ...] = tuple(BAND_RULES)
 
 
 @dataclass
@@ -244,7 +221,8 @@ class Simulator:
     Args:
         scenario: the scenario (physics, episode, reward).
         n_uavs: number of UAVs N ≥ 1.
-        band_policy: ``smart`` | ``blind`` | ``optimal`` | ``max_rate`` | ``sub6`` | ``mmwave``.
+        band_policy: a registered band rule (:mod:`multiuav.sim.band_rules`): ``smart`` |
+            ``blind`` | ``optimal`` | ``max_rate`` | ``sub6`` | ``mmwave``.
         radio_map: a prebuilt map (default: :func:`~multiuav.physics.radiomap.get_radio_map`).
         record_history: keep (positions, bands, failures) of every step in ``state.history``
             (for rendering).
@@ -265,8 +243,7 @@ class Simulator:
     ) -> None:
         if isinstance(n_uavs, bool) or not isinstance(n_uavs, int | np.integer) or n_uavs < 1:
             raise ValueError(f"n_uavs must be an integer >= 1, got {n_uavs!r}")
-        if band_policy not in BAND_POLICIES:
-            raise ValueError(f"band_policy must be one of {BAND_POLICIES}, got {band_policy!r}")
+        self.rule: BandRule = band_rule(band_policy)  # ValueError for an unknown name
         self.scenario = scenario
         self.record_history = record_history
         self.n_uavs = int(n_uavs)
@@ -378,10 +355,7 @@ class Simulator:
             raise ValueError(
                 f"uav_{u}: start equals destination {tuple(self.to_metres(dest[u]).tolist())}"
             )
-        initial = BAND_NAMES.index(self.scenario.episode.initial_band)
-        if self.band_policy in ("sub6", "mmwave"):
-            initial = BAND_NAMES.index(self.band_policy)
-        band = np.full(n, initial, dtype=np.int64)
+        band = np.full(n, self.rule.initial_band(self.scenario), dtype=np.int64)
         for u, b in (bands or {}).items():
             band[u] = b
         fading, fading_nlos = self._draw_fading(named_rng(episode_seed, "fading"), fading_out,
@@ -601,11 +575,9 @@ class Simulator:
         acted = state.flying
         n_slots = len(acted)
         uav = _index(n_slots)
-        if self.band_policy == "smart" and switch is not None:
-            switched = acted & switch
-        elif self.band_policy == "blind":
-            switched = acted & state.pending_switch
-        else:
+        rule = self.rule
+        switched = rule.before_move(acted, switch, state.pending_switch)
+        if switched is None:
             switched = _false(n_slots)
         band = state.band ^ switched  # 0 <-> 1
 
@@ -620,24 +592,18 @@ class Simulator:
         state.point, state.pos, state.band, state.t = point, pos, band, state.t + 1
 
         link = self._links(state, state.t, acted)
-        if self.band_policy in ("optimal", "max_rate"):
-            rates = link.rate_bps
-            if self.band_policy == "optimal":
-                better = oracle_band(rates, band, self.threshold_bps, acted) != band
-            else:
-                better = acted & (rates[uav, 1 - band] > rates[uav, band])
-            if better.any():
-                band = state.band = band ^ better
-                switched = better
-                if self.n_uavs > 1:  # the others' bands changed too: final rates use them all
-                    link = self._links(state, state.t, acted)
+        better = rule.after_link(link.rate_bps, band, self.threshold_bps, acted)
+        if better is not None and better.any():
+            band = state.band = band ^ better
+            switched = better
+            if self.n_uavs > 1:  # the others' bands changed too: final rates use them all
+                link = self._links(state, state.t, acted)
         state.link = link
 
         rate = link.rate_bps[uav, band]
         threshold = self.threshold_bps[band]
         failure = (rate < threshold) & acted
-        if self.band_policy == "blind":
-            state.pending_switch = failure
+        state.pending_switch = rule.pending_after(failure, state.pending_switch)
         state.n_switches = state.n_switches + switched
         state.n_failures = state.n_failures + failure
 
