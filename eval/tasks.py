@@ -35,6 +35,7 @@ from pathlib import Path
 import multiuav
 from multiuav.config import merge_overrides
 from multiuav.fileio import atomic_write_text
+from multiuav.seeding import TRAINING_SEED_MIN
 
 __all__ = ["EVAL_SEED_BASE", "bound_eval", "collect", "optimum_eval", "read_csv", "run_cells",
            "run_manifest", "scripted_eval", "train_eval", "write_csv"]
@@ -73,9 +74,9 @@ def read_csv(path: str | Path) -> list[dict]:
 
 def _seeds(spec_seeds) -> range:
     base, n = (int(v) for v in spec_seeds)
-    if n < 1 or base < 0 or base + n > 2**32:
-        raise ValueError(f"evaluation seeds [base, n] must give 1..2**32 seeds below 2**32, got "
-                         f"{spec_seeds!r}")
+    if n < 1 or base < 0 or base + n > TRAINING_SEED_MIN:
+        raise ValueError(f"evaluation seeds [base, n] must give 1..2**32 seeds below "
+                         f"TRAINING_SEED_MIN = 2**32, got {spec_seeds!r}")
     return range(base, base + n)
 
 

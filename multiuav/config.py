@@ -36,6 +36,8 @@ __all__ = [
 ]
 
 BAND_NAMES: tuple[str, str] = ("sub6", "mmwave")
+#: Number of bands (band index b in 0..N_BANDS−1 orders every per-band axis).
+N_BANDS = len(BAND_NAMES)
 
 
 class ConfigError(ValueError):

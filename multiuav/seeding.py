@@ -12,7 +12,14 @@ import hashlib
 
 import numpy as np
 
-__all__ = ["named_rng", "named_seed_sequence"]
+__all__ = ["TRAINING_SEED_END", "TRAINING_SEED_MIN", "named_rng", "named_seed_sequence",
+           "next_episode_seed"]
+
+#: The seed split: every episode seed drawn for training (an env reset without a seed, a
+#: vector env's rows, ``train.bridge.copy_seed``) is in [TRAINING_SEED_MIN, TRAINING_SEED_END);
+#: evaluation seeds stay below TRAINING_SEED_MIN, so evaluation never replays training.
+TRAINING_SEED_MIN = 2**32
+TRAINING_SEED_END = 2**63
 
 
 @functools.lru_cache(maxsize=256)
@@ -35,3 +42,9 @@ def named_seed_sequence(seed: int | np.random.SeedSequence, *names: str) -> np.r
 def named_rng(seed: int | np.random.SeedSequence, *names: str) -> np.random.Generator:
     """An independent ``np.random.Generator`` for the stream path ``names`` of ``seed``."""
     return np.random.default_rng(named_seed_sequence(seed, *names))
+
+
+def next_episode_seed(rng: np.random.Generator) -> int:
+    """The seed of the next training episode drawn from ``rng`` (a ParallelEnv reset without a
+    seed, a vector env row): uniform on [TRAINING_SEED_MIN, TRAINING_SEED_END − 1)."""
+    return int(rng.integers(TRAINING_SEED_MIN, TRAINING_SEED_END - 1))

@@ -53,6 +53,8 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 from supersuit import pettingzoo_env_to_vec_env_v1
 
+from multiuav.seeding import TRAINING_SEED_END, TRAINING_SEED_MIN
+
 __all__ = [
     "MultiAgentVecEnv",
     "SlotPaddingWrapper",
@@ -62,8 +64,6 @@ __all__ = [
 ]
 
 
-#: Every episode seed used in training is at least this (evaluation seeds stay below it).
-TRAINING_SEED_MIN = 2**32
 
 
 def copy_seed(seed: int, copy_index: int) -> int:
@@ -83,7 +83,7 @@ def copy_seed(seed: int, copy_index: int) -> int:
     seq = np.random.SeedSequence(int(seed), spawn_key=(int(copy_index),))
     value = int(seq.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
     # Training episode seeds are >= 2**32, so evaluation seeds < 2**32 never collide with them.
-    return TRAINING_SEED_MIN + value % (2**63 - TRAINING_SEED_MIN)
+    return TRAINING_SEED_MIN + value % (TRAINING_SEED_END - TRAINING_SEED_MIN)
 
 
 class SlotPaddingWrapper(BaseParallelWrapper):

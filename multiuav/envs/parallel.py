@@ -18,6 +18,7 @@ from multiuav.config import BAND_NAMES, Scenario
 from multiuav.envs.codec import ActionCodec, ObservationCodec, default_features
 from multiuav.envs.render import Renderer
 from multiuav.scenarios import get_scenario
+from multiuav.seeding import next_episode_seed
 from multiuav.sim.core import SimState, Simulator, StepResult
 from multiuav.sim.reward import REWARD_TERMS
 
@@ -241,8 +242,8 @@ class MultiUAVParallelEnv(ParallelEnv):
         else:
             if self._seed_rng is None:
                 self._seed_rng = np.random.default_rng()
-            # Drawn seeds are >= 2**32: evaluation on seeds < 2**32 never replays training.
-            episode_seed = int(self._seed_rng.integers(2**32, 2**63 - 1))
+            # Drawn seeds are >= TRAINING_SEED_MIN: evaluation below it never replays training.
+            episode_seed = next_episode_seed(self._seed_rng)
         starts, dests, bands = self._parse_options(options)
         self.state = self.sim.reset(episode_seed, starts, dests, bands)
         self._dest_m = self._positions_m(self.state.dest)

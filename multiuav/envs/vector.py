@@ -85,6 +85,7 @@ from numpy.typing import NDArray
 from multiuav.config import Scenario
 from multiuav.envs.codec import ActionCodec, ObservationCodec, default_features
 from multiuav.scenarios import get_scenario
+from multiuav.seeding import next_episode_seed
 from multiuav.sim.core import BatchState, Simulator, StepResult
 from multiuav.sim.reward import REWARD_TERMS
 
@@ -92,14 +93,6 @@ __all__ = ["AUTORESET_MODE", "MultiUAVVectorEnv", "SingleUAVVectorEnv", "next_ep
 
 #: Gymnasium's autoreset mode this env follows (``gymnasium.vector.AutoresetMode.SAME_STEP``).
 AUTORESET_MODE = "SameStep"
-
-_SEED_LOW, _SEED_HIGH = 2**32, 2**63 - 1
-
-
-def next_episode_seed(rng: np.random.Generator) -> int:
-    """The seed of the next episode of a row (and of a ParallelEnv reset without a seed)."""
-    return int(rng.integers(_SEED_LOW, _SEED_HIGH))
-
 
 class MultiUAVVectorEnv:
     """B independent ``multiuav_v0`` episodes of N UAVs each (module docstring: the manual).

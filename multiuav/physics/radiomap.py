@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from multiuav.config import Scenario
+from multiuav.config import N_BANDS, Scenario
 from multiuav.fileio import atomic_write, remove_stale_temps
 from multiuav.physics.channel import shadowing_sigma_db, uma_av_los_probability
 from multiuav.physics.linkbudget import band_mean_rsrp_dbm, db_to_linear, scenario_los
@@ -202,10 +202,10 @@ def build_radio_map(scenario: Scenario, progress: bool = False) -> RadioMap:
     city = build_city(scenario) if channel.los_model == "buildings" else None
     steered = [band.beam == "steered" for band in scenario.bands]
 
-    rsrp = np.empty((2, n_x, n_y, n_h, n_cells), dtype=np.float32)
+    rsrp = np.empty((N_BANDS, n_x, n_y, n_h, n_cells), dtype=np.float32)
     serving_rsrp = np.empty_like(rsrp) if any(steered) else rsrp
     los = np.empty((n_x, n_y, n_h, n_dus), dtype=bool)
-    shadow_rngs = [named_rng(scenario.seed, "shadowing", str(b)) for b in range(2)]
+    shadow_rngs = [named_rng(scenario.seed, "shadowing", str(b)) for b in range(N_BANDS)]
     los_rng = named_rng(scenario.seed, "statistical_los")
 
     levels = range(n_h)
@@ -404,9 +404,9 @@ def _load(path: Path, scenario: Scenario, key: str, cache_dir: str | None) -> Ra
     n_cells, n_dus = scenario.network.n_cells, scenario.network.n_dus
     shape = tuple(len(a) for a in axes)
     expected = {
-        "rsrp_dbm": (rsrp, (2, *shape, n_cells), np.float32),
-        "serving_rsrp_dbm": (serving_rsrp, (2, *shape, n_cells), np.float32),
-        "serving_cell": (serving_cell, (2, *shape), np.int16),
+        "rsrp_dbm": (rsrp, (N_BANDS, *shape, n_cells), np.float32),
+        "serving_rsrp_dbm": (serving_rsrp, (N_BANDS, *shape, n_cells), np.float32),
+        "serving_cell": (serving_cell, (N_BANDS, *shape), np.int16),
         "los": (los, (*shape, n_dus), np.bool_),
     }
     for name, (arr, want_shape, want_dtype) in expected.items():

@@ -28,12 +28,18 @@ from numpy.typing import NDArray
 
 from multiuav.config import BAND_NAMES, Scenario
 
-__all__ = ["BAND_RULES", "BandRule", "band_rule", "oracle_band", "other_band", "register"]
+__all__ = ["BAND_RULES", "BandRule", "band_rule", "oracle_band", "other_band", "register",
+           "switch_band"]
 
 
 def other_band(band: NDArray) -> NDArray:
     """The band a switch leads to (the model has two bands: sub-6 <-> mmWave)."""
     return 1 - band
+
+
+def switch_band(band: NDArray, switched: NDArray) -> NDArray:
+    """(S,) the band after switching the UAVs where ``switched`` (S,) bool is set."""
+    return np.where(switched, other_band(band), band)
 
 
 def oracle_band(rates_bps: NDArray, band: NDArray, threshold_bps: NDArray,

@@ -28,14 +28,14 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from multiuav.config import Scenario
+from multiuav.config import N_BANDS, Scenario
 from multiuav.physics.antenna import array_gain_dbi, sector_angles
 from multiuav.physics.channel import noise_power_dbm
 from multiuav.physics.linkbudget import db_to_linear, interference_mask
 from multiuav.physics.radiomap import RadioMap, get_radio_map
 from multiuav.physics.scene import du_positions_m, sector_azimuths_deg
 from multiuav.seeding import named_rng
-from multiuav.sim.band_rules import BAND_RULES, BandRule, band_rule, oracle_band
+from multiuav.sim.band_rules import BAND_RULES, BandRule, band_rule, oracle_band, switch_band
 from multiuav.sim.coupling import LinkEvaluation, evaluate
 from multiuav.sim.reward import reward_terms, reward_weights
 
@@ -168,10 +168,10 @@ def _per_point_powers(radio_map: RadioMap, mask: NDArray) -> tuple[NDArray, NDAr
     key = (radio_map.key, mask.tobytes())
     if key not in _POWERS:
         n_points = int(np.prod(radio_map.shape))
-        serving = radio_map.serving_cell.reshape(2, n_points).astype(np.intp)
-        rsrp = radio_map.rsrp_mw.reshape(2, n_points, -1)
+        serving = radio_map.serving_cell.reshape(N_BANDS, n_points).astype(np.intp)
+        rsrp = radio_map.rsrp_mw.reshape(N_BANDS, n_points, -1)
         interferer = rsrp * mask[serving]
-        signal = np.take_along_axis(radio_map.serving_rsrp_mw.reshape(2, n_points, -1),
+        signal = np.take_along_axis(radio_map.serving_rsrp_mw.reshape(N_BANDS, n_points, -1),
                                     serving[..., None], -1)[..., 0]
         interferer.setflags(write=False)
         signal.setflags(write=False)
@@ -276,7 +276,7 @@ class Simulator:
         n_points = int(np.prod(rm.shape))
         _nx, ny, nh = rm.shape
         self._lattice_strides = np.array([ny * nh, nh, 1])
-        self._serving_flat = rm.serving_cell.reshape(2, n_points).astype(np.intp)
+        self._serving_flat = rm.serving_cell.reshape(N_BANDS, n_points).astype(np.intp)
         self._interferer_flat, self._signal_flat = _per_point_powers(rm, self.mask)
         self._los_flat = rm.los.reshape(n_points, -1)
         # LoS of the link to the serving DU, per band and point (one gather per step).
@@ -376,7 +376,7 @@ class Simulator:
             draws = () if self.scenario.channel.rate == "instantaneous" else (
                 self.scenario.channel.ergodic_draws,
             )
-            shape = (s, self.max_moves + 1, *draws, 2, self.radio_map.n_cells)
+            shape = (s, self.max_moves + 1, *draws, N_BANDS, self.radio_map.n_cells)
             fading = np.zeros(shape)
             if not self._same_m:
                 fading_nlos = np.zeros(shape)
@@ -389,8 +389,9 @@ class Simulator:
             pending_switch=np.zeros(s, dtype=bool), n_switches=zeros.copy(),
             n_failures=zeros.copy(), fading=fading, fading_nlos=fading_nlos,
         )
-        state.link = LinkEvaluation(np.zeros((s, 2)), np.zeros((s, 2)),
-                                    np.zeros((s, 2), dtype=np.intp), np.ones((s, 2)))
+        per_band = (s, N_BANDS)
+        state.link = LinkEvaluation(np.zeros(per_band), np.zeros(per_band),
+                                    np.zeros(per_band, dtype=np.intp), np.ones(per_band))
         return state
 
     def reset_episodes(self, state: BatchState, episodes, seeds) -> NDArray:
@@ -513,7 +514,7 @@ class Simulator:
             ratios = tuple(
                 self._steer_ratio(pos, serving_cell[b], b, n_episodes) if self.steered[b]
                 else None
-                for b in range(2)
+                for b in range(N_BANDS)
             )
         return evaluate(
             np.take(self._interferer_flat, point, axis=1),
@@ -579,7 +580,7 @@ class Simulator:
         switched = rule.before_move(acted, switch, state.pending_switch)
         if switched is None:
             switched = _false(n_slots)
-        band = state.band ^ switched  # 0 <-> 1
+        band = switch_band(state.band, switched)
 
         point = state.point
         target = np.take(self._next_point_flat, point * 6 + moves)  # == point where blocked
@@ -594,7 +595,7 @@ class Simulator:
         link = self._links(state, state.t, acted)
         better = rule.after_link(link.rate_bps, band, self.threshold_bps, acted)
         if better is not None and better.any():
-            band = state.band = band ^ better
+            band = state.band = switch_band(band, better)
             switched = better
             if self.n_uavs > 1:  # the others' bands changed too: final rates use them all
                 link = self._links(state, state.t, acted)

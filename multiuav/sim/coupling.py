@@ -31,6 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from multiuav.config import N_BANDS
+
 __all__ = ["LinkEvaluation", "evaluate"]
 
 
@@ -110,7 +112,7 @@ def evaluate(
     return LinkEvaluation(rate.T, 10.0 * np.log10(sinr).T, k_opt.T, share.T)
 
 
-_BAND_INDEX = np.arange(2)
+_BAND_INDEX = np.arange(N_BANDS)
 _UAV_INDEX: dict[int, NDArray] = {}
 _FULL_SHARE: dict[int, NDArray] = {}
 
@@ -119,7 +121,7 @@ def _full_share(n: int) -> NDArray:
     """Cached read-only (2, n) ones: τ = 1 for a lone UAV."""
     share = _FULL_SHARE.get(n)
     if share is None:
-        share = _FULL_SHARE[n] = np.ones((2, n))
+        share = _FULL_SHARE[n] = np.ones((N_BANDS, n))
         share.setflags(write=False)
     return share
 
@@ -151,12 +153,14 @@ def coupled_activity(
     # cnt[e, b, j]: UAVs in U of episode e served by cell j on band b; cnt_u: u's episode's.
     key = band * n_cells + k_cur
     if n_episodes == 1:
-        cnt = np.bincount(key, weights=flying_f, minlength=2 * n_cells).reshape(1, 2, n_cells)
+        cnt = np.bincount(key, weights=flying_f, minlength=N_BANDS * n_cells)
+        cnt = cnt.reshape(1, N_BANDS, n_cells)
         cnt_u = cnt  # broadcasts over the slots
     else:
         episode = uav // (n_uavs // n_episodes)
-        cnt = np.bincount(episode * (2 * n_cells) + key, weights=flying_f,
-                          minlength=n_episodes * 2 * n_cells).reshape(n_episodes, 2, n_cells)
+        cnt = np.bincount(episode * (N_BANDS * n_cells) + key, weights=flying_f,
+                          minlength=n_episodes * N_BANDS * n_cells)
+        cnt = cnt.reshape(n_episodes, N_BANDS, n_cells)
         cnt_u = cnt[episode]  # (N, 2, C)
     own = np.zeros((n_uavs, n_cells))
     own[uav, k_cur] = flying_f  # u's own membership, removed for its counterfactuals
@@ -166,7 +170,7 @@ def coupled_activity(
     share = 1.0 / n_served[_BAND_INDEX[:, None], uav[None, :], k_opt]  # (2, N)
     on_band = (band[None, :] == _BAND_INDEX[:, None]).astype(float)  # (2, N)
     if full_buffer:
-        busy = np.ones((2, n_uavs, n_cells))
+        busy = np.ones((N_BANDS, n_uavs, n_cells))
     else:
         # Busy part: UAVs other than u that cell j serves on band o.
         busy = cnt_u.transpose(1, 0, 2) - own[None] * on_band[:, :, None]  # (2, N, C)

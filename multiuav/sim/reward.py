@@ -30,12 +30,14 @@ from multiuav.config import RewardConfig
 
 __all__ = ["REWARD_TERMS", "reward_terms", "reward_weights"]
 
+#: The reward terms by name, in the order of the terms' axis (``StepResult.terms``, the info
+#: keys ``reward_<term>``); each is also the name of its weight's field of RewardConfig.
 REWARD_TERMS: tuple[str, ...] = ("time", "rate", "switch", "progress", "arrival")
 
 
 def reward_weights(cfg: RewardConfig) -> NDArray:
-    """(5,) weights in the order of :data:`REWARD_TERMS`."""
-    return np.array([cfg.time, cfg.rate, cfg.switch, cfg.progress, cfg.arrival])
+    """(len(REWARD_TERMS),) weights in the order of :data:`REWARD_TERMS`."""
+    return np.array([getattr(cfg, term) for term in REWARD_TERMS])
 
 
 def reward_terms(
@@ -47,7 +49,8 @@ def reward_terms(
     switched: NDArray,
     arrived: NDArray,
 ) -> NDArray:
-    """(N, 5) terms F1..F5 in the order of :data:`REWARD_TERMS` (0 for UAVs that did not act).
+    """(N, len(REWARD_TERMS)) terms F1..F5 in the order of :data:`REWARD_TERMS` (0 for UAVs
+    that did not act).
 
     Args:
         acted: (N,) UAVs that moved this step.  progress_steps: (N,) decrease of the Manhattan
@@ -55,13 +58,13 @@ def reward_terms(
         threshold_bps: (N,) on the UAV's band.  switched: (N,) band switch this step.
         arrived: (N,) reached the destination this step.
     """
-    terms = np.empty((len(acted), 5))
-    terms[:, 0] = -1.0
     # −R_TH / R capped at −c_max; R = 0 (or tiny) gives the cap without a division by zero.
-    np.divide(np.minimum(threshold_bps, cfg.rate_cost_cap * rate_bps),
-              -np.maximum(rate_bps, 1e-300), out=terms[:, 1])
-    np.multiply(switched, -1.0, out=terms[:, 2])
-    terms[:, 3] = progress_steps
-    terms[:, 4] = arrived
+    rate_cost = np.divide(np.minimum(threshold_bps, cfg.rate_cost_cap * rate_bps),
+                          -np.maximum(rate_bps, 1e-300))
+    by_name = {"time": -1.0, "rate": rate_cost, "switch": np.multiply(switched, -1.0),
+               "progress": progress_steps, "arrival": arrived}
+    terms = np.empty((len(acted), len(REWARD_TERMS)))
+    for j, term in enumerate(REWARD_TERMS):
+        terms[:, j] = by_name[term]
     np.multiply(terms, acted[:, None], out=terms)
     return terms
