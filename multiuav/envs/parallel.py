@@ -249,8 +249,9 @@ class MultiUAVParallelEnv(ParallelEnv):
         self._dest_m = self._positions_m(self.state.dest)
         self.agents = list(self.possible_agents)
         state = self.state
-        obs = self._observations(state, state.link.rate_bps[self.sim._uav, state.band])
-        infos = self._reset_infos(state)
+        start = self.sim.start_facts(state)
+        obs = self._observations(state, start.rate_bps)
+        infos = self._step_infos(start, self.possible_agents, list(range(self.n_uavs)))
         if self.render_mode == "human":
             self.render()
         return {a: obs[i] for i, a in enumerate(self.agents)}, infos
@@ -408,23 +409,6 @@ class MultiUAVParallelEnv(ParallelEnv):
                         n_switches=n_sw[i], n_failures=n_fail[i])
             infos[a] = info
         return infos
-
-    def _reset_infos(self, state: SimState) -> dict:
-        link = state.link
-        uav = self.sim._uav
-        n = self.n_uavs
-        k = link.serving_cell[uav, state.band]
-        pos = state.pos
-        los = self.sim.radio_map.los[pos[:, 0], pos[:, 1], pos[:, 2], k // self.sim.n_sectors]
-        rate = link.rate_bps[uav, state.band]
-        result = StepResult(
-            acted=np.ones(n, bool), rate_bps=rate, sinr_db=link.sinr_db[uav, state.band],
-            rates_bps=link.rate_bps, serving_cell=k, los=los,
-            failure=rate < self.sim.threshold_bps[state.band], switched=np.zeros(n, bool),
-            blocked=np.zeros(n, bool), terms=np.zeros((n, len(REWARD_TERMS))),
-            reward=np.zeros(n), terminated=np.zeros(n, bool), truncated=np.zeros(n, bool),
-        )
-        return self._step_infos(result, self.possible_agents, list(range(n)))
 
     # ------------------------------------------------------------------ render, misc
     def render(self):

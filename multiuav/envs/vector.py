@@ -185,10 +185,9 @@ class MultiUAVVectorEnv:
         if self.state is None:
             self.state = self.sim.batch_state(self.num_envs)
         self.sim.reset_episodes(self.state, np.arange(self.num_envs), seeds)
-        state = self.state
-        rate = state.link.rate_bps[np.arange(len(state.band)), state.band]
-        obs = self._encode(slice(None), rate, self.num_envs)
-        return obs.reshape(self.num_envs, self.n_uavs, -1), self._start_infos()
+        start = self.sim.start_facts(self.state)
+        obs = self._encode(slice(None), start.rate_bps, self.num_envs)
+        return obs.reshape(self.num_envs, self.n_uavs, -1), self._start_infos(start)
 
     # ------------------------------------------------------------------ step
     def step(self, actions):
@@ -277,26 +276,23 @@ class MultiUAVVectorEnv:
         infos.update(self._state_infos())
         return infos
 
-    def _start_infos(self) -> dict:
+    def _start_infos(self, r: StepResult) -> dict:
         s = self.state
         shape = (self.num_envs, self.n_uavs)
-        idx = np.arange(len(s.band))
-        rate = s.link.rate_bps[idx, s.band]
-        k = s.link.serving_cell[idx, s.band]
-        los = self.sim._los_flat[s.point, k // self._n_sec]
+        k = r.serving_cell
         zeros = np.zeros(shape)
         infos = {
-            "active": s.flying.reshape(shape).copy(), "rate_bps": rate.reshape(shape),
-            "sinr_db": s.link.sinr_db[idx, s.band].reshape(shape), "band": s.band.reshape(shape),
+            "active": r.acted.reshape(shape), "rate_bps": r.rate_bps.reshape(shape),
+            "sinr_db": r.sinr_db.reshape(shape), "band": s.band.reshape(shape),
             "serving_du": (k // self._n_sec).reshape(shape),
-            "serving_sector": (k % self._n_sec).reshape(shape), "los": los.reshape(shape),
-            "failure": (rate < self.sim.threshold_bps[s.band]).reshape(shape),
+            "serving_sector": (k % self._n_sec).reshape(shape), "los": r.los.reshape(shape),
+            "failure": r.failure.reshape(shape),
             "switched": np.zeros(shape, bool), "blocked_move": np.zeros(shape, bool),
         }
         for term in REWARD_TERMS:
             infos[f"reward_{term}"] = zeros
-        infos["rate_bps_sub6"] = s.link.rate_bps[:, 0].reshape(shape)
-        infos["rate_bps_mmwave"] = s.link.rate_bps[:, 1].reshape(shape)
+        infos["rate_bps_sub6"] = r.rates_bps[:, 0].reshape(shape)
+        infos["rate_bps_mmwave"] = r.rates_bps[:, 1].reshape(shape)
         infos.update(self._state_infos())
         return infos
 

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from multiuav.config import N_BANDS, Scenario
+from multiuav.config import BAND_NAMES, N_BANDS, Scenario
 from multiuav.fileio import atomic_write, remove_stale_temps
 from multiuav.physics.channel import shadowing_sigma_db, uma_av_los_probability
 from multiuav.physics.linkbudget import band_mean_rsrp_dbm, db_to_linear, scenario_los
@@ -92,7 +92,7 @@ def radio_map_key_fields(scenario: Scenario) -> dict[str, Any]:
     """The scenario fields the radio map depends on (and nothing else)."""
     bands = {
         name: {f: getattr(band, f) for f in _BAND_PHYSICS_FIELDS}
-        for name, band in zip(("sub6", "mmwave"), scenario.bands, strict=True)
+        for name, band in zip(BAND_NAMES, scenario.bands, strict=True)
     }
     network = scenario.network.to_dict()
     for not_physics in ("interference_scope", "coupling"):  # used per step, not in the map
@@ -164,6 +164,26 @@ class RadioMap:
         out = db_to_linear(self.serving_rsrp_dbm)
         out.setflags(write=False)
         return out
+
+    def point_powers(self, mask: NDArray) -> tuple[NDArray, NDArray]:
+        """Per lattice point and band, for the interference scope ``mask`` (C, C) bool
+        (``linkbudget.interference_mask``): every cell's mean RSRP masked to the interferers of
+        the point's serving cell (N_BANDS, P, C) mW, and the serving cell's RSRP (N_BANDS, P)
+        mW; P = flat lattice points. Read-only, computed once per map and mask and kept on the
+        map (so they live and die with it: every simulator of the map shares them)."""
+        views = self.__dict__.setdefault("_point_powers", {})
+        key = (mask.shape, mask.tobytes())
+        if key not in views:
+            n_points = int(np.prod(self.shape))
+            serving = self.serving_cell.reshape(N_BANDS, n_points).astype(np.intp)
+            rsrp = self.rsrp_mw.reshape(N_BANDS, n_points, -1)
+            interferer = rsrp * mask[serving]
+            signal = np.take_along_axis(self.serving_rsrp_mw.reshape(N_BANDS, n_points, -1),
+                                        serving[..., None], -1)[..., 0]
+            interferer.setflags(write=False)
+            signal.setflags(write=False)
+            views[key] = (interferer, signal)
+        return views[key]
 
     def index_of(self, points_m: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
         """Lattice indices (ix, iy, ih) of positions that must lie on the lattice."""

@@ -37,7 +37,7 @@ from multiuav.physics.scene import du_positions_m, sector_azimuths_deg
 from multiuav.seeding import named_rng
 from multiuav.sim.band_rules import BAND_RULES, BandRule, band_rule, oracle_band, switch_band
 from multiuav.sim.coupling import LinkEvaluation, evaluate
-from multiuav.sim.reward import reward_terms, reward_weights
+from multiuav.sim.reward import REWARD_TERMS, reward_terms, reward_weights
 
 __all__ = ["BAND_POLICIES", "MOVES", "BatchState", "SimState", "Simulator", "StepResult",
            "oracle_band"]
@@ -158,28 +158,6 @@ def _false(n: int) -> NDArray:
     return out
 
 
-_POWERS: dict[tuple[str, bytes], tuple[NDArray, NDArray]] = {}
-
-
-def _per_point_powers(radio_map: RadioMap, mask: NDArray) -> tuple[NDArray, NDArray]:
-    """Per lattice point and band: every cell's mean RSRP masked to the interferers of the
-    serving cell (2, P, C), and the serving cell's RSRP (2, P). Shared by every simulator of
-    one radio map and interference scope in the process (read-only)."""
-    key = (radio_map.key, mask.tobytes())
-    if key not in _POWERS:
-        n_points = int(np.prod(radio_map.shape))
-        serving = radio_map.serving_cell.reshape(N_BANDS, n_points).astype(np.intp)
-        rsrp = radio_map.rsrp_mw.reshape(N_BANDS, n_points, -1)
-        interferer = rsrp * mask[serving]
-        signal = np.take_along_axis(radio_map.serving_rsrp_mw.reshape(N_BANDS, n_points, -1),
-                                    serving[..., None], -1)[..., 0]
-        interferer.setflags(write=False)
-        signal.setflags(write=False)
-        _POWERS.clear()  # keep one scenario's arrays at a time (they are ~70 MB for paper)
-        _POWERS[key] = (interferer, signal)
-    return _POWERS[key]
-
-
 _MOVE_TABLES: dict[tuple[int, int, int], tuple[NDArray, NDArray]] = {}
 
 
@@ -277,7 +255,7 @@ class Simulator:
         _nx, ny, nh = rm.shape
         self._lattice_strides = np.array([ny * nh, nh, 1])
         self._serving_flat = rm.serving_cell.reshape(N_BANDS, n_points).astype(np.intp)
-        self._interferer_flat, self._signal_flat = _per_point_powers(rm, self.mask)
+        self._interferer_flat, self._signal_flat = rm.point_powers(self.mask)
         self._los_flat = rm.los.reshape(n_points, -1)
         # LoS of the link to the serving DU, per band and point (one gather per step).
         self._serving_los_flat = np.take_along_axis(
@@ -361,6 +339,28 @@ class Simulator:
         fading, fading_nlos = self._draw_fading(named_rng(episode_seed, "fading"), fading_out,
                                                 fading_nlos_out)
         return pos, dest, band, fading, fading_nlos
+
+    def start_facts(self, state: SimState | BatchState) -> StepResult:
+        """The link facts at the current positions and bands of every slot, as the
+        :class:`StepResult` of a step that moved nobody (after :meth:`reset` /
+        :meth:`reset_episodes`: the start). ``acted`` is ``state.flying``; rates, SINR,
+        serving cell, LoS and failure are those of ``state.link`` on each slot's band
+        (not masked by ``acted``); switched / blocked / terminated / truncated are False and
+        the reward and its terms 0."""
+        link, band, point = state.link, state.band, state.point
+        n_slots = len(band)
+        uav = _index(n_slots)
+        rate = link.rate_bps[uav, band]
+        serving = link.serving_cell[uav, band]
+        no = _false(n_slots)
+        return StepResult(
+            acted=state.flying.copy(), rate_bps=rate, sinr_db=link.sinr_db[uav, band],
+            rates_bps=link.rate_bps, serving_cell=serving,
+            los=self._los_flat[point, serving // self.n_sectors],
+            failure=rate < self.threshold_bps[band], switched=no, blocked=no,
+            terms=np.zeros((n_slots, len(REWARD_TERMS))), reward=np.zeros(n_slots),
+            terminated=no, truncated=no,
+        )
 
     # ------------------------------------------------------------------ batches
     def batch_state(self, n_episodes: int) -> BatchState:
