@@ -350,10 +350,11 @@ def add_grid_arguments(parser, workers_default: int | None = None) -> None:
                         help="no progress bar or progress messages")
 
 
-def run_grid(cells: Sequence[Cell], cache_dir: str | os.PathLike, backend: str = "local",
-             workers: int | None = None, address: str | None = None, retries: int = 1,
-             progress: bool = True, desc: str = "grid", work_dir: str | os.PathLike | None = None
-             ) -> list[CellResult]:
+def run_grid(  # noqa: C901 - the driver loop: cache, submit, retry, collect in one place
+        cells: Sequence[Cell], cache_dir: str | os.PathLike, backend: str = "local",
+        workers: int | None = None, address: str | None = None, retries: int = 1,
+        progress: bool = True, desc: str = "grid", work_dir: str | os.PathLike | None = None,
+) -> list[CellResult]:
     """Run every cell not yet in ``cache_dir``; return one :class:`CellResult` per cell, in order.
 
     ``work_dir``: where workers compute (default ``<cache_dir>/work``; a Ray worker on another

@@ -226,8 +226,9 @@ def _d(est: Estimate, unit: str = " points") -> str:
     return f"{est.value:+.1f}{unit} [{est.low:+.1f}, {est.high:+.1f}]"
 
 
-def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
-           thresholds: Sequence[str] = ("T1", "T2", "T3")) -> list[Claim]:
+def claims(  # noqa: C901 - one block per claim; issue 11 asks to split it (eval/claims.py)
+        episodes: list[dict], steps: list[dict], n_boot: int = 2000,
+        thresholds: Sequence[str] = ("T1", "T2", "T3")) -> list[Claim]:
     """Each claim of MODEL §12 measured on the records, with a verdict (rule: :data:`RULE`)."""
     out = []
     t_lo, t_hi = thresholds[0], thresholds[-1]

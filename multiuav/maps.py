@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.config import BAND_NAMES, Scenario, merge_overrides
-from multiuav.fileio import save_figure
+from multiuav.fileio import atomic_write_text, save_figure
 from multiuav.physics.channel import noise_power_dbm
 from multiuav.physics.linkbudget import db_to_linear, interference_mask, linear_to_db
 from multiuav.physics.radiomap import RadioMap, get_radio_map
@@ -186,7 +186,7 @@ def write_maps(scenario: Scenario, height_m: float, out_dir: str | os.PathLike,
             "share_below_0db": round(float((sinr < 0).mean()), 4),
         }
     summary["files"] = written
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1))
     return summary
 
 

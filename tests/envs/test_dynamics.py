@@ -172,9 +172,15 @@ def test_bad_actions_raise(actions, match):
 
 
 def test_numpy_integer_actions_are_accepted():
-    env = _env("smart", n_uavs=2)
+    env, plain = _env("smart", n_uavs=2), _env("smart", n_uavs=2)
     env.reset(seed=0)
-    env.step({"uav_0": np.int64(3), "uav_1": np.array(7)})
+    plain.reset(seed=0)
+    got = env.step({"uav_0": np.int64(3), "uav_1": np.array(7)})
+    want = plain.step({"uav_0": 3, "uav_1": 7})
+    assert got[1:] == want[1:]  # rewards, terminations, truncations, infos
+    for agent in want[0]:
+        np.testing.assert_array_equal(got[0][agent], want[0][agent])
+    assert got[4]["uav_1"]["switched"] and not got[4]["uav_0"]["switched"]  # 7 = move 1 + switch
 
 
 def test_action_for_a_finished_agent_raises():
