@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RandomPolicy", "TrainedPolicy", "load_policy"]
+__all__ = ["RandomPolicy", "TrainedPolicy"]
 
 
 class TrainedPolicy:
@@ -63,8 +63,3 @@ class RandomPolicy:
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         n = np.asarray(observation).reshape(-1, np.asarray(observation).shape[-1]).shape[0]
         return self.rng.integers(self.n_actions, size=n), state
-
-
-def load_policy(path: str | Path, checkpoint: str = "final") -> TrainedPolicy:
-    """:meth:`TrainedPolicy.load` (the final model by default)."""
-    return TrainedPolicy.load(path, checkpoint)

@@ -10,8 +10,9 @@ With ``beam = "steered"`` on a band, the serving cell points its beam at the UAV
 azimuth, the azimuth clipped to ±``max_scan_deg``): association
 uses the steered RSRP, interferers (serving nobody) keep the fixed beam (MODEL §5).
 
-The multi-UAV step (time sharing, band activity, fading; MODEL §8) lives in ``multiuav.sim``
-and calls :func:`sinr_from_powers` from here.
+The multi-UAV step (time sharing, band activity, fading; MODEL §8) lives in
+``multiuav.sim.coupling``, on the per-point powers of the radio map
+(:meth:`multiuav.physics.radiomap.RadioMap.point_powers`).
 """
 
 from __future__ import annotations

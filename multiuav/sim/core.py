@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from multiuav.config import N_BANDS, Scenario
 from multiuav.physics.antenna import array_gain_dbi, sector_angles
-from multiuav.physics.channel import noise_power_dbm
+from multiuav.physics.channel import nakagami_power_gain, noise_power_dbm
 from multiuav.physics.linkbudget import db_to_linear, interference_mask
 from multiuav.physics.radiomap import RadioMap, get_radio_map
 from multiuav.physics.scene import du_positions_m, sector_azimuths_deg
@@ -189,7 +189,7 @@ def _gammas(rng: np.random.Generator, ms: NDArray, shape: tuple, out: NDArray | 
     if out is None:
         out = np.empty((*shape[:-2], len(ms), *shape[-2:]))
     for b, m in enumerate(ms):
-        out[..., b, :, :] = rng.gamma(m, 1.0 / m, size=shape)
+        out[..., b, :, :] = nakagami_power_gain(rng, m, size=shape)
     return out
 
 
