@@ -16,7 +16,8 @@ Two parts, each a sha256 per item:
   (replaced by ``<out>`` / ``<cache>`` before hashing). Figures (PNG / PDF) carry matplotlib
   metadata and are not hashed.
 
-``--compare`` prints the items that differ from an earlier fingerprint and exits 1 if any do.
+``--compare`` lists the items that differ from an earlier fingerprint, are missing or are new
+(e.g. a newly registered band rule), and exits 1 if any item differs or is missing.
 """
 
 from __future__ import annotations
@@ -115,11 +116,18 @@ def main(argv=None) -> int:
     if args.compare is None:
         return 0
     before = json.loads(Path(args.compare).read_text())
-    diff = [f"{part}/{k}" for part in fp for k in sorted(set(fp[part]) | set(before.get(part, {})))
-            if fp[part].get(k) != before.get(part, {}).get(k)]
-    n = sum(len(v) for v in fp.values())
-    print(f"{n} items compared, {len(diff)} differ" + "".join(f"\n  {d}" for d in diff))
-    return 1 if diff else 0
+    old = {f"{part}/{k}": v for part, items in before.items() for k, v in items.items()
+           if part in fp}
+    new = {f"{part}/{k}": v for part, items in fp.items() for k, v in items.items()}
+    same = [k for k in new if old.get(k) == new[k]]
+    differ = [k for k in old if k in new and old[k] != new[k]]
+    missing = [k for k in old if k not in new]
+    added = [k for k in new if k not in old]
+    print(f"{len(old)} earlier items: {len(same)} identical, {len(differ)} differ, "
+          f"{len(missing)} missing; {len(added)} new (not in the earlier fingerprint)")
+    for label, keys in (("differs", differ), ("missing", missing), ("new", added)):
+        print("".join(f"  {label}: {k}\n" for k in sorted(keys)), end="")
+    return 1 if differ or missing else 0
 
 
 if __name__ == "__main__":

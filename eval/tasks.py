@@ -246,13 +246,13 @@ def bound_eval(spec: dict, out_dir: Path) -> dict:
     Along each shortest-path trajectory the rates of both bands are known every step (with one
     UAV they do not depend on the band flown). A step fails for *every* band-switch method on
     that path exactly when both bands are below their thresholds, so that fraction is the least
-    any band rule can reach there. The rule recorded here reaches it with few switches: keep the
-    current band while it meets its threshold, else take the other band if that one does.
-    Spec as :func:`scripted_eval` (its ``band_policy`` is ignored).
+    any band rule can reach there. The band rule ``first_fit`` (:mod:`multiuav.sim.band_rules`)
+    reaches it with few switches: keep the current band while it meets its threshold, else take
+    the other band if that one does; flown from sub-6. Spec as :func:`scripted_eval` (its
+    ``band_policy`` is ignored).
     """
     from eval.rollouts import EpisodeRecord
     from multiuav.config import BAND_NAMES
-    from multiuav.envs.parallel import RATE_INFO_KEYS
     from multiuav.physics.radiomap import radio_map_key
     from multiuav.policies import ShortestPathPolicy
 
@@ -260,27 +260,24 @@ def bound_eval(spec: dict, out_dir: Path) -> dict:
     if int(spec.get("n_uavs", 1)) != 1:
         raise ValueError("bound_eval is exact for one UAV only (with N > 1 the rates depend on "
                          "the other UAVs' bands)")
-    env = multiuav.parallel_env(spec.get("scenario", "paper"), band_policy="sub6",
+    env = multiuav.parallel_env(spec.get("scenario", "paper"), band_policy="first_fit",
                                 threshold=spec.get("threshold"), **spec.get("overrides", {}))
     policy = ShortestPathPolicy(env.scenario, env.obs_codec.features)
-    thresholds = dict(zip(("sub6", "mmwave"), env.scenario.threshold_bps, strict=True))
+    mmwave = BAND_NAMES.index("mmwave")
     method = spec.get("method", "shortest path + per-step best band (bound)")
     key = f"{radio_map_key(env.scenario)[:12]}-{env.scenario.threshold}-bound"
     records = []
     for seed in _seeds(spec.get("seeds", [EVAL_SEED_BASE, 100])):
-        obs, _ = env.reset(seed=seed)
-        band, steps, failures, switches, rate_sum, on_mmwave = "sub6", 0, 0, 0, 0.0, 0
+        obs, _ = env.reset(seed=seed, options={"band": {"uav_0": "sub6"}})
+        steps, failures, switches, rate_sum, on_mmwave = 0, 0, 0, 0.0, 0
         while env.agents:
             actions, _ = policy.predict(obs["uav_0"][None])
             obs, _, _, _, infos = env.step({"uav_0": int(actions[0])})
             info = infos["uav_0"]
-            rates = dict(zip(BAND_NAMES, (info[k] for k in RATE_INFO_KEYS), strict=True))
-            other = "mmwave" if band == "sub6" else "sub6"
-            if rates[band] < thresholds[band] and rates[other] >= thresholds[other]:
-                band, switches = other, switches + 1
-            failures += rates[band] < thresholds[band]
-            rate_sum += rates[band]
-            on_mmwave += band == "mmwave"
+            switches += info["switched"]
+            failures += info["failure"]
+            rate_sum += info["rate_bps"]
+            on_mmwave += info["band"] == mmwave
             steps += 1
         records.append(EpisodeRecord(
             scenario=env.scenario.name, scenario_key=key, policy=method, band_policy="bound",

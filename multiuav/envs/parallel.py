@@ -55,13 +55,15 @@ class MultiUAVParallelEnv(ParallelEnv):
 
     Action space
         ``band_policy="smart"``: ``Discrete(12)``, move = a mod 6, switch = a div 6.
-        ``blind`` / ``optimal`` / ``max_rate`` / ``sub6`` / ``mmwave``: ``Discrete(6)``, the move
-        only; the band follows the policy (blind: switch for the next step after a failure;
-        optimal: the failure-aware oracle — with both instantaneous rates at the new position
-        known, keep the current band if it meets its threshold, else the other band if that one
-        does, else the band with the higher R / R_TH; max_rate: each step the band with the
-        higher instantaneous rate; both with the other UAVs' bands held fixed; sub6 / mmwave:
-        never switch). Moves: 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down. A move that would leave the
+        ``blind`` / ``optimal`` / ``max_rate`` / ``sub6`` / ``mmwave`` / ``first_fit``:
+        ``Discrete(6)``, the move only; the band follows the policy (blind: switch for the next
+        step after a failure; optimal: the failure-aware oracle — with both instantaneous rates
+        at the new position known, keep the current band if it meets its threshold, else the
+        other band if that one does, else the band with the higher R / R_TH; max_rate: each step
+        the band with the higher instantaneous rate; first_fit: the oracle without its last
+        clause (both fail: keep); all three with the other UAVs' bands held fixed; sub6 / mmwave:
+        never switch). Each policy is a rule of :mod:`multiuav.sim.band_rules`. Moves: 0 +x,
+        1 −x, 2 +y, 3 −y, 4 up, 5 down. A move that would leave the
         area or the height band leaves the UAV in place (``blocked_move`` in info).
 
     Observation space

@@ -8,7 +8,7 @@ points of the step (MODEL §10 order):
    switch request; ``blind``: the switch pending since last step's failure);
 2. :meth:`BandRule.after_link`: once the links at the new positions are known, the UAVs that
    change band for this step (``optimal``: the failure-aware oracle; ``max_rate``: the band
-   with the higher rate);
+   with the higher rate; ``first_fit``: the other band when only it meets its threshold);
 
 and, after the failure is known, :meth:`BandRule.pending_after` sets the switch pending for the
 next step. Class attributes say what the agent sees and does: ``switch_actions`` (1: the
@@ -185,3 +185,20 @@ class MmWave(BandRule):
 
     name = "mmwave"
     fixed_band = BAND_NAMES.index("mmwave")
+
+
+@register
+class FirstFit(BandRule):
+    """Keep the band while it meets its threshold, else take the other band if that one does
+    (else keep). With one UAV along a given path it fails exactly when both bands are below
+    their thresholds, the fewest failures any band rule can reach there, with few switches
+    (``eval.tasks.bound_eval`` flies it on the shortest path). With N > 1 it is a heuristic:
+    the rates depend on the other UAVs' bands."""
+
+    name = "first_fit"
+
+    def after_link(self, rates_bps, band, threshold_bps, acted):
+        uav = np.arange(len(band))
+        other = other_band(band)
+        return acted & (rates_bps[uav, band] < threshold_bps[band]) \
+            & (rates_bps[uav, other] >= threshold_bps[other])

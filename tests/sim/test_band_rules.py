@@ -18,8 +18,9 @@ BAND = np.array([0, 1, 0, 0])
 
 
 def test_registry_holds_the_six_policies_in_order():
-    assert BAND_POLICIES == ("smart", "blind", "optimal", "max_rate", "sub6", "mmwave")
-    assert tuple(BAND_RULES)[:6] == BAND_POLICIES
+    assert BAND_POLICIES == ("smart", "blind", "optimal", "max_rate", "sub6", "mmwave",
+                             "first_fit")
+    assert tuple(BAND_RULES)[:7] == BAND_POLICIES
     with pytest.raises(ValueError, match="band_policy must be one of"):
         band_rule("greedy")
     with pytest.raises(TypeError, match="subclass BandRule"):
@@ -53,6 +54,9 @@ def test_optimal_and_max_rate_choose_after_the_link():
     # max-rate: mmWave on UAV 2 although it is further below its threshold; UAV 3 did not act
     np.testing.assert_array_equal(band_rule("max_rate").after_link(rates, BAND, TH, ACTED),
                                   [True, True, True, False])
+    # first-fit: only where the band fails and the other passes (UAV 2: both fail, kept)
+    np.testing.assert_array_equal(band_rule("first_fit").after_link(rates, BAND, TH, ACTED),
+                                  [True, False, False, False])
 
 
 @pytest.mark.parametrize("name", ["sub6", "mmwave"])
