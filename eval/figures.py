@@ -1,6 +1,6 @@
 """The paper's figures, each one pure function from records to a matplotlib Figure.
 
-Inputs are the dicts (or dataclasses) of :mod:`eval.rollouts` and estimates of
+Inputs are the dicts (or dataclasses) of :mod:`multiuav.evaluation` and estimates of
 :mod:`eval.metrics`; nothing here runs a simulation.
 """
 

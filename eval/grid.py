@@ -536,30 +536,9 @@ def _run_ray(cells, todo, settle, scratch, bar, workers, address) -> None:
 # --------------------------------------------------------------------------- self-check cells
 
 
-def selfcheck_cell(spec: dict, out_dir: Path) -> dict:
-    """A cheap, deterministic cell for checking a backend (``python -m eval.grid``): a scripted
-    rollout on ``tiny``. ``spec["fail_first"]`` / ``spec["crash_first"]``: path of a marker file;
-    the first attempt creates it and raises / kills its worker process (to exercise retries);
-    ``spec["always_fail"]``: every attempt raises; ``spec["pid_file"]`` / ``spec["sleep_s"]``:
-    write the worker's PID there / sleep first (to exercise locks and killed drivers)."""
-    marker = spec.get("fail_first")
-    if marker and not Path(marker).exists():
-        Path(marker).write_text("failed once\n")
-        raise RuntimeError(f"selfcheck: deliberate failure of the first attempt ({marker})")
-    marker = spec.get("crash_first")
-    if marker and not Path(marker).exists():
-        Path(marker).write_text("crashed once\n")
-        os._exit(3)  # the worker process dies without a word
-    if spec.get("always_fail"):
-        raise RuntimeError("selfcheck: deliberate failure")
-    if spec.get("pid_file"):
-        Path(spec["pid_file"]).write_text(str(os.getpid()))
-    time.sleep(float(spec.get("sleep_s", 0.0)))
-    from eval.tasks import scripted_eval
-
-    return scripted_eval({"scenario": "tiny", "band_policy": spec.get("band_policy", "blind"),
-                          "threshold": spec.get("threshold", "T1"),
-                          "seeds": [spec.get("seed", 0), spec.get("episodes", 3)]}, out_dir)
+#: The cell ``python -m eval.grid`` runs to check a backend (the grid engine imports no cell
+#: function: it resolves "module:function" names in the worker).
+SELFCHECK_CELL = "eval.tasks:selfcheck_cell"
 
 
 def noop_cell(spec: dict, out_dir: Path) -> dict:
@@ -577,7 +556,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--cells", type=int, default=8)
     parser.add_argument("--cache", default=None, help="cache folder (default: a temporary one)")
     args = parser.parse_args(argv)
-    cells = [Cell("eval.grid:selfcheck_cell", {"seed": 10 * k, "band_policy": bp},
+    cells = [Cell(SELFCHECK_CELL, {"seed": 10 * k, "band_policy": bp},
                   f"selfcheck {bp} {k}")
              for k in range(args.cells // 2) for bp in ("blind", "optimal")]
     with tempfile.TemporaryDirectory() as tmp:

@@ -27,8 +27,8 @@ import numpy as np
 
 import multiuav
 from eval.metrics import bootstrap_ci
-from eval.rollouts import rollout
 from multiuav.config import BAND_NAMES
+from multiuav.evaluation import rollout
 from multiuav.optimum import OBJECTIVES, OPTIMUM_FEATURES, OPTIMUM_POLICIES, OptimumPolicy, solve
 from multiuav.optimum.costs import DEFAULT_NODES
 

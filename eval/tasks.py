@@ -1,6 +1,7 @@
 """The grid's cell functions: evaluate a scripted baseline, or train a model and evaluate it.
 
-Both write ``episodes.csv`` (one row per episode and agent: :class:`eval.rollouts.EpisodeRecord`
+Both write ``episodes.csv`` (one row per episode and agent:
+:class:`multiuav.evaluation.EpisodeRecord`
 plus ``method``, ``eval``, ``trained_n_uavs`` and ``coupling``) and ``steps.csv`` (the traced
 episodes step by step) and return a small JSON summary (see :mod:`eval.grid`).
 
@@ -38,7 +39,7 @@ from multiuav.fileio import atomic_write_text
 from multiuav.seeding import TRAINING_SEED_MIN
 
 __all__ = ["EVAL_SEED_BASE", "bound_eval", "collect", "optimum_eval", "read_csv", "run_cells",
-           "run_manifest", "scripted_eval", "train_eval", "write_csv"]
+           "run_manifest", "scripted_eval", "selfcheck_cell", "train_eval", "write_csv"]
 
 EVAL_SEED_BASE = 2_000_000
 
@@ -176,7 +177,7 @@ def run_manifest(results, command: str, backend: str, workers, started: float,
 
 def scripted_eval(spec: dict, out_dir: Path) -> dict:
     """The shortest lattice path flown with ``spec["band_policy"]`` (no learning)."""
-    from eval.rollouts import rollout
+    from multiuav.evaluation import rollout
     from multiuav.policies import ShortestPathPolicy
 
     started = time.perf_counter()
@@ -202,7 +203,7 @@ def scripted_eval(spec: dict, out_dir: Path) -> dict:
 def train_eval(spec: dict, out_dir: Path) -> dict:
     """Train ``spec["train"]`` (resuming a run left in ``out_dir``) and evaluate the final model
     on every entry of ``spec["evals"]``."""
-    from eval.rollouts import rollout
+    from multiuav.evaluation import rollout
     from train.config import TrainConfig
     from train.policy import TrainedPolicy
     from train.run import make_env_fn, train
@@ -251,8 +252,8 @@ def bound_eval(spec: dict, out_dir: Path) -> dict:
     the other band if that one does; flown from sub-6. Spec as :func:`scripted_eval` (its
     ``band_policy`` is ignored).
     """
-    from eval.rollouts import EpisodeRecord
     from multiuav.config import BAND_NAMES
+    from multiuav.evaluation import EpisodeRecord
     from multiuav.physics.radiomap import radio_map_key
     from multiuav.policies import ShortestPathPolicy
 
@@ -324,3 +325,28 @@ def optimum_eval(spec: dict, out_dir: Path) -> dict:
     return {"files": ["episodes.csv", "steps.csv"], "kind": "optimum", "method": method,
             "n_episode_rows": len(rows), "expected_return": info["expected_return"],
             "solve": info["solve"], "wall_s": time.perf_counter() - started}
+
+
+def selfcheck_cell(spec: dict, out_dir: Path) -> dict:
+    """A cheap, deterministic cell for checking a backend (``python -m eval.grid`` runs it,
+    :data:`eval.grid.SELFCHECK_CELL`): a scripted rollout on ``tiny``. ``spec["fail_first"]`` /
+    ``spec["crash_first"]``: path of a marker file;
+    the first attempt creates it and raises / kills its worker process (to exercise retries);
+    ``spec["always_fail"]``: every attempt raises; ``spec["pid_file"]`` / ``spec["sleep_s"]``:
+    write the worker's PID there / sleep first (to exercise locks and killed drivers)."""
+    marker = spec.get("fail_first")
+    if marker and not Path(marker).exists():
+        Path(marker).write_text("failed once\n")
+        raise RuntimeError(f"selfcheck: deliberate failure of the first attempt ({marker})")
+    marker = spec.get("crash_first")
+    if marker and not Path(marker).exists():
+        Path(marker).write_text("crashed once\n")
+        os._exit(3)  # the worker process dies without a word
+    if spec.get("always_fail"):
+        raise RuntimeError("selfcheck: deliberate failure")
+    if spec.get("pid_file"):
+        Path(spec["pid_file"]).write_text(str(os.getpid()))
+    time.sleep(float(spec.get("sleep_s", 0.0)))
+    return scripted_eval({"scenario": "tiny", "band_policy": spec.get("band_policy", "blind"),
+                          "threshold": spec.get("threshold", "T1"),
+                          "seeds": [spec.get("seed", 0), spec.get("episodes", 3)]}, out_dir)

@@ -81,8 +81,8 @@ class EvalResult:
 
 def evaluate_greedy(policy, env_fn, seeds) -> EvalResult:
     """Run ``policy.predict(obs, deterministic=True)`` on each seed (all agents of an episode in
-    one batch: one shared network), through :func:`eval.rollouts.rollout`."""
-    from eval.rollouts import rollout
+    one batch: one shared network), through :func:`multiuav.evaluation.rollout`."""
+    from multiuav.evaluation import rollout
 
     records, _ = rollout(policy, env_fn, seeds, policy_name="greedy")
     n = len(records)

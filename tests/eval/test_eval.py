@@ -22,7 +22,7 @@ from eval.metrics import (
     jain_index,
     summarise,
 )
-from eval.rollouts import rollout
+from multiuav.evaluation import rollout
 from multiuav.policies import ShortestPathPolicy
 
 

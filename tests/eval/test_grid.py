@@ -16,7 +16,7 @@ SEEDS = (0, 7, 30)
 
 
 def _small_grid(tmp_path, with_training: bool = True) -> list[Cell]:
-    cells = [Cell("eval.grid:selfcheck_cell", {"seed": s, "band_policy": bp, "episodes": 2},
+    cells = [Cell("eval.tasks:selfcheck_cell", {"seed": s, "band_policy": bp, "episodes": 2},
                   f"scripted {bp} {s}") for s in SEEDS for bp in ("blind", "optimal")]
     if with_training:
         from train.config import TrainConfig
@@ -61,8 +61,8 @@ def test_local_processes_give_the_serial_results_and_cache_them(tmp_path, capsys
 @pytest.mark.parametrize("backend", ["serial", "local"])
 def test_a_raising_cell_is_retried_once(tmp_path, backend, capsys):
     marker = tmp_path / "marker"
-    cells = [Cell("eval.grid:selfcheck_cell", {"fail_first": str(marker), "episodes": 1}, "flaky"),
-             Cell("eval.grid:selfcheck_cell", {"seed": 5, "episodes": 1}, "fine")]
+    cells = [Cell("eval.tasks:selfcheck_cell", {"fail_first": str(marker), "episodes": 1}, "flaky"),
+             Cell("eval.tasks:selfcheck_cell", {"seed": 5, "episodes": 1}, "fine")]
     results = run_grid(cells, tmp_path / "cache", backend=backend, workers=2, progress=False)
     assert [r.status for r in results] == ["done", "done"]
     assert results[0].attempts == 2 and results[1].attempts == 1
@@ -70,8 +70,8 @@ def test_a_raising_cell_is_retried_once(tmp_path, backend, capsys):
 
 
 def test_a_failing_cell_is_reported_not_dropped(tmp_path, capsys):
-    cells = [Cell("eval.grid:selfcheck_cell", {"always_fail": True}, "broken"),
-             Cell("eval.grid:selfcheck_cell", {"seed": 5, "episodes": 1}, "fine")]
+    cells = [Cell("eval.tasks:selfcheck_cell", {"always_fail": True}, "broken"),
+             Cell("eval.tasks:selfcheck_cell", {"seed": 5, "episodes": 1}, "fine")]
     results = run_grid(cells, tmp_path / "cache", backend="local", workers=2, progress=False)
     assert [r.status for r in results] == ["failed", "done"]
     assert results[0].attempts == 2
@@ -85,9 +85,9 @@ def test_a_failing_cell_is_reported_not_dropped(tmp_path, capsys):
 
 def test_a_dying_worker_is_retried(tmp_path):
     marker = tmp_path / "marker"
-    cells = [Cell("eval.grid:selfcheck_cell", {"crash_first": str(marker), "episodes": 1},
+    cells = [Cell("eval.tasks:selfcheck_cell", {"crash_first": str(marker), "episodes": 1},
                   "crashes once"),
-             Cell("eval.grid:selfcheck_cell", {"seed": 9, "episodes": 1}, "fine")]
+             Cell("eval.tasks:selfcheck_cell", {"seed": 9, "episodes": 1}, "fine")]
     results = run_grid(cells, tmp_path / "cache", backend="local", workers=2, progress=False)
     assert [r.status for r in results] == ["done", "done"]
     assert results[0].attempts == 2
@@ -105,7 +105,7 @@ def test_corrupt_cache_cell_is_recomputed(tmp_path, capsys):
 
 
 def test_cached_files_that_do_not_match_their_records_are_recomputed(tmp_path, capsys):
-    cells = [Cell("eval.grid:selfcheck_cell", {"seed": 3, "episodes": 2}, "edited cell")]
+    cells = [Cell("eval.tasks:selfcheck_cell", {"seed": 3, "episodes": 2}, "edited cell")]
     (first,) = run_grid(cells, tmp_path, backend="serial", progress=False)
     episodes = first.directory / "episodes.csv"
     good = episodes.read_bytes()
@@ -159,7 +159,7 @@ def test_ray_backend_gives_the_same_results(tmp_path, capsys):
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'multiuav[ray]')")
     cells = _small_grid(tmp_path)
     marker = tmp_path / "marker"
-    flaky = Cell("eval.grid:selfcheck_cell", {"fail_first": str(marker), "episodes": 1},
+    flaky = Cell("eval.tasks:selfcheck_cell", {"fail_first": str(marker), "episodes": 1},
                  "flaky")
     serial = run_grid(cells, tmp_path / "serial", backend="serial", progress=False)
     on_ray = run_grid([*cells, flaky], tmp_path / "ray", backend="ray", workers=2,
@@ -217,7 +217,7 @@ def test_workers_die_with_a_killed_driver(tmp_path):
 
     pid_file = tmp_path / "worker.pid"
     code = ("from eval.grid import Cell, run_grid\n"
-            f"run_grid([Cell('eval.grid:selfcheck_cell', {{'pid_file': {str(pid_file)!r}, "
+            f"run_grid([Cell('eval.tasks:selfcheck_cell', {{'pid_file': {str(pid_file)!r}, "
             f"'sleep_s': 60}})], {str(tmp_path / 'cache')!r}, backend='local', workers=2, "
             "progress=False)\n")
     driver = subprocess.Popen([sys.executable, "-c", code])
@@ -274,7 +274,7 @@ def test_eta_learns_per_cell_kind_and_ignores_cached_cells():
 
 def test_one_cell_of_each_kind_runs_first(tmp_path, monkeypatch):
     cells = [Cell("eval.grid:noop_cell", {"i": i}, f"n{i}") for i in range(3)]
-    cells += [Cell("eval.grid:selfcheck_cell", {"seed": 0, "episodes": 1}, "s0")]
+    cells += [Cell("eval.tasks:selfcheck_cell", {"seed": 0, "episodes": 1}, "s0")]
     order = []
     import eval.grid as grid
 
@@ -286,4 +286,4 @@ def test_one_cell_of_each_kind_runs_first(tmp_path, monkeypatch):
 
     monkeypatch.setattr(grid, "execute_cell", spy)
     run_grid(cells, tmp_path, backend="serial", progress=False)
-    assert order[:2] == ["eval.grid:noop_cell", "eval.grid:selfcheck_cell"]
+    assert order[:2] == ["eval.grid:noop_cell", "eval.tasks:selfcheck_cell"]

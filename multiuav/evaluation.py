@@ -1,5 +1,9 @@
 """Rollouts: any policy on fixed evaluation seeds, with common random numbers, as tidy records.
 
+Below both ``train`` and ``eval`` (each imports it; it imports neither): a :class:`Policy` is
+anything with SB3's ``predict`` (``PolicyPredictor``): a trained model, a scripted policy, an
+exact optimum.
+
 Every policy sees the same starts, destinations and fading streams on the same episode seed: the
 env draws them from the seed alone (starts from ``named_rng(seed, "starts")``, the fading of every
 link of all N UAV slots and every step from ``named_rng(seed, "fading")`` at reset), so they do
@@ -14,6 +18,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -21,10 +26,20 @@ from multiuav.config import BAND_NAMES
 from multiuav.envs.parallel import RATE_INFO_KEYS
 from multiuav.physics.radiomap import radio_map_key
 
-__all__ = ["EpisodeRecord", "StepRecord", "rollout"]
+__all__ = ["EpisodeRecord", "Policy", "StepRecord", "rollout"]
 
 MMWAVE = BAND_NAMES.index("mmwave")
 RATE_SUB6, RATE_MMWAVE = RATE_INFO_KEYS
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What :func:`rollout` flies (the shape of SB3's ``PolicyPredictor``)."""
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = False) -> tuple[np.ndarray, Any]:
+        """(n, obs_size) observations of the live agents -> ((n,) actions, state)."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -78,7 +93,7 @@ class StepRecord:
 
 
 def rollout(
-    policy,
+    policy: Policy,
     env_fn: Callable,
     seeds: Iterable[int],
     policy_name: str,
