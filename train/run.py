@@ -66,12 +66,14 @@ def make_env_fn(config: TrainConfig):
 
 @dataclass(frozen=True)
 class EvalResult:
-    """Greedy evaluation over fixed seeds (per agent-episode averages)."""
+    """Greedy evaluation over fixed seeds (per agent-episode averages). ``mean_steps``: moves
+    per agent-episode, arrived or not (``eval.metrics``' ``mission_steps`` is the mean over the
+    arrived episodes only; this was called ``mission_steps`` before)."""
 
     arrival_rate: float
     failure_pct: float
     switches: float
-    mission_steps: float
+    mean_steps: float
     episode_return: float
     n_agent_episodes: int
 
@@ -90,7 +92,7 @@ def evaluate_greedy(policy, env_fn, seeds) -> EvalResult:
     return EvalResult(
         arrival_rate=sum(r.arrived for r in records) / n,
         failure_pct=100.0 * sum(r.failures for r in records) / max(steps, 1),
-        switches=sum(r.switches for r in records) / n, mission_steps=steps / n,
+        switches=sum(r.switches for r in records) / n, mean_steps=steps / n,
         episode_return=float(np.mean([r.episode_return for r in records])),
         n_agent_episodes=n,
     )
@@ -531,7 +533,7 @@ def summary(run_dir: str | os.PathLike) -> str:
                       f"  best   {line(best)}  -> {run_dir / 'best_model.zip'}"])
 
 
-_EVAL_FIELDS = ("timesteps", "arrival_rate", "failure_pct", "switches", "mission_steps",
+_EVAL_FIELDS = ("timesteps", "arrival_rate", "failure_pct", "switches", "mean_steps",
                 "episode_return", "n_agent_episodes", "wall_s", "exploration_rate")
 
 
@@ -545,4 +547,8 @@ def _read_eval_csv(path: Path) -> list[dict]:
     if not path.exists():
         return []
     with path.open() as fh:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+        rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+    for row in rows:  # runs written before the rename keep resuming
+        if "mission_steps" in row:
+            row["mean_steps"] = row.pop("mission_steps")
+    return rows
