@@ -26,7 +26,6 @@ paper configurations reach 100 % greedy arrival), 200 evaluation episodes.
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import os
 import shlex
@@ -39,15 +38,13 @@ from pathlib import Path
 
 import numpy as np
 
+from eval.claims import RULE, Claim, ClaimData
+from eval.claims import claims as measure_claims
 from eval.grid import Cell, GridFailed, add_grid_arguments
 from eval.metrics import (
     Estimate,
     add_gap_columns,
-    bootstrap_ci,
-    bootstrap_contrast,
-    bootstrap_diff,
     fmt_ci,
-    group_by,
     summary_table,
 )
 from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
@@ -205,199 +202,13 @@ def summary_markdown(rows: list[dict], label: str) -> str:
 # --------------------------------------------------------------------------- claims
 
 
-@dataclass(frozen=True)
-class Claim:
-    figure: str
-    text: str
-    verdict: str  # "holds", "does not hold", "mixed"
-    evidence: str
-
-
-def _verdict_less(est: Estimate) -> str:
-    """Verdict for 'a < b' from the CI of a − b."""
-    if est.high < 0:
-        return "holds"
-    if est.low > 0:
-        return "does not hold"
-    return "mixed"
-
-
-def _d(est: Estimate, unit: str = " points") -> str:
-    return f"{est.value:+.1f}{unit} [{est.low:+.1f}, {est.high:+.1f}]"
-
-
-def claims(  # noqa: C901 - one block per claim; issue 11 asks to split it (eval/claims.py)
-        episodes: list[dict], steps: list[dict], n_boot: int = 2000,
-        thresholds: Sequence[str] = ("T1", "T2", "T3")) -> list[Claim]:
-    """Each claim of MODEL §12 measured on the records, with a verdict (rule: :data:`RULE`)."""
-    out = []
-    t_lo, t_hi = thresholds[0], thresholds[-1]
-    grouped = group_by(episodes, ("method", "threshold"))
-
-    def recs(method, threshold):
-        return grouped.get((method, threshold), [])
-
-    # Fig. 1a: rates along every traced trajectory (each path on its own).
-    paths: dict[tuple, list[dict]] = {}
-    for s in steps:
-        paths.setdefault((s["method"], s["threshold"], s.get("training_seed"),
-                          s["episode_seed"], s["agent"]), []).append(s)
-    if paths:
-        def db(rows, band):
-            return 10 * np.log10(np.maximum([r[f"rate_{band}_bps"] for r in rows], 1.0))
-
-        change = {b: np.concatenate([np.diff(db(p, b)) for p in paths.values()])
-                  for b in ("sub6", "mmwave")}
-        ratio = np.concatenate([db(p, "mmwave") - db(p, "sub6") for p in paths.values()])
-        drop = {b: float(np.percentile(change[b], 1)) for b in change}
-        hi, lo = float(np.percentile(ratio, 99)), float(np.percentile(ratio, 1))
-        parts = ["holds" if ok else "does not hold"
-                 for ok in (drop["sub6"] <= -10, drop["mmwave"] <= -10, hi >= 10, lo <= -10)]
-        verdict = _combine(parts)
-        named = ", ".join(f"{name} {p}" for name, p in zip(
-            ("sub-6 drops", "mmWave drops", "mmWave far higher", "mmWave far lower"), parts,
-            strict=True))
-        out.append(Claim(
-            "Fig. 1a", "along one trajectory both rates drop suddenly; mmWave swings between far "
-            "higher and far lower values than sub-6", verdict,
-            f"{len(paths)} traced trajectories, {len(ratio)} steps. Sudden drops (1st percentile "
-            f"of the step-to-step rate change; rule ≤ −10 dB): sub-6 {drop['sub6']:.1f} dB, "
-            f"mmWave {drop['mmwave']:.1f} dB. mmWave / sub-6 rate (rule: 99th percentile ≥ "
-            f"+10 dB and 1st ≤ −10 dB): 99th {hi:+.1f} dB, 1st {lo:+.1f} dB; mmWave below "
-            f"sub-6 on {100 * float((ratio < 0).mean()):.0f} % of steps. Parts: {named}"))
-
-    # Fig. 1b: one band only, failures grow with the threshold.
-    parts, evidence = [], []
-    for band in ("sub6", "mmwave"):
-        method = method_name(band, True)
-        for a, b in itertools.pairwise(thresholds):
-            ra, rb = recs(method, a), recs(method, b)
-            if not ra or not rb:
-                continue
-            growth = bootstrap_diff(rb, ra, "failure_pct", n_boot=n_boot)
-            if _thresholds_equal(band, a, b):
-                evidence.append(f"{band} {a}→{b}: same threshold, {_d(growth)} (expected 0, "
-                                "not a part)")
-                continue
-            parts.append(_verdict_less(_negate(growth)))
-            evidence.append(f"{band} {a}→{b}: {_d(growth)} → {parts[-1]}")
-    if parts:
-        out.append(Claim("Fig. 1b", "with one band only and no switching, the % of steps in radio "
-                         "failure grows with the threshold, at both bands", _combine(parts),
-                         "change in % failures on the shortest path: " + "; ".join(evidence)))
-
-    # Fig. 2a.
-    if recs("smart", t_lo) and recs("blind", t_lo):
-        est = bootstrap_diff(recs("smart", t_lo), recs("blind", t_lo), "failure_pct",
-                             n_boot=n_boot)
-        verdict = ("holds" if est.low >= -3 and est.high <= 3 else
-                   "does not hold" if est.low > 3 or est.high < -3 else "mixed")
-        out.append(Claim("Fig. 2a", f"at {t_lo} smart ≈ blind", verdict,
-                         f"smart − blind at {t_lo}: {_d(est)} (≈: CI within ±3 points)"))
-    if all(recs(m, t) for m in ("smart", "blind") for t in (t_lo, t_hi)):
-        growth = {m: bootstrap_diff(recs(m, t_hi), recs(m, t_lo), "failure_pct", n_boot=n_boot)
-                  for m in ("smart", "blind")}
-        # (smart_hi − smart_lo) − (blind_hi − blind_lo), the common episodes resampled jointly
-        joint = bootstrap_contrast([recs(m, t) for m in ("smart", "blind") for t in (t_hi, t_lo)],
-                                   [1.0, -1.0, -1.0, 1.0], "failure_pct", n_boot=n_boot, seed=1)
-        out.append(Claim(
-            "Fig. 2a", f"as the threshold grows, blind's failures grow more than smart's "
-            f"({t_lo}→{t_hi})", _verdict_less(joint),
-            f"growth of % failures {t_lo}→{t_hi}: smart {_d(growth['smart'])}, blind "
-            f"{_d(growth['blind'])}; smart's growth − blind's: {_d(joint)} (claimed < 0)"))
-    lower = []
-    evidence = []
-    for t in thresholds:
-        for other in ("smart", "blind"):
-            if recs("optimal", t) and recs(other, t):
-                est = bootstrap_diff(recs("optimal", t), recs(other, t), "failure_pct",
-                                     n_boot=n_boot)
-                lower.append(_verdict_less(est))
-                evidence.append(f"optimal − {other} at {t}: {_d(est)} → {lower[-1]}")
-    bound = [f"{t} {bootstrap_ci(recs(BOUND, t), 'failure_pct', n_boot=n_boot)} %"
-             for t in thresholds if recs(BOUND, t)]
-    if lower and bound:
-        evidence.append("for reference, the per-step best band on the shortest path fails in "
-                        + ", ".join(bound))
-    if lower:
-        out.append(Claim("Fig. 2a", "optimal is the lower bound (fewest failures at every "
-                         "threshold)", _combine(lower), "; ".join(evidence)))
-
-    # Investigations: variants of smart against blind (and against smart) at every threshold.
-    variants = sorted({r["method"] for r in episodes} - set(METHODS)
-                      - {method_name(p, True) for p in SCRIPTED} - {BOUND})
-    for variant in variants:
-        parts, evidence = [], []
-        for t in thresholds:
-            if recs(variant, t) and recs("blind", t) and recs("smart", t):
-                vs_blind = bootstrap_diff(recs(variant, t), recs("blind", t), "failure_pct",
-                                          n_boot=n_boot)
-                vs_smart = bootstrap_diff(recs(variant, t), recs("smart", t), "failure_pct",
-                                          n_boot=n_boot)
-                arrival = bootstrap_ci(recs(variant, t), "arrival_rate", n_boot=n_boot)
-                # Failing less by not flying to the destination is not a better band policy.
-                parts.append(_verdict_less(vs_blind) if arrival.value >= 0.95
-                             else "does not hold")
-                evidence.append(f"{t}: arrival {arrival}, − blind {_d(vs_blind)}, − smart "
-                                f"{_d(vs_smart)} → {parts[-1]}")
-        if parts:
-            out.append(Claim("investigation", f"{variant} completes its missions (≥ 95 % "
-                             "arrival) and fails less than blind", _combine(parts),
-                             "; ".join(evidence)))
-
-    # Fig. 2b.
-    if recs("smart", t_hi) and recs("blind", t_hi):
-        est = bootstrap_diff(recs("smart", t_hi), recs("blind", t_hi), "switches", n_boot=n_boot)
-        blind = bootstrap_ci(recs("blind", t_hi), "switches", n_boot=n_boot)
-        smart = bootstrap_ci(recs("smart", t_hi), "switches", n_boot=n_boot)
-        out.append(Claim("Fig. 2b", f"at {t_hi} smart switches markedly less than blind",
-                         _verdict_less(est),
-                         f"switches per episode at {t_hi}: smart {smart}, blind {blind}; "
-                         f"smart − blind {_d(est, '')}"))
-    return out
-
-
-def _thresholds_equal(band: str, a: str, b: str) -> bool:
-    from multiuav.config import PAPER_THRESHOLDS
-
-    table = {t.name: t for t in PAPER_THRESHOLDS}
-    if a not in table or b not in table:
-        return False
-    attr = "sub6_bps" if band == "sub6" else "mmwave_bps"
-    return getattr(table[a], attr) == getattr(table[b], attr)
-
-
-def _negate(est: Estimate) -> Estimate:
-    return Estimate(-est.value, -est.high, -est.low, est.n_episodes)
-
-
-def _combine(parts: list[str]) -> str:
-    """A composite claim's verdict from its parts' (see :data:`RULE`)."""
-    if all(p == "holds" for p in parts):
-        return "holds"
-    if "holds" not in parts and "does not hold" in parts:
-        return "does not hold"  # every resolved part goes the other way
-    return "mixed"
-
-
-def _parts(labelled: list[tuple[str, str, str]]) -> str:
-    """Evidence listing each part: ``label: numbers → verdict``."""
-    return "; ".join(f"{label}: {numbers} → {verdict}" for label, numbers, verdict in labelled)
-
-
-#: How claims are judged (printed at the top of every claims.md).
-RULE = (
-    "A claimed order 'a < b' is tested on the paired difference a − b (the common evaluation "
-    "episodes resampled jointly, each method's training seeds independently; 95 % bootstrap CI): "
-    "a part **holds** when the CI lies on the claimed side of 0, **does not hold** when it lies on "
-    "the other side, and is unresolved when it straddles 0. 'a ≈ b' holds when the CI lies "
-    "within ±3 points of % failures and does not hold when it lies entirely outside that band. "
-    "Fig. 1a is judged by the rules stated in its evidence (percentiles of rate changes in dB). "
-    "A claim with several parts (thresholds, bands, opponents) **holds** when every part holds, "
-    "**does not hold** when no part holds and at least one goes the other way, and is "
-    "**mixed** otherwise: its parts disagree, or some are unresolved. Each part is listed in the "
-    "evidence as 'numbers → verdict'."
-)
+def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
+           thresholds: Sequence[str] = ("T1", "T2", "T3")) -> list[Claim]:
+    """Each claim of MODEL §12 (:data:`eval.claims.CLAIMS`) measured on this study's records."""
+    reference = {*METHODS, *(method_name(p, True) for p in SCRIPTED), BOUND}
+    return measure_claims(ClaimData(
+        episodes, steps, thresholds, n_boot, scripted_name=lambda p: method_name(p, True),
+        bound_method=BOUND, reference_methods=frozenset(reference)))
 
 
 def _legend() -> list[str]:
