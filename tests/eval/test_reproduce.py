@@ -145,7 +145,8 @@ def test_per_step_best_band_bounds_every_band_rule(tmp_path):
 
 
 def test_a_composite_claim_whose_resolved_parts_all_fail_does_not_hold():
-    from eval.reproduce import _combine, claims_markdown
+    from eval.claims import _combine
+    from eval.reproduce import claims_markdown
 
     assert _combine(["holds", "holds"]) == "holds"
     assert _combine(["does not hold", "mixed"]) == "does not hold"  # none holds, one reversed
