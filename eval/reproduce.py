@@ -26,6 +26,7 @@ paper configurations reach 100 % greedy arrival), 200 evaluation episodes.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import shlex
@@ -250,82 +251,130 @@ def claims_markdown(found: list[Claim], label: str) -> str:
 # --------------------------------------------------------------------------- figures
 
 
-def write_figures(episodes: list[dict], steps: list[dict], summary: list[dict], out: Path,
-                  label: str, scenario_name: str, thresholds: Sequence[str]) -> list[str]:
+@dataclass(frozen=True)
+class FigureData:
+    """What the figures are drawn from: episode and step records, the summary rows (one per
+    method and threshold, with CI columns), the scenario preset and the thresholds."""
+
+    episodes: list[dict]
+    steps: list[dict]
+    summary: list[dict]
+    scenario_name: str
+    thresholds: Sequence[str]
+
+    @functools.cached_property
+    def by(self) -> dict[tuple[str, str], dict]:
+        """The summary rows by (method, threshold)."""
+        return {(r["method"], r["threshold"]): r for r in self.summary}
+
+
+def _est(row: dict, metric: str) -> Estimate:
+    return Estimate(row[metric], row[f"{metric}_low"], row[f"{metric}_high"], 0)
+
+
+def _fig1a(d: FigureData):
+    """Fig. 1a: the first traced scripted-blind episode at the lowest threshold."""
     from eval import figures
     from multiuav.scenarios import get_scenario
 
-    written = []
-
-    def est(row, metric):
-        return Estimate(row[metric], row[f"{metric}_low"], row[f"{metric}_high"], 0)
-
-    def save(fig, name, rows):
-        # Placed by the figure's constrained layout, above the axes titles.
-        fig.suptitle(label, fontsize=8, color="firebrick" if "REDUCED" in label else "black")
-        save_figure(fig, out / f"{name}.png")
-        write_csv(out / f"{name}.csv", rows)
-        written.append(name)
-
-    by = {(r["method"], r["threshold"]): r for r in summary}
-    scenario = get_scenario(scenario_name)
-
-    # Fig. 1a: the first traced scripted-blind episode at the lowest threshold.
-    trace = [s for s in steps if s["method"] == method_name("blind", True)
+    thresholds = d.thresholds
+    trace = [s for s in d.steps if s["method"] == method_name("blind", True)
              and s["threshold"] == thresholds[0]]
     if trace:
         first = (trace[0]["episode_seed"], trace[0]["agent"])
         trace = [s for s in trace if (s["episode_seed"], s["agent"]) == first]
-        sc = get_scenario(scenario_name, {"threshold": thresholds[0]})
+        sc = get_scenario(d.scenario_name, {"threshold": thresholds[0]})
         sub6, mmw = sc.threshold_bps
-        save(figures.fig1a_rates_along_trajectory(
+        yield figures.fig1a_rates_along_trajectory(
             trace, {"sub6": sub6, "mmwave": mmw},
             title=f"Fig. 1a: both bands' rate along one trajectory (episode {first[0]}, "
-                  f"thresholds {thresholds[0]})"), "fig1a_rates", trace)
+                  f"thresholds {thresholds[0]})"), "fig1a_rates", trace
 
-    table = {band: {t: est(by[(method_name(band, True), t)], "failure_pct")
-                    for t in thresholds if (method_name(band, True), t) in by}
+
+def _fig1b(d: FigureData):
+    """Fig. 1b: % failures of the one-band rules against the threshold."""
+    from eval import figures
+
+    by = d.by
+    table = {band: {t: _est(by[(method_name(band, True), t)], "failure_pct")
+                    for t in d.thresholds if (method_name(band, True), t) in by}
              for band in ("sub6", "mmwave")}
     if all(table.values()):
-        save(figures.fig1b_single_band_failures(table), "fig1b_single_band",
-             [r for r in summary if r["method"] in (method_name("sub6", True),
-                                                     method_name("mmwave", True))])
+        yield (figures.fig1b_single_band_failures(table), "fig1b_single_band",
+               [r for r in d.summary if r["method"] in (method_name("sub6", True),
+                                                         method_name("mmwave", True))])
 
+
+def _fig2a(d: FigureData):
+    """Fig. 2a: % failures of every method (learned, variants, references) per threshold."""
+    from eval import figures
+
+    by, thresholds = d.by, d.thresholds
     scripted = {method_name(p, True) for p in SCRIPTED} | {BOUND}
-    variants = sorted({r["method"] for r in summary} - set(METHODS) - scripted)
+    variants = sorted({r["method"] for r in d.summary} - set(METHODS) - scripted)
     methods = [m for m in (*METHODS, *variants, method_name("blind", True),
                            method_name("optimal", True), BOUND)
                if all((m, t) in by for t in thresholds)]
     if methods:
-        save(figures.fig2a_failures_by_method(
-            {m: {t: est(by[(m, t)], "failure_pct") for t in thresholds} for m in methods}),
-            "fig2a_failures", [r for r in summary if r["method"] in methods])
+        yield (figures.fig2a_failures_by_method(
+            {m: {t: _est(by[(m, t)], "failure_pct") for t in thresholds} for m in methods}),
+            "fig2a_failures", [r for r in d.summary if r["method"] in methods])
 
-    cdf_rows = [r for r in episodes if r["method"] in ("smart", "blind")
-                and r["threshold"] in (thresholds[0], thresholds[-1])]
+
+def _fig2b(d: FigureData):
+    """Fig. 2b: CDF of switches per episode, smart and blind, lowest and highest threshold."""
+    from eval import figures
+
+    cdf_rows = [r for r in d.episodes if r["method"] in ("smart", "blind")
+                and r["threshold"] in (d.thresholds[0], d.thresholds[-1])]
     if cdf_rows:
-        save(figures.fig2b_switch_cdf(cdf_rows, group_by=("method", "threshold")),
-             "fig2b_switch_cdf", cdf_rows)
+        yield (figures.fig2b_switch_cdf(cdf_rows, group_by=("method", "threshold")),
+               "fig2b_switch_cdf", cdf_rows)
 
+
+def _trajectories(d: FigureData):
+    """One traced episode of smart, blind and optimal per threshold over the city heights."""
+    from eval import figures
     from multiuav.physics.scene import build_city
+    from multiuav.scenarios import get_scenario
 
+    scenario = get_scenario(d.scenario_name)
     city = build_city(scenario)
     res = max(scenario.area.x_max_m / 500.0, 1.0)
     gx, gy = np.meshgrid(np.arange(0, scenario.area.x_max_m + res, res),
                          np.arange(0, scenario.area.y_max_m + res, res))
     heights = city.height_at(gx, gy)
     extent = [0.0, scenario.area.x_max_m, 0.0, scenario.area.y_max_m]
-    for t in thresholds:
+    for t in d.thresholds:
         chosen = []
         for method in ("smart", "blind", "optimal"):
-            rows = [s for s in steps if s["method"] == method and s["threshold"] == t]
+            rows = [s for s in d.steps if s["method"] == method and s["threshold"] == t]
             if rows:
                 key = (rows[0]["training_seed"], rows[0]["episode_seed"])
                 chosen += [s for s in rows if (s["training_seed"], s["episode_seed"]) == key]
         if chosen:
-            save(figures.fig_trajectories(chosen, heights, extent,
-                                          title=f"{t}"),
-                 f"trajectories_{t}", chosen)
+            yield (figures.fig_trajectories(chosen, heights, extent, title=f"{t}"),
+                   f"trajectories_{t}", chosen)
+
+
+#: Every figure: a function of the :class:`FigureData` yielding (figure, name, rows) for each
+#: file it draws (none when its records are missing), in the order they are written.
+FIGURES = (_fig1a, _fig1b, _fig2a, _fig2b, _trajectories)
+
+
+def write_figures(episodes: list[dict], steps: list[dict], summary: list[dict], out: Path,
+                  label: str, scenario_name: str, thresholds: Sequence[str]) -> list[str]:
+    """Draw every figure of :data:`FIGURES` into ``out`` (``<name>.png`` and the rows behind it
+    as ``<name>.csv``); returns the names written."""
+    data = FigureData(episodes, steps, summary, scenario_name, thresholds)
+    written = []
+    for draw in FIGURES:
+        for fig, name, rows in draw(data):
+            # Placed by the figure's constrained layout, above the axes titles.
+            fig.suptitle(label, fontsize=8, color="firebrick" if "REDUCED" in label else "black")
+            save_figure(fig, out / f"{name}.png")
+            write_csv(out / f"{name}.csv", rows)
+            written.append(name)
     return written
 
 
