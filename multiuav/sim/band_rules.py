@@ -26,10 +26,15 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from multiuav.config import BAND_NAMES, Scenario
+from multiuav.config import BAND_NAMES, N_BANDS, Scenario
 
 __all__ = ["BAND_RULES", "BandRule", "band_rule", "oracle_band", "other_band", "register",
            "switch_band"]
+
+
+# The only band arithmetic of the simulator: with two bands (indices 0, 1) a switch toggles.
+if N_BANDS != 2:
+    raise RuntimeError(f"band switches are defined for two bands, not {N_BANDS}")
 
 
 def other_band(band: NDArray) -> NDArray:
@@ -38,8 +43,9 @@ def other_band(band: NDArray) -> NDArray:
 
 
 def switch_band(band: NDArray, switched: NDArray) -> NDArray:
-    """(S,) the band after switching the UAVs where ``switched`` (S,) bool is set."""
-    return np.where(switched, other_band(band), band)
+    """(S,) the band after switching the UAVs where ``switched`` (S,) bool is set (a toggle of
+    the band index, the hot path's one XOR)."""
+    return band ^ switched
 
 
 def oracle_band(rates_bps: NDArray, band: NDArray, threshold_bps: NDArray,

@@ -33,6 +33,7 @@ __all__ = ["REWARD_TERMS", "reward_terms", "reward_weights"]
 #: The reward terms by name, in the order of the terms' axis (``StepResult.terms``, the info
 #: keys ``reward_<term>``); each is also the name of its weight's field of RewardConfig.
 REWARD_TERMS: tuple[str, ...] = ("time", "rate", "switch", "progress", "arrival")
+_COLUMN = {term: j for j, term in enumerate(REWARD_TERMS)}  # name -> column of the terms
 
 
 def reward_weights(cfg: RewardConfig) -> NDArray:
@@ -58,13 +59,14 @@ def reward_terms(
         threshold_bps: (N,) on the UAV's band.  switched: (N,) band switch this step.
         arrived: (N,) reached the destination this step.
     """
-    # −R_TH / R capped at −c_max; R = 0 (or tiny) gives the cap without a division by zero.
-    rate_cost = np.divide(np.minimum(threshold_bps, cfg.rate_cost_cap * rate_bps),
-                          -np.maximum(rate_bps, 1e-300))
-    by_name = {"time": -1.0, "rate": rate_cost, "switch": np.multiply(switched, -1.0),
-               "progress": progress_steps, "arrival": arrived}
+    col = _COLUMN
     terms = np.empty((len(acted), len(REWARD_TERMS)))
-    for j, term in enumerate(REWARD_TERMS):
-        terms[:, j] = by_name[term]
+    terms[:, col["time"]] = -1.0
+    # −R_TH / R capped at −c_max; R = 0 (or tiny) gives the cap without a division by zero.
+    np.divide(np.minimum(threshold_bps, cfg.rate_cost_cap * rate_bps),
+              -np.maximum(rate_bps, 1e-300), out=terms[:, col["rate"]])
+    np.multiply(switched, -1.0, out=terms[:, col["switch"]])
+    terms[:, col["progress"]] = progress_steps
+    terms[:, col["arrival"]] = arrived
     np.multiply(terms, acted[:, None], out=terms)
     return terms
