@@ -1,6 +1,7 @@
 """The grid's cell functions: evaluate a scripted baseline, or train a model and evaluate it.
 
-Both write ``episodes.csv`` (one row per episode and agent: :class:`eval.rollouts.EpisodeRecord`
+Both write ``episodes.csv`` (one row per episode and agent:
+:class:`multiuav.evaluation.EpisodeRecord`
 plus ``method``, ``eval``, ``trained_n_uavs`` and ``coupling``) and ``steps.csv`` (the traced
 episodes step by step) and return a small JSON summary (see :mod:`eval.grid`).
 
@@ -35,9 +36,10 @@ from pathlib import Path
 import multiuav
 from multiuav.config import merge_overrides
 from multiuav.fileio import atomic_write_text
+from multiuav.seeding import TRAINING_SEED_MIN
 
 __all__ = ["EVAL_SEED_BASE", "bound_eval", "collect", "optimum_eval", "read_csv", "run_cells",
-           "run_manifest", "scripted_eval", "train_eval", "write_csv"]
+           "run_manifest", "scripted_eval", "selfcheck_cell", "train_eval", "write_csv"]
 
 EVAL_SEED_BASE = 2_000_000
 
@@ -73,9 +75,9 @@ def read_csv(path: str | Path) -> list[dict]:
 
 def _seeds(spec_seeds) -> range:
     base, n = (int(v) for v in spec_seeds)
-    if n < 1 or base < 0 or base + n > 2**32:
-        raise ValueError(f"evaluation seeds [base, n] must give 1..2**32 seeds below 2**32, got "
-                         f"{spec_seeds!r}")
+    if n < 1 or base < 0 or base + n > TRAINING_SEED_MIN:
+        raise ValueError(f"evaluation seeds [base, n] must give 1..2**32 seeds below "
+                         f"TRAINING_SEED_MIN = 2**32, got {spec_seeds!r}")
     return range(base, base + n)
 
 
@@ -175,7 +177,7 @@ def run_manifest(results, command: str, backend: str, workers, started: float,
 
 def scripted_eval(spec: dict, out_dir: Path) -> dict:
     """The shortest lattice path flown with ``spec["band_policy"]`` (no learning)."""
-    from eval.rollouts import rollout
+    from multiuav.evaluation import rollout
     from multiuav.policies import ShortestPathPolicy
 
     started = time.perf_counter()
@@ -201,7 +203,7 @@ def scripted_eval(spec: dict, out_dir: Path) -> dict:
 def train_eval(spec: dict, out_dir: Path) -> dict:
     """Train ``spec["train"]`` (resuming a run left in ``out_dir``) and evaluate the final model
     on every entry of ``spec["evals"]``."""
-    from eval.rollouts import rollout
+    from multiuav.evaluation import rollout
     from train.config import TrainConfig
     from train.policy import TrainedPolicy
     from train.run import make_env_fn, train
@@ -245,13 +247,13 @@ def bound_eval(spec: dict, out_dir: Path) -> dict:
     Along each shortest-path trajectory the rates of both bands are known every step (with one
     UAV they do not depend on the band flown). A step fails for *every* band-switch method on
     that path exactly when both bands are below their thresholds, so that fraction is the least
-    any band rule can reach there. The rule recorded here reaches it with few switches: keep the
-    current band while it meets its threshold, else take the other band if that one does.
-    Spec as :func:`scripted_eval` (its ``band_policy`` is ignored).
+    any band rule can reach there. The band rule ``first_fit`` (:mod:`multiuav.sim.band_rules`)
+    reaches it with few switches: keep the current band while it meets its threshold, else take
+    the other band if that one does; flown from sub-6. Spec as :func:`scripted_eval` (its
+    ``band_policy`` is ignored).
     """
-    from eval.rollouts import EpisodeRecord
     from multiuav.config import BAND_NAMES
-    from multiuav.envs.parallel import RATE_INFO_KEYS
+    from multiuav.evaluation import EpisodeRecord
     from multiuav.physics.radiomap import radio_map_key
     from multiuav.policies import ShortestPathPolicy
 
@@ -259,27 +261,24 @@ def bound_eval(spec: dict, out_dir: Path) -> dict:
     if int(spec.get("n_uavs", 1)) != 1:
         raise ValueError("bound_eval is exact for one UAV only (with N > 1 the rates depend on "
                          "the other UAVs' bands)")
-    env = multiuav.parallel_env(spec.get("scenario", "paper"), band_policy="sub6",
+    env = multiuav.parallel_env(spec.get("scenario", "paper"), band_policy="first_fit",
                                 threshold=spec.get("threshold"), **spec.get("overrides", {}))
     policy = ShortestPathPolicy(env.scenario, env.obs_codec.features)
-    thresholds = dict(zip(("sub6", "mmwave"), env.scenario.threshold_bps, strict=True))
+    mmwave = BAND_NAMES.index("mmwave")
     method = spec.get("method", "shortest path + per-step best band (bound)")
     key = f"{radio_map_key(env.scenario)[:12]}-{env.scenario.threshold}-bound"
     records = []
     for seed in _seeds(spec.get("seeds", [EVAL_SEED_BASE, 100])):
-        obs, _ = env.reset(seed=seed)
-        band, steps, failures, switches, rate_sum, on_mmwave = "sub6", 0, 0, 0, 0.0, 0
+        obs, _ = env.reset(seed=seed, options={"band": {"uav_0": "sub6"}})
+        steps, failures, switches, rate_sum, on_mmwave = 0, 0, 0, 0.0, 0
         while env.agents:
             actions, _ = policy.predict(obs["uav_0"][None])
             obs, _, _, _, infos = env.step({"uav_0": int(actions[0])})
             info = infos["uav_0"]
-            rates = dict(zip(BAND_NAMES, (info[k] for k in RATE_INFO_KEYS), strict=True))
-            other = "mmwave" if band == "sub6" else "sub6"
-            if rates[band] < thresholds[band] and rates[other] >= thresholds[other]:
-                band, switches = other, switches + 1
-            failures += rates[band] < thresholds[band]
-            rate_sum += rates[band]
-            on_mmwave += band == "mmwave"
+            switches += info["switched"]
+            failures += info["failure"]
+            rate_sum += info["rate_bps"]
+            on_mmwave += info["band"] == mmwave
             steps += 1
         records.append(EpisodeRecord(
             scenario=env.scenario.name, scenario_key=key, policy=method, band_policy="bound",
@@ -326,3 +325,28 @@ def optimum_eval(spec: dict, out_dir: Path) -> dict:
     return {"files": ["episodes.csv", "steps.csv"], "kind": "optimum", "method": method,
             "n_episode_rows": len(rows), "expected_return": info["expected_return"],
             "solve": info["solve"], "wall_s": time.perf_counter() - started}
+
+
+def selfcheck_cell(spec: dict, out_dir: Path) -> dict:
+    """A cheap, deterministic cell for checking a backend (``python -m eval.grid`` runs it,
+    :data:`eval.grid.SELFCHECK_CELL`): a scripted rollout on ``tiny``. ``spec["fail_first"]`` /
+    ``spec["crash_first"]``: path of a marker file;
+    the first attempt creates it and raises / kills its worker process (to exercise retries);
+    ``spec["always_fail"]``: every attempt raises; ``spec["pid_file"]`` / ``spec["sleep_s"]``:
+    write the worker's PID there / sleep first (to exercise locks and killed drivers)."""
+    marker = spec.get("fail_first")
+    if marker and not Path(marker).exists():
+        Path(marker).write_text("failed once\n")
+        raise RuntimeError(f"selfcheck: deliberate failure of the first attempt ({marker})")
+    marker = spec.get("crash_first")
+    if marker and not Path(marker).exists():
+        Path(marker).write_text("crashed once\n")
+        os._exit(3)  # the worker process dies without a word
+    if spec.get("always_fail"):
+        raise RuntimeError("selfcheck: deliberate failure")
+    if spec.get("pid_file"):
+        Path(spec["pid_file"]).write_text(str(os.getpid()))
+    time.sleep(float(spec.get("sleep_s", 0.0)))
+    return scripted_eval({"scenario": "tiny", "band_policy": spec.get("band_policy", "blind"),
+                          "threshold": spec.get("threshold", "T1"),
+                          "seeds": [spec.get("seed", 0), spec.get("episodes", 3)]}, out_dir)

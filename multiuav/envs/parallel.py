@@ -18,6 +18,7 @@ from multiuav.config import BAND_NAMES, Scenario
 from multiuav.envs.codec import ActionCodec, ObservationCodec, default_features
 from multiuav.envs.render import Renderer
 from multiuav.scenarios import get_scenario
+from multiuav.seeding import next_episode_seed
 from multiuav.sim.core import SimState, Simulator, StepResult
 from multiuav.sim.reward import REWARD_TERMS
 
@@ -54,13 +55,15 @@ class MultiUAVParallelEnv(ParallelEnv):
 
     Action space
         ``band_policy="smart"``: ``Discrete(12)``, move = a mod 6, switch = a div 6.
-        ``blind`` / ``optimal`` / ``max_rate`` / ``sub6`` / ``mmwave``: ``Discrete(6)``, the move
-        only; the band follows the policy (blind: switch for the next step after a failure;
-        optimal: the failure-aware oracle — with both instantaneous rates at the new position
-        known, keep the current band if it meets its threshold, else the other band if that one
-        does, else the band with the higher R / R_TH; max_rate: each step the band with the
-        higher instantaneous rate; both with the other UAVs' bands held fixed; sub6 / mmwave:
-        never switch). Moves: 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down. A move that would leave the
+        ``blind`` / ``optimal`` / ``max_rate`` / ``sub6`` / ``mmwave`` / ``first_fit``:
+        ``Discrete(6)``, the move only; the band follows the policy (blind: switch for the next
+        step after a failure; optimal: the failure-aware oracle — with both instantaneous rates
+        at the new position known, keep the current band if it meets its threshold, else the
+        other band if that one does, else the band with the higher R / R_TH; max_rate: each step
+        the band with the higher instantaneous rate; first_fit: the oracle without its last
+        clause (both fail: keep); all three with the other UAVs' bands held fixed; sub6 / mmwave:
+        never switch). Each policy is a rule of :mod:`multiuav.sim.band_rules`. Moves: 0 +x,
+        1 −x, 2 +y, 3 −y, 4 up, 5 down. A move that would leave the
         area or the height band leaves the UAV in place (``blocked_move`` in info).
 
     Observation space
@@ -241,15 +244,16 @@ class MultiUAVParallelEnv(ParallelEnv):
         else:
             if self._seed_rng is None:
                 self._seed_rng = np.random.default_rng()
-            # Drawn seeds are >= 2**32: evaluation on seeds < 2**32 never replays training.
-            episode_seed = int(self._seed_rng.integers(2**32, 2**63 - 1))
+            # Drawn seeds are >= TRAINING_SEED_MIN: evaluation below it never replays training.
+            episode_seed = next_episode_seed(self._seed_rng)
         starts, dests, bands = self._parse_options(options)
         self.state = self.sim.reset(episode_seed, starts, dests, bands)
         self._dest_m = self._positions_m(self.state.dest)
         self.agents = list(self.possible_agents)
         state = self.state
-        obs = self._observations(state, state.link.rate_bps[self.sim._uav, state.band])
-        infos = self._reset_infos(state)
+        start = self.sim.start_facts(state)
+        obs = self._observations(state, start.rate_bps)
+        infos = self._step_infos(start, self.possible_agents, list(range(self.n_uavs)))
         if self.render_mode == "human":
             self.render()
         return {a: obs[i] for i, a in enumerate(self.agents)}, infos
@@ -300,7 +304,8 @@ class MultiUAVParallelEnv(ParallelEnv):
                 if name not in BAND_NAMES:
                     raise ValueError(f"reset option 'band' for {agent}: must be one of "
                                      f"{BAND_NAMES}, got {name!r}")
-                if self.band_policy in BAND_NAMES and name != self.band_policy:
+                fixed = self.sim.rule.fixed_band
+                if fixed is not None and name != BAND_NAMES[fixed]:
                     raise ValueError(f"reset option 'band' for {agent}: the {self.band_policy!r} "
                                      f"policy never leaves its band, got {name!r}")
                 band_out[slot] = BAND_NAMES.index(name)
@@ -406,23 +411,6 @@ class MultiUAVParallelEnv(ParallelEnv):
                         n_switches=n_sw[i], n_failures=n_fail[i])
             infos[a] = info
         return infos
-
-    def _reset_infos(self, state: SimState) -> dict:
-        link = state.link
-        uav = self.sim._uav
-        n = self.n_uavs
-        k = link.serving_cell[uav, state.band]
-        pos = state.pos
-        los = self.sim.radio_map.los[pos[:, 0], pos[:, 1], pos[:, 2], k // self.sim.n_sectors]
-        rate = link.rate_bps[uav, state.band]
-        result = StepResult(
-            acted=np.ones(n, bool), rate_bps=rate, sinr_db=link.sinr_db[uav, state.band],
-            rates_bps=link.rate_bps, serving_cell=k, los=los,
-            failure=rate < self.sim.threshold_bps[state.band], switched=np.zeros(n, bool),
-            blocked=np.zeros(n, bool), terms=np.zeros((n, len(REWARD_TERMS))),
-            reward=np.zeros(n), terminated=np.zeros(n, bool), truncated=np.zeros(n, bool),
-        )
-        return self._step_infos(result, self.possible_agents, list(range(n)))
 
     # ------------------------------------------------------------------ render, misc
     def render(self):

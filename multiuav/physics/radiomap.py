@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from multiuav.config import Scenario
+from multiuav.config import BAND_NAMES, N_BANDS, Scenario
 from multiuav.fileio import atomic_write, remove_stale_temps
 from multiuav.physics.channel import shadowing_sigma_db, uma_av_los_probability
 from multiuav.physics.linkbudget import band_mean_rsrp_dbm, db_to_linear, scenario_los
@@ -92,7 +92,7 @@ def radio_map_key_fields(scenario: Scenario) -> dict[str, Any]:
     """The scenario fields the radio map depends on (and nothing else)."""
     bands = {
         name: {f: getattr(band, f) for f in _BAND_PHYSICS_FIELDS}
-        for name, band in zip(("sub6", "mmwave"), scenario.bands, strict=True)
+        for name, band in zip(BAND_NAMES, scenario.bands, strict=True)
     }
     network = scenario.network.to_dict()
     for not_physics in ("interference_scope", "coupling"):  # used per step, not in the map
@@ -165,6 +165,26 @@ class RadioMap:
         out.setflags(write=False)
         return out
 
+    def point_powers(self, mask: NDArray) -> tuple[NDArray, NDArray]:
+        """Per lattice point and band, for the interference scope ``mask`` (C, C) bool
+        (``linkbudget.interference_mask``): every cell's mean RSRP masked to the interferers of
+        the point's serving cell (N_BANDS, P, C) mW, and the serving cell's RSRP (N_BANDS, P)
+        mW; P = flat lattice points. Read-only, computed once per map and mask and kept on the
+        map (so they live and die with it: every simulator of the map shares them)."""
+        views = self.__dict__.setdefault("_point_powers", {})
+        key = (mask.shape, mask.tobytes())
+        if key not in views:
+            n_points = int(np.prod(self.shape))
+            serving = self.serving_cell.reshape(N_BANDS, n_points).astype(np.intp)
+            rsrp = self.rsrp_mw.reshape(N_BANDS, n_points, -1)
+            interferer = rsrp * mask[serving]
+            signal = np.take_along_axis(self.serving_rsrp_mw.reshape(N_BANDS, n_points, -1),
+                                        serving[..., None], -1)[..., 0]
+            interferer.setflags(write=False)
+            signal.setflags(write=False)
+            views[key] = (interferer, signal)
+        return views[key]
+
     def index_of(self, points_m: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
         """Lattice indices (ix, iy, ih) of positions that must lie on the lattice."""
         pts = np.asarray(points_m, dtype=float)
@@ -202,10 +222,10 @@ def build_radio_map(scenario: Scenario, progress: bool = False) -> RadioMap:
     city = build_city(scenario) if channel.los_model == "buildings" else None
     steered = [band.beam == "steered" for band in scenario.bands]
 
-    rsrp = np.empty((2, n_x, n_y, n_h, n_cells), dtype=np.float32)
+    rsrp = np.empty((N_BANDS, n_x, n_y, n_h, n_cells), dtype=np.float32)
     serving_rsrp = np.empty_like(rsrp) if any(steered) else rsrp
     los = np.empty((n_x, n_y, n_h, n_dus), dtype=bool)
-    shadow_rngs = [named_rng(scenario.seed, "shadowing", str(b)) for b in range(2)]
+    shadow_rngs = [named_rng(scenario.seed, "shadowing", str(b)) for b in range(N_BANDS)]
     los_rng = named_rng(scenario.seed, "statistical_los")
 
     levels = range(n_h)
@@ -404,9 +424,9 @@ def _load(path: Path, scenario: Scenario, key: str, cache_dir: str | None) -> Ra
     n_cells, n_dus = scenario.network.n_cells, scenario.network.n_dus
     shape = tuple(len(a) for a in axes)
     expected = {
-        "rsrp_dbm": (rsrp, (2, *shape, n_cells), np.float32),
-        "serving_rsrp_dbm": (serving_rsrp, (2, *shape, n_cells), np.float32),
-        "serving_cell": (serving_cell, (2, *shape), np.int16),
+        "rsrp_dbm": (rsrp, (N_BANDS, *shape, n_cells), np.float32),
+        "serving_rsrp_dbm": (serving_rsrp, (N_BANDS, *shape, n_cells), np.float32),
+        "serving_cell": (serving_cell, (N_BANDS, *shape), np.int16),
         "los": (los, (*shape, n_dus), np.bool_),
     }
     for name, (arr, want_shape, want_dtype) in expected.items():

@@ -5,7 +5,7 @@ baselines). It knows nothing about agents' names or spaces; it works on arrays i
 
 Step order (MODEL §10): apply the switch (``smart``) or the pending switch (``blind``); move;
 evaluate the link at the new position on the resulting band (``optimal`` / ``max_rate`` choose
-the band here);
+the band here; each policy is a :mod:`multiuav.sim.band_rules` rule);
 count failure and switch; reward; arrivals terminate, the K-th move truncates.
 
 Random streams per episode (``multiuav.seeding.named_rng(episode_seed, name)``): ``"starts"``
@@ -28,15 +28,16 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
-from multiuav.config import BAND_NAMES, Scenario
+from multiuav.config import N_BANDS, Scenario
 from multiuav.physics.antenna import array_gain_dbi, sector_angles
-from multiuav.physics.channel import noise_power_dbm
+from multiuav.physics.channel import nakagami_power_gain, noise_power_dbm
 from multiuav.physics.linkbudget import db_to_linear, interference_mask
 from multiuav.physics.radiomap import RadioMap, get_radio_map
 from multiuav.physics.scene import du_positions_m, sector_azimuths_deg
 from multiuav.seeding import named_rng
+from multiuav.sim.band_rules import BAND_RULES, BandRule, band_rule, oracle_band, switch_band
 from multiuav.sim.coupling import LinkEvaluation, evaluate
-from multiuav.sim.reward import reward_terms, reward_weights
+from multiuav.sim.reward import REWARD_TERMS, reward_terms, reward_weights
 
 __all__ = ["BAND_POLICIES", "MOVES", "BatchState", "SimState", "Simulator", "StepResult",
            "oracle_band"]
@@ -45,32 +46,8 @@ __all__ = ["BAND_POLICIES", "MOVES", "BatchState", "SimState", "Simulator", "Ste
 MOVES = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
 )
-BAND_POLICIES: tuple[str, ...] = ("smart", "blind", "optimal", "max_rate", "sub6", "mmwave")
-SUB6, MMWAVE = 0, 1
-
-
-def oracle_band(rates_bps: NDArray, band: NDArray, threshold_bps: NDArray,
-                acted: NDArray) -> NDArray:
-    """The ``optimal`` policy's band (MODEL §10, A14): the failure-aware oracle.
-
-    Keep the current band if its rate meets its threshold, else take the other band if that one
-    meets its threshold, else the band with the higher R / R_TH (a tie keeps the current band).
-
-    Args:
-        rates_bps: (N, 2) each UAV's instantaneous rate on each band at its new position, the
-            other UAVs' bands held fixed (``LinkEvaluation.rate_bps``).
-        band: (N,) current band (0 sub-6, 1 mmWave).  threshold_bps: (2,) R_TH per band.
-        acted: (N,) bool, UAVs that moved this step (the others keep their band).
-    Returns:
-        (N,) int, the band each UAV transmits on this step.
-    """
-    uav = np.arange(len(band))
-    other = 1 - band
-    r_cur, r_oth = rates_bps[uav, band], rates_bps[uav, other]
-    t_cur, t_oth = threshold_bps[band], threshold_bps[other]
-    # R_o / T_o > R_b / T_b, cross-multiplied (thresholds are > 0) so R = 0 needs no division.
-    switch = acted & (r_cur < t_cur) & ((r_oth >= t_oth) | (r_oth * t_cur > r_cur * t_oth))
-    return np.where(switch, other, band)
+#: The registered band policies (:data:`multiuav.sim.band_rules.BAND_RULES`) at import.
+BAND_POLICIES: tuple[str, ...] = tuple(BAND_RULES)
 
 
 @dataclass
@@ -181,28 +158,6 @@ def _false(n: int) -> NDArray:
     return out
 
 
-_POWERS: dict[tuple[str, bytes], tuple[NDArray, NDArray]] = {}
-
-
-def _per_point_powers(radio_map: RadioMap, mask: NDArray) -> tuple[NDArray, NDArray]:
-    """Per lattice point and band: every cell's mean RSRP masked to the interferers of the
-    serving cell (2, P, C), and the serving cell's RSRP (2, P). Shared by every simulator of
-    one radio map and interference scope in the process (read-only)."""
-    key = (radio_map.key, mask.tobytes())
-    if key not in _POWERS:
-        n_points = int(np.prod(radio_map.shape))
-        serving = radio_map.serving_cell.reshape(2, n_points).astype(np.intp)
-        rsrp = radio_map.rsrp_mw.reshape(2, n_points, -1)
-        interferer = rsrp * mask[serving]
-        signal = np.take_along_axis(radio_map.serving_rsrp_mw.reshape(2, n_points, -1),
-                                    serving[..., None], -1)[..., 0]
-        interferer.setflags(write=False)
-        signal.setflags(write=False)
-        _POWERS.clear()  # keep one scenario's arrays at a time (they are ~70 MB for paper)
-        _POWERS[key] = (interferer, signal)
-    return _POWERS[key]
-
-
 _MOVE_TABLES: dict[tuple[int, int, int], tuple[NDArray, NDArray]] = {}
 
 
@@ -234,7 +189,7 @@ def _gammas(rng: np.random.Generator, ms: NDArray, shape: tuple, out: NDArray | 
     if out is None:
         out = np.empty((*shape[:-2], len(ms), *shape[-2:]))
     for b, m in enumerate(ms):
-        out[..., b, :, :] = rng.gamma(m, 1.0 / m, size=shape)
+        out[..., b, :, :] = nakagami_power_gain(rng, m, size=shape)
     return out
 
 
@@ -244,7 +199,8 @@ class Simulator:
     Args:
         scenario: the scenario (physics, episode, reward).
         n_uavs: number of UAVs N ≥ 1.
-        band_policy: ``smart`` | ``blind`` | ``optimal`` | ``max_rate`` | ``sub6`` | ``mmwave``.
+        band_policy: a registered band rule (:mod:`multiuav.sim.band_rules`): ``smart`` |
+            ``blind`` | ``optimal`` | ``max_rate`` | ``sub6`` | ``mmwave``.
         radio_map: a prebuilt map (default: :func:`~multiuav.physics.radiomap.get_radio_map`).
         record_history: keep (positions, bands, failures) of every step in ``state.history``
             (for rendering).
@@ -265,8 +221,7 @@ class Simulator:
     ) -> None:
         if isinstance(n_uavs, bool) or not isinstance(n_uavs, int | np.integer) or n_uavs < 1:
             raise ValueError(f"n_uavs must be an integer >= 1, got {n_uavs!r}")
-        if band_policy not in BAND_POLICIES:
-            raise ValueError(f"band_policy must be one of {BAND_POLICIES}, got {band_policy!r}")
+        self.rule: BandRule = band_rule(band_policy)  # ValueError for an unknown name
         self.scenario = scenario
         self.record_history = record_history
         self.n_uavs = int(n_uavs)
@@ -299,8 +254,8 @@ class Simulator:
         n_points = int(np.prod(rm.shape))
         _nx, ny, nh = rm.shape
         self._lattice_strides = np.array([ny * nh, nh, 1])
-        self._serving_flat = rm.serving_cell.reshape(2, n_points).astype(np.intp)
-        self._interferer_flat, self._signal_flat = _per_point_powers(rm, self.mask)
+        self._serving_flat = rm.serving_cell.reshape(N_BANDS, n_points).astype(np.intp)
+        self._interferer_flat, self._signal_flat = rm.point_powers(self.mask)
         self._los_flat = rm.los.reshape(n_points, -1)
         # LoS of the link to the serving DU, per band and point (one gather per step).
         self._serving_los_flat = np.take_along_axis(
@@ -378,15 +333,34 @@ class Simulator:
             raise ValueError(
                 f"uav_{u}: start equals destination {tuple(self.to_metres(dest[u]).tolist())}"
             )
-        initial = BAND_NAMES.index(self.scenario.episode.initial_band)
-        if self.band_policy in ("sub6", "mmwave"):
-            initial = BAND_NAMES.index(self.band_policy)
-        band = np.full(n, initial, dtype=np.int64)
+        band = np.full(n, self.rule.initial_band(self.scenario), dtype=np.int64)
         for u, b in (bands or {}).items():
             band[u] = b
         fading, fading_nlos = self._draw_fading(named_rng(episode_seed, "fading"), fading_out,
                                                 fading_nlos_out)
         return pos, dest, band, fading, fading_nlos
+
+    def start_facts(self, state: SimState | BatchState) -> StepResult:
+        """The link facts at the current positions and bands of every slot, as the
+        :class:`StepResult` of a step that moved nobody (after :meth:`reset` /
+        :meth:`reset_episodes`: the start). ``acted`` is ``state.flying``; rates, SINR,
+        serving cell, LoS and failure are those of ``state.link`` on each slot's band
+        (not masked by ``acted``); switched / blocked / terminated / truncated are False and
+        the reward and its terms 0."""
+        link, band, point = state.link, state.band, state.point
+        n_slots = len(band)
+        uav = _index(n_slots)
+        rate = link.rate_bps[uav, band]
+        serving = link.serving_cell[uav, band]
+        no = _false(n_slots)
+        return StepResult(
+            acted=state.flying.copy(), rate_bps=rate, sinr_db=link.sinr_db[uav, band],
+            rates_bps=link.rate_bps, serving_cell=serving,
+            los=self._los_flat[point, serving // self.n_sectors],
+            failure=rate < self.threshold_bps[band], switched=no, blocked=no,
+            terms=np.zeros((n_slots, len(REWARD_TERMS))), reward=np.zeros(n_slots),
+            terminated=no, truncated=no,
+        )
 
     # ------------------------------------------------------------------ batches
     def batch_state(self, n_episodes: int) -> BatchState:
@@ -402,7 +376,7 @@ class Simulator:
             draws = () if self.scenario.channel.rate == "instantaneous" else (
                 self.scenario.channel.ergodic_draws,
             )
-            shape = (s, self.max_moves + 1, *draws, 2, self.radio_map.n_cells)
+            shape = (s, self.max_moves + 1, *draws, N_BANDS, self.radio_map.n_cells)
             fading = np.zeros(shape)
             if not self._same_m:
                 fading_nlos = np.zeros(shape)
@@ -415,8 +389,9 @@ class Simulator:
             pending_switch=np.zeros(s, dtype=bool), n_switches=zeros.copy(),
             n_failures=zeros.copy(), fading=fading, fading_nlos=fading_nlos,
         )
-        state.link = LinkEvaluation(np.zeros((s, 2)), np.zeros((s, 2)),
-                                    np.zeros((s, 2), dtype=np.intp), np.ones((s, 2)))
+        per_band = (s, N_BANDS)
+        state.link = LinkEvaluation(np.zeros(per_band), np.zeros(per_band),
+                                    np.zeros(per_band, dtype=np.intp), np.ones(per_band))
         return state
 
     def reset_episodes(self, state: BatchState, episodes, seeds) -> NDArray:
@@ -539,7 +514,7 @@ class Simulator:
             ratios = tuple(
                 self._steer_ratio(pos, serving_cell[b], b, n_episodes) if self.steered[b]
                 else None
-                for b in range(2)
+                for b in range(N_BANDS)
             )
         return evaluate(
             np.take(self._interferer_flat, point, axis=1),
@@ -601,13 +576,11 @@ class Simulator:
         acted = state.flying
         n_slots = len(acted)
         uav = _index(n_slots)
-        if self.band_policy == "smart" and switch is not None:
-            switched = acted & switch
-        elif self.band_policy == "blind":
-            switched = acted & state.pending_switch
-        else:
+        rule = self.rule
+        switched = rule.before_move(acted, switch, state.pending_switch)
+        if switched is None:
             switched = _false(n_slots)
-        band = state.band ^ switched  # 0 <-> 1
+        band = switch_band(state.band, switched)
 
         point = state.point
         target = np.take(self._next_point_flat, point * 6 + moves)  # == point where blocked
@@ -620,24 +593,18 @@ class Simulator:
         state.point, state.pos, state.band, state.t = point, pos, band, state.t + 1
 
         link = self._links(state, state.t, acted)
-        if self.band_policy in ("optimal", "max_rate"):
-            rates = link.rate_bps
-            if self.band_policy == "optimal":
-                better = oracle_band(rates, band, self.threshold_bps, acted) != band
-            else:
-                better = acted & (rates[uav, 1 - band] > rates[uav, band])
-            if better.any():
-                band = state.band = band ^ better
-                switched = better
-                if self.n_uavs > 1:  # the others' bands changed too: final rates use them all
-                    link = self._links(state, state.t, acted)
+        better = rule.after_link(link.rate_bps, band, self.threshold_bps, acted)
+        if better is not None and better.any():
+            band = state.band = switch_band(band, better)
+            switched = better
+            if self.n_uavs > 1:  # the others' bands changed too: final rates use them all
+                link = self._links(state, state.t, acted)
         state.link = link
 
         rate = link.rate_bps[uav, band]
         threshold = self.threshold_bps[band]
         failure = (rate < threshold) & acted
-        if self.band_policy == "blind":
-            state.pending_switch = failure
+        state.pending_switch = rule.pending_after(failure, state.pending_switch)
         state.n_switches = state.n_switches + switched
         state.n_failures = state.n_failures + failure
 
