@@ -106,7 +106,7 @@ def _sums(rows: list[dict], seeds: list, episodes: list) -> np.ndarray:
         cell = out[t_index[r.get("training_seed")], e_index[r["episode_seed"]]]
         arrived = float(r["arrived"])
         cell += (r["failures"], r["steps"], r["switches"], arrived, r["steps"] * arrived, 1.0,
-                 r["mean_rate_bps"], r.get("episode_return", np.nan))
+                 r["mean_rate_bps"], r.get("paper_return", np.nan))
     return out
 
 

@@ -37,7 +37,7 @@ __all__ = ["evaluate_optimum", "main", "method_name"]
 EVAL_SEED_BASE = 2_000_000
 _KEYS = {"failure_pct": "failure_pct", "switches": "switches", "arrival": "arrival_rate",
          "mission_steps": "mission_steps",
-         "return": lambda r: float(r["episode_return"].mean())}
+         "return": lambda r: float(r["paper_return"].mean())}
 
 
 def method_name(policy: str, objective: str = "reward") -> str:

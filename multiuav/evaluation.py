@@ -25,6 +25,7 @@ import numpy as np
 from multiuav.config import BAND_NAMES
 from multiuav.envs.parallel import RATE_INFO_KEYS
 from multiuav.physics.radiomap import radio_map_key
+from multiuav.sim.reward import paper_weights
 
 __all__ = ["EpisodeRecord", "Policy", "StepRecord", "rollout"]
 
@@ -64,6 +65,9 @@ class EpisodeRecord:
     time_share_sub6: float
     time_share_mmwave: float
     mean_cell_load: float  # mean over steps of n_k: UAVs sharing this UAV's serving cell (≥ 1)
+    # The paper's return λ1ΣF1 + λ2ΣF2 + λ3ΣF3 (no progress / arrival terms), comparable across
+    # methods whatever shaping they were trained and flown with; episode_return is the env's.
+    paper_return: float = float("nan")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -105,6 +109,7 @@ def rollout(
     env = env_fn()
     scenario = env.scenario
     key = f"{radio_map_key(scenario)[:12]}-{scenario.threshold}-{env.band_policy}"
+    paper = [(f"reward_{term}", w) for term, w in paper_weights(scenario.reward).items()]
     episodes: list[EpisodeRecord] = []
     steps_out: list[StepRecord] = []
     for seed in seeds:
@@ -112,6 +117,7 @@ def rollout(
         obs, infos = env.reset(seed=seed)
         agents = list(env.agents)
         ret = dict.fromkeys(agents, 0.0)
+        paper_ret = dict.fromkeys(agents, 0.0)
         rate_sum = dict.fromkeys(agents, 0.0)
         on_mmwave = dict.fromkeys(agents, 0)
         n_steps = dict.fromkeys(agents, 0)
@@ -129,6 +135,7 @@ def rollout(
                 info = infos[a]
                 load_sum[a] += load[cell]
                 ret[a] += rew[a]
+                paper_ret[a] += sum(w * info[k] for k, w in paper)
                 rate_sum[a] += info["rate_bps"]
                 on_mmwave[a] += info["band"] == MMWAVE
                 n_steps[a] += 1
@@ -150,5 +157,5 @@ def rollout(
                 failures=info["n_failures"], switches=info["n_switches"],
                 arrived=info["arrived"], episode_return=ret[a], mean_rate_bps=rate_sum[a] / n,
                 time_share_sub6=1.0 - on_mmwave[a] / n, time_share_mmwave=on_mmwave[a] / n,
-                mean_cell_load=load_sum[a] / n))
+                mean_cell_load=load_sum[a] / n, paper_return=paper_ret[a]))
     return episodes, steps_out

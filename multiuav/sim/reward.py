@@ -28,17 +28,25 @@ from numpy.typing import NDArray
 
 from multiuav.config import RewardConfig
 
-__all__ = ["REWARD_TERMS", "reward_terms", "reward_weights"]
+__all__ = ["PAPER_TERMS", "REWARD_TERMS", "paper_weights", "reward_terms", "reward_weights"]
 
 #: The reward terms by name, in the order of the terms' axis (``StepResult.terms``, the info
 #: keys ``reward_<term>``); each is also the name of its weight's field of RewardConfig.
 REWARD_TERMS: tuple[str, ...] = ("time", "rate", "switch", "progress", "arrival")
 _COLUMN = {term: j for j, term in enumerate(REWARD_TERMS)}  # name -> column of the terms
+#: The terms of the paper's objective (MODEL §10); ``progress`` and ``arrival`` are training aids.
+PAPER_TERMS: tuple[str, ...] = ("time", "rate", "switch")
 
 
 def reward_weights(cfg: RewardConfig) -> NDArray:
     """(len(REWARD_TERMS),) weights in the order of :data:`REWARD_TERMS`."""
     return np.array([getattr(cfg, term) for term in REWARD_TERMS])
+
+
+def paper_weights(cfg: RewardConfig) -> dict[str, float]:
+    """The weights of :data:`PAPER_TERMS` (λ1, λ2, λ3): the paper's return of an episode is
+    Σ_t Σ_term weight · F_term, comparable across methods whatever shaping they trained with."""
+    return {term: float(getattr(cfg, term)) for term in PAPER_TERMS}
 
 
 def reward_terms(

@@ -13,7 +13,8 @@ from eval.metrics import add_gap_columns, optimality_gap, summary_table
 def _rec(method, seed, episode, failures, ret, threshold="T3", steps=100):
     return {"method": method, "threshold": threshold, "training_seed": seed,
             "episode_seed": episode, "steps": steps, "failures": failures, "switches": 2,
-            "arrived": True, "episode_return": ret, "mean_rate_bps": 1e6,
+            "arrived": True, "paper_return": ret, "episode_return": ret + 50.0,  # shaped
+            "mean_rate_bps": 1e6,
             "time_share_mmwave": 0.5}
 
 
@@ -73,3 +74,27 @@ def test_optimum_claims_command_prints_every_contrast(capsys):
             low_value_high = out[f"{key} {t}"]
             assert low_value_high[1] <= low_value_high[0] <= low_value_high[2]
     assert "growth smart-blind T1->T3" in out
+
+
+@pytest.mark.parametrize("shaping", [0.0, 3.0])
+def test_paper_return_leaves_out_the_training_terms(shaping):
+    """The return of the gap is the paper's (time, rate, switch terms), not the env's shaped one."""
+    import multiuav
+    from multiuav.envs.codec import default_features
+    from multiuav.evaluation import rollout
+    from multiuav.policies import ShortestPathPolicy
+
+    def env_fn():
+        return multiuav.parallel_env("tiny", band_policy="blind",
+                                     reward={"progress": shaping, "arrival": 2 * shaping})
+
+    env = env_fn()
+    policy = ShortestPathPolicy(env.scenario, default_features(env.scenario, "blind"))
+    records, _ = rollout(policy, env_fn, range(3), "sp")
+    plain, _ = rollout(policy, lambda: multiuav.parallel_env("tiny", band_policy="blind"),
+                       range(3), "sp")
+    for shaped, ref in zip(records, plain, strict=True):
+        assert shaped.paper_return == pytest.approx(ref.episode_return)  # the paper's reward
+        assert shaped.paper_return == pytest.approx(ref.paper_return)
+        if shaping:
+            assert shaped.episode_return > shaped.paper_return + 1.0  # progress and arrival
