@@ -177,8 +177,9 @@ def gap_markdown(rows: list[dict]) -> str:
     if not rows:
         return ""
     lines = ["", "Optimality gap, learned − exact one-UAV optimum (MODEL §14), paired over the "
-             "evaluation episodes; 95 % bootstrap CIs. The return is the paper's (λ1, λ2, λ3 terms: "
-             "time, rate, switch), without the training-only progress / arrival terms.", "",
+             "evaluation episodes; 95 % bootstrap CIs. The return is the paper's (λ1, λ2, λ3 "
+             "terms: time, rate, switch), without the training-only progress / arrival terms.",
+             "",
              "| method | threshold | optimum | gap % radio failures (points) | gap return |",
              "|---|---|---|---|---|"]
     for r in rows:
