@@ -372,8 +372,10 @@ def write_figures(episodes: list[dict], steps: list[dict], summary: list[dict], 
     written = []
     for draw in FIGURES:
         for fig, name, rows in draw(data):
-            # Placed by the figure's constrained layout, above the axes titles.
-            fig.suptitle(label, fontsize=8, color="firebrick" if "REDUCED" in label else "black")
+            # Placed by the figure's constrained layout, above the axes titles; left-aligned so
+            # that a legend outside the axes (upper right) never hides it.
+            fig.suptitle(label, x=0.01, ha="left", fontsize=8,
+                         color="firebrick" if "REDUCED" in label else "black")
             save_figure(fig, out / f"{name}.png")
             write_csv(out / f"{name}.csv", rows)
             written.append(name)
