@@ -337,11 +337,11 @@ def _fig2b(d: FigureData):
 def _trajectories(d: FigureData):
     """One traced episode of smart, blind and optimal per threshold over the city heights."""
     from eval import figures
-    from multiuav.physics.scene import build_city
+    from multiuav.physics.scene import scene_of
     from multiuav.scenarios import get_scenario
 
     scenario = get_scenario(d.scenario_name)
-    city = build_city(scenario)
+    city = scene_of(scenario).city
     res = max(scenario.area.x_max_m / 500.0, 1.0)
     gx, gy = np.meshgrid(np.arange(0, scenario.area.x_max_m + res, res),
                          np.arange(0, scenario.area.y_max_m + res, res))

@@ -25,9 +25,9 @@ from numpy.typing import NDArray
 from multiuav.config import BAND_NAMES, Scenario, merge_overrides
 from multiuav.fileio import atomic_write_text, save_figure
 from multiuav.physics.channel import noise_power_dbm
-from multiuav.physics.linkbudget import db_to_linear, interference_mask, linear_to_db
+from multiuav.physics.linkbudget import db_to_linear, linear_to_db
 from multiuav.physics.radiomap import RadioMap, get_radio_map
-from multiuav.physics.scene import build_city, du_positions_m, sector_azimuths_deg
+from multiuav.physics.scene import scene_of
 from multiuav.scenarios import get_scenario, list_scenarios
 
 __all__ = ["mean_sinr_db", "plot_city", "plot_serving_cell", "plot_sinr", "write_maps"]
@@ -41,7 +41,7 @@ def mean_sinr_db(radio_map: RadioMap, scenario: Scenario, band: int, h_index: in
     serving = radio_map.serving_cell[band][:, :, h_index].astype(np.intp)
     signal = np.take_along_axis(radio_map.serving_rsrp_mw[band][:, :, h_index],
                                 serving[..., None], -1)[..., 0]
-    interference = np.sum(rsrp * interference_mask(scenario)[serving], axis=-1)
+    interference = np.sum(rsrp * scene_of(scenario).interference_mask[serving], axis=-1)
     cfg = scenario.bands[band]
     noise = db_to_linear(noise_power_dbm(cfg.bandwidth_hz, cfg.noise_figure_db))
     return linear_to_db(signal / (noise + interference))
@@ -57,8 +57,9 @@ def _height_index(scenario: Scenario, height_m: float) -> int:
 
 
 def _draw_dus(ax, scenario: Scenario, color: str = "white") -> None:
-    du = du_positions_m(scenario)
-    az = np.radians(sector_azimuths_deg(scenario))
+    scene = scene_of(scenario)
+    du = scene.du_xyz
+    az = np.radians(scene.sector_az_deg)
     arrow = 0.06 * max(scenario.area.x_max_m, scenario.area.y_max_m)
     for d in range(len(du)):
         ax.plot(du[d, 0], du[d, 1], marker="^", color="red", markersize=9,
@@ -77,7 +78,7 @@ def plot_city(scenario: Scenario, city=None):
     """Top view of building heights with the DUs and their sector boresights."""
     import matplotlib.pyplot as plt
 
-    city = build_city(scenario) if city is None else city
+    city = scene_of(scenario).city if city is None else city
     res = 2.0
     xs = np.arange(0.0, scenario.area.x_max_m + res, res)
     ys = np.arange(0.0, scenario.area.y_max_m + res, res)
@@ -161,7 +162,7 @@ def write_maps(scenario: Scenario, height_m: float, out_dir: str | os.PathLike,
     t0 = time.perf_counter()
     radio_map = get_radio_map(scenario, progress=progress)
     load_s = time.perf_counter() - t0
-    city = build_city(scenario)
+    city = scene_of(scenario).city
     written = ["city.png"]
     save_figure(plot_city(scenario, city), out / "city.png")
     los = radio_map.los[:, :, h_index]

@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from multiuav.seeding import TRAINING_SEED_MIN
+
 __all__ = ["CONFIG_DIR", "TrainConfig"]
 
 CONFIG_DIR = Path(__file__).parent / "configs"
@@ -94,7 +96,8 @@ class TrainConfig:
     n_eval_episodes: int = 50
     """Greedy evaluation episodes, on seeds ``eval_seed_base + i``."""
     eval_seed_base: int = 1_000_000
-    """Evaluation seeds are below 2**32, training episode seeds at or above it: disjoint."""
+    """Evaluation seeds are below ``multiuav.seeding.TRAINING_SEED_MIN`` (2**32), training
+    episode seeds at or above it: disjoint."""
     torch_threads: int = 1
     """CPU threads for torch (1 is fastest for these small networks)."""
     env_backend: str = "supersuit"
@@ -123,9 +126,10 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"train config {name} must be an integer >= 0, got {value!r}")
-        if self.eval_seed_base + self.n_eval_episodes > 2**32:
-            raise ValueError("train config eval seeds must stay below 2**32 (training seeds "
-                             f"start there), got eval_seed_base={self.eval_seed_base}")
+        if self.eval_seed_base + self.n_eval_episodes > TRAINING_SEED_MIN:
+            raise ValueError("train config eval seeds must stay below 2**32 "
+                             "(multiuav.seeding.TRAINING_SEED_MIN: training seeds start there), "
+                             f"got eval_seed_base={self.eval_seed_base}")
         if not 0 < self.learning_rate < 1:
             raise ValueError(f"train config learning_rate must be in (0, 1), got "
                              f"{self.learning_rate!r}")

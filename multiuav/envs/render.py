@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.config import Scenario
-from multiuav.physics.scene import build_city, du_positions_m, sector_azimuths_deg
+from multiuav.physics.scene import scene_of
 
 __all__ = ["BAND_COLOURS", "Renderer"]
 
@@ -38,11 +38,12 @@ class Renderer:
         xs = np.arange(0.0, s.area.x_max_m + res, res)
         ys = np.arange(0.0, s.area.y_max_m + res, res)
         gx, gy = np.meshgrid(xs, ys, indexing="xy")
-        heights = build_city(s).height_at(gx, gy)
+        scene = scene_of(s)
+        heights = scene.city.height_at(gx, gy)
         ax.imshow(heights, origin="lower", extent=(0, s.area.x_max_m, 0, s.area.y_max_m),
                   cmap="Greys", vmin=0, vmax=max(s.city.max_height_m, 1.0) * 1.3)
-        du = du_positions_m(s)
-        az = np.radians(sector_azimuths_deg(s))
+        du = scene.du_xyz
+        az = np.radians(scene.sector_az_deg)
         arrow = 0.05 * max(s.area.x_max_m, s.area.y_max_m)
         ax.plot(du[:, 0], du[:, 1], "^", color="red", markeredgecolor="black", markersize=8)
         for d in range(len(du)):

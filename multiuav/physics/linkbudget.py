@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from multiuav.config import BAND_NAMES, BandConfig, Scenario
 from multiuav.physics.antenna import array_gain_dbi, sector_angles
 from multiuav.physics.channel import noise_power_dbm, pathloss_db
-from multiuav.physics.scene import build_city, du_positions_m, sector_azimuths_deg
+from multiuav.physics.scene import scene_of
 
 __all__ = [
     "BandBudget",
@@ -122,8 +122,9 @@ def scenario_los(scenario: Scenario, points_m: ArrayLike, city=None) -> NDArray:
             "scenario.channel.los_model='statistical' is drawn per lattice point by the radio "
             "map; pass los= explicitly to evaluate it at arbitrary points"
         )
-    city = build_city(scenario) if city is None else city
-    return city.los(du_positions_m(scenario), points[..., None, :])
+    scene = scene_of(scenario)
+    city = scene.city if city is None else city
+    return city.los(scene.du_xyz, points[..., None, :])
 
 
 @dataclass(frozen=True)
@@ -175,10 +176,10 @@ def link_budget(
     points = np.asarray(points_m, dtype=float)
     if points.shape[-1:] != (3,):
         raise ValueError(f"points_m must have shape (..., 3), got {points.shape}")
-    du = du_positions_m(scenario)
-    az = sector_azimuths_deg(scenario)
+    scene = scene_of(scenario)
+    du, az = scene.du_xyz, scene.sector_az_deg
     los_arr = scenario_los(scenario, points, city) if los is None else np.asarray(los, bool)
-    mask = interference_mask(scenario)
+    mask = scene.interference_mask
     budgets = []
     for b, band in enumerate(scenario.bands):
         shadow = None if shadowing_db is None else np.asarray(shadowing_db)[b]

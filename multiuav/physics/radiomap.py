@@ -45,13 +45,7 @@ from multiuav.config import BAND_NAMES, N_BANDS, Scenario
 from multiuav.fileio import atomic_write, remove_stale_temps
 from multiuav.physics.channel import shadowing_sigma_db, uma_av_los_probability
 from multiuav.physics.linkbudget import band_mean_rsrp_dbm, db_to_linear, scenario_los
-from multiuav.physics.scene import (
-    build_city,
-    city_source_digest,
-    du_positions_m,
-    lattice_axes_m,
-    sector_azimuths_deg,
-)
+from multiuav.physics.scene import city_source_digest, lattice_axes_m, scene_of
 from multiuav.seeding import named_rng
 
 __all__ = [
@@ -214,12 +208,12 @@ def build_radio_map(scenario: Scenario, progress: bool = False) -> RadioMap:
     """Compute the radio map of ``scenario`` (no cache). Vectorised per height level."""
     start = time.perf_counter()
     xs, ys, hs = lattice_axes_m(scenario)
-    du = du_positions_m(scenario)
-    az = sector_azimuths_deg(scenario)
+    scene = scene_of(scenario)
+    du, az = scene.du_xyz, scene.sector_az_deg
     n_x, n_y, n_h = len(xs), len(ys), len(hs)
     n_dus, n_cells = scenario.network.n_dus, scenario.network.n_cells
     channel = scenario.channel
-    city = build_city(scenario) if channel.los_model == "buildings" else None
+    city = scene.city if channel.los_model == "buildings" else None
     steered = [band.beam == "steered" for band in scenario.bands]
 
     rsrp = np.empty((N_BANDS, n_x, n_y, n_h, n_cells), dtype=np.float32)

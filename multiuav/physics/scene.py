@@ -7,6 +7,9 @@ plain arrays.
 from __future__ import annotations
 
 import hashlib
+from collections import OrderedDict
+from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -17,11 +20,13 @@ from multiuav.physics.city import City, generate_p1410_city
 from multiuav.seeding import named_rng
 
 __all__ = [
+    "Scene",
     "build_city",
     "city_source_digest",
     "du_positions_m",
     "lattice_axes_m",
     "lattice_points_m",
+    "scene_of",
     "sector_azimuths_deg",
 ]
 
@@ -110,3 +115,58 @@ def city_source_digest(cfg: CityConfig) -> str | None:
     if not path.is_file():
         raise FileNotFoundError(f"scenario.city.path: no such file {str(path)!r}")
     return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """The geometry of one scenario, built once and handed down (arrays are read-only):
+    DU positions, sector azimuths, the interference mask of its scope, and the city (built on
+    first use). Get it with :func:`scene_of`."""
+
+    scenario: Scenario
+
+    @cached_property
+    def du_xyz(self) -> NDArray:
+        """(D, 3) DU antenna positions x, y, height (m)."""
+        return _frozen(du_positions_m(self.scenario))
+
+    @cached_property
+    def sector_az_deg(self) -> NDArray:
+        """(D, S) sector boresight azimuths (degrees from +x, counter-clockwise)."""
+        return _frozen(sector_azimuths_deg(self.scenario))
+
+    @cached_property
+    def interference_mask(self) -> NDArray:
+        """(C, C) bool: cell j interferes with a UAV served by cell k (MODEL §7, A9)."""
+        from multiuav.physics.linkbudget import interference_mask
+
+        return _frozen(interference_mask(self.scenario))
+
+    @cached_property
+    def city(self) -> City:
+        """The scenario's city (:func:`build_city`)."""
+        return build_city(self.scenario)
+
+
+def _frozen(array: NDArray) -> NDArray:
+    array.setflags(write=False)
+    return array
+
+
+_SCENES: OrderedDict[tuple[str, str | None], Scene] = OrderedDict()
+_MAX_SCENES = 8
+
+
+def scene_of(scenario: Scenario) -> Scene:
+    """The :class:`Scene` of ``scenario``, shared by every module in the process (an LRU of the
+    last 8 scenarios, keyed by the scenario's JSON and the digest of a user city file, so an
+    edited city file gives a new scene)."""
+    key = (scenario.to_json(indent=None), city_source_digest(scenario.city))
+    scene = _SCENES.get(key)
+    if scene is None:
+        scene = _SCENES[key] = Scene(scenario)
+        while len(_SCENES) > _MAX_SCENES:
+            _SCENES.popitem(last=False)
+    else:
+        _SCENES.move_to_end(key)
+    return scene

@@ -31,9 +31,9 @@ from numpy.typing import NDArray
 from multiuav.config import N_BANDS, Scenario
 from multiuav.physics.antenna import array_gain_dbi, sector_angles
 from multiuav.physics.channel import nakagami_power_gain, noise_power_dbm
-from multiuav.physics.linkbudget import db_to_linear, interference_mask
+from multiuav.physics.linkbudget import db_to_linear
 from multiuav.physics.radiomap import RadioMap, get_radio_map
-from multiuav.physics.scene import du_positions_m, sector_azimuths_deg
+from multiuav.physics.scene import scene_of
 from multiuav.seeding import named_rng
 from multiuav.sim.band_rules import BAND_RULES, BandRule, band_rule, oracle_band, switch_band
 from multiuav.sim.coupling import LinkEvaluation, evaluate
@@ -231,7 +231,8 @@ class Simulator:
         )
         self.shape = np.array(scenario.area.shape)
         self.max_moves = scenario.episode.max_moves
-        self.mask = interference_mask(scenario)
+        self.scene = scene_of(scenario)
+        self.mask = self.scene.interference_mask
         bands = list(scenario.bands)
         self.noise_mw = np.array(
             [db_to_linear(noise_power_dbm(b.bandwidth_hz, b.noise_figure_db)) for b in bands]
@@ -244,8 +245,8 @@ class Simulator:
         self.full_buffer = scenario.network.coupling == "full_buffer"
         self.steered = [b.beam == "steered" for b in bands]
         self.n_sectors = scenario.network.n_sectors
-        self.du_xyz = du_positions_m(scenario)
-        self.sector_az = sector_azimuths_deg(scenario)
+        self.du_xyz = self.scene.du_xyz
+        self.sector_az = self.scene.sector_az_deg
         self.origin_m = np.array([0.0, 0.0, scenario.area.h_min_m])
         self._uav = np.arange(self.n_uavs)
         self._no_uav = np.zeros(self.n_uavs, dtype=bool)
