@@ -17,6 +17,7 @@ environment, the process kills itself with SIGKILL at ``<point>`` of its ``n``-t
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import pickle
@@ -24,7 +25,7 @@ import shutil
 import signal
 import tempfile
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,13 +33,15 @@ from typing import Any
 from multiuav.fileio import (
     FileLock,
     atomic_write,
+    atomic_write_text,
     check_files,
     file_mode,
     file_record,
     remove_stale_temps,
 )
 
-__all__ = ["FAULT_POINTS", "Checkpoint", "CheckpointWarning", "RunDir"]
+__all__ = ["FAULT_POINTS", "Checkpoint", "CheckpointWarning", "RunDir", "read_eval_csv",
+           "write_eval_csv"]
 
 CHECKPOINTS = "checkpoints"
 MANIFEST = "manifest.json"
@@ -48,6 +51,30 @@ FAULT_ENV = "MULTIUAV_CHECKPOINT_FAULT"
 #: before the manifest, after the manifest but before the rename, after the rename (before the
 #: run folder's top-level copies are refreshed), after everything.
 FAULT_POINTS = ("begin", "files", "manifest", "rename", "published", "end")
+
+
+def write_eval_csv(path: Path, rows: list[dict], fields: Sequence[str] | None = None) -> None:
+    """A run's ``eval.csv`` (atomic): one row per evaluation, numbers as ``%.6g``; columns
+    ``fields`` (default: the first row's keys). The one writer of every trainer's eval.csv
+    (``train.run``, ``train.dyna``, ``train.tabular``)."""
+    fields = list(fields if fields is not None else (rows[0] if rows else ()))
+    lines = [",".join(fields)]
+    lines += [",".join(f"{row[k]:.6g}" for k in fields) for row in rows]
+    atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+def read_eval_csv(path: Path) -> list[dict]:
+    """The rows of an ``eval.csv`` as floats ([] when there is none). Files written before the
+    rename of ``mission_steps`` (all episodes) to ``mean_steps`` are read with the new name."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    with path.open() as fh:
+        rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+    for row in rows:
+        if "mission_steps" in row:
+            row["mean_steps"] = row.pop("mission_steps")
+    return rows
 
 
 class CheckpointWarning(UserWarning):

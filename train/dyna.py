@@ -32,8 +32,6 @@ started again under its name (it is minutes long).
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import sys
 import time
@@ -45,6 +43,7 @@ import numpy as np
 
 from multiuav.fileio import atomic_write, atomic_write_text
 from multiuav.sim.reward import reward_weights
+from train.checkpoint import write_eval_csv
 from train.config import CONFIG_DIR, TrainConfig
 from train.radio_model import Flights, RadioMapEstimate
 
@@ -366,7 +365,7 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
             row["wall_s"] = time.perf_counter() - started
             row["cpu_s"] = time.process_time() - cpu_started
             history.append(row)
-            _write_rows(run_dir / "eval.csv", history)
+            write_eval_csv(run_dir / "eval.csv", history)
             atomic_write(run_dir / "model.zip", model.save)
             if bar is not None:
                 bar.set_postfix(arrival=f"{row['arrival_rate']:.2f}",
@@ -384,14 +383,6 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
     atomic_write(run_dir / "radio_map_estimate.npz", save_map)
     venv.close()
     return run_dir
-
-
-def _write_rows(path: Path, rows: list[dict]) -> None:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows({k: f"{v:.6g}" for k, v in row.items()} for row in rows)
-    atomic_write_text(path, buffer.getvalue())
 
 
 def main(argv: list[str] | None = None) -> int:

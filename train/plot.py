@@ -17,22 +17,23 @@ level, it never falls below it again.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import subprocess
 import sys
 from pathlib import Path
 
+from train.checkpoint import read_eval_csv
+
 __all__ = ["arrival_holds", "optimum_failure_pct", "plot_learning_curves", "read_eval"]
 
 
 def read_eval(run_dir: str | Path) -> dict[str, list[float]]:
+    """The columns of a run's ``eval.csv`` (:func:`train.checkpoint.read_eval_csv`)."""
     path = Path(run_dir) / "eval.csv"
     if not path.is_file():
         raise ValueError(f"no eval.csv in {run_dir}")
-    with path.open() as fh:
-        rows = list(csv.DictReader(fh))
-    return {key: [float(r[key]) for r in rows] for key in rows[0]} if rows else {}
+    rows = read_eval_csv(path)
+    return {key: [r[key] for r in rows] for key in rows[0]} if rows else {}
 
 
 def arrival_holds(data: dict[str, list[float]], level: float = 0.99) -> bool:

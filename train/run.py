@@ -14,7 +14,6 @@ and package version required unless ``force``).
 from __future__ import annotations
 
 import copy
-import csv
 import json
 import os
 import pickle
@@ -35,6 +34,7 @@ import numpy as np
 
 import multiuav
 from multiuav.fileio import atomic_write_text
+from train.checkpoint import read_eval_csv, write_eval_csv
 from train.config import TrainConfig
 
 __all__ = ["EvalResult", "TrainingInterrupted", "env_kwargs", "evaluate_greedy", "make_env_fn",
@@ -439,37 +439,9 @@ class _Loop:
 
     # ------------------------------------------------------------------ the SB3 callback
     def callback(self, progress: bool):
-        from stable_baselines3.common.callbacks import BaseCallback
+        from train.callbacks import LoopCallback
 
-        loop, config = self, self.config
-
-        class Monitor(BaseCallback):
-            def _on_training_start(self) -> None:
-                if progress:
-                    from tqdm.auto import tqdm
-
-                    loop.bar = tqdm(total=config.total_timesteps, initial=self.model.num_timesteps,
-                                    desc=config.name, unit="step", dynamic_ncols=True)
-
-            def _on_rollout_start(self) -> None:
-                if self.model.num_timesteps >= loop.next_eval:
-                    loop.evaluate()
-                    loop.checkpoint()
-                elif loop.stop_requested:
-                    loop.checkpoint()
-                if loop.stop_requested:
-                    raise TrainingInterrupted(loop.run.path, self.model.num_timesteps)
-
-            def _on_step(self) -> bool:
-                for info in self.locals["infos"]:
-                    ep = info.get("episode")
-                    if ep is not None:
-                        loop.episodes.append(ep)
-                if loop.bar is not None:
-                    loop.bar.n = min(self.num_timesteps, config.total_timesteps)
-                return True
-
-        return Monitor()
+        return LoopCallback(self, progress)
 
     def close_bar(self) -> None:
         if self.bar is not None:
@@ -542,17 +514,8 @@ _EVAL_FIELDS = ("timesteps", "arrival_rate", "failure_pct", "switches", "mean_st
 
 
 def _write_eval_csv(path: Path, rows: list[dict]) -> None:
-    lines = [",".join(_EVAL_FIELDS)]
-    lines += [",".join(f"{row[k]:.6g}" for k in _EVAL_FIELDS) for row in rows]
-    atomic_write_text(path, "\n".join(lines) + "\n")
+    write_eval_csv(path, rows, _EVAL_FIELDS)
 
 
 def _read_eval_csv(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    with path.open() as fh:
-        rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
-    for row in rows:  # runs written before the rename keep resuming
-        if "mission_steps" in row:
-            row["mean_steps"] = row.pop("mission_steps")
-    return rows
+    return read_eval_csv(path)

@@ -19,8 +19,6 @@ greedy policy (argmax of the sum) is evaluated in the env on the evaluation seed
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import sys
 import time
@@ -29,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 import multiuav
-from multiuav.fileio import atomic_write_text
+from train.checkpoint import write_eval_csv
 
 __all__ = ["TabularDoubleQ"]
 
@@ -115,11 +113,7 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
             print(json.dumps(rows[-1]), flush=True)
             if out is not None:
                 Path(out).mkdir(parents=True, exist_ok=True)
-                buffer = io.StringIO()
-                writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
-                writer.writeheader()
-                writer.writerows({k: f"{v:.6g}" for k, v in r.items()} for r in rows)
-                atomic_write_text(Path(out) / "eval.csv", buffer.getvalue())
+                write_eval_csv(Path(out) / "eval.csv", rows)
     return rows
 
 
