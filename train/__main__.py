@@ -18,7 +18,7 @@ import shlex
 import sys
 
 from multiuav.extras import missing_extra_message
-from train.config import CONFIG_DIR, TrainConfig
+from train.config import CONFIG_DIR, TrainConfig, add_run_arguments
 
 
 def _parse_set(items: list[str]) -> dict:
@@ -36,18 +36,13 @@ def _parse_set(items: list[str]) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m train", description=__doc__.split("\n")[0])
-    parser.add_argument("--config", default="paper_smart_T3",
-                        help="a JSON file or the name of one in train/configs/")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config field (JSON value), e.g. seed=3")
-    parser.add_argument("--name", help="run name (default: the config's name)")
-    parser.add_argument("--runs-dir", default="runs")
+    add_run_arguments(parser, "paper_smart_T3", "a JSON file or the name of one in train/configs/",
+                      "override a config field (JSON value), e.g. seed=3")
     parser.add_argument("--resume", action="store_true", help="continue the run in its folder")
     parser.add_argument("--force", action="store_true",
                         help="with --resume: continue even if the config, scenario or package "
                              "version changed since the run started (the saved model keeps its "
                              "hyperparameters; total_timesteps and evaluation settings apply)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--list", action="store_true", help="list the shipped configs")
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)

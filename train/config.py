@@ -18,6 +18,25 @@ __all__ = ["CONFIG_DIR", "TrainConfig"]
 CONFIG_DIR = Path(__file__).parent / "configs"
 
 
+def from_known_fields(cls, data: dict[str, Any], what: str):
+    """``cls(**data)`` for a config dataclass, an unknown key named in a ValueError."""
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"unknown {what} config field {unknown[0]!r}; known: {sorted(known)}")
+    return cls(**data)
+
+
+def add_run_arguments(parser, default_config: str, config_help: str, set_help: str) -> None:
+    """The options every training CLI shares: --config, --set, --name, --runs-dir,
+    --no-progress."""
+    parser.add_argument("--config", default=default_config, help=config_help)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=set_help)
+    parser.add_argument("--name", help="run name (default: the config's name)")
+    parser.add_argument("--runs-dir", default="runs")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Hyperparameters and the task of one training run."""
@@ -190,11 +209,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown train config field {unknown[0]!r}; known: {sorted(known)}")
-        return cls(**data)
+        return from_known_fields(cls, data, "train")
 
     @classmethod
     def from_file(cls, path: str | Path) -> TrainConfig:

@@ -36,7 +36,7 @@ import json
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +44,7 @@ import numpy as np
 from multiuav.fileio import atomic_write, atomic_write_text
 from multiuav.sim.reward import reward_weights
 from train.checkpoint import write_eval_csv
-from train.config import CONFIG_DIR, TrainConfig
+from train.config import CONFIG_DIR, TrainConfig, add_run_arguments, from_known_fields
 from train.radio_model import Flights, RadioMapEstimate
 
 __all__ = ["DYNA_CONFIG_DIR", "DynaConfig", "plan_policy", "train_dyna"]
@@ -128,11 +128,7 @@ class DynaConfig:
 
     @classmethod
     def from_dict(cls, data: dict) -> DynaConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown dyna config field {unknown[0]!r}; known: {sorted(known)}")
-        return cls(**data)
+        return from_known_fields(cls, data, "dyna")
 
     @classmethod
     def from_file(cls, path: str | Path) -> DynaConfig:
@@ -390,13 +386,9 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="python -m train.dyna", description=__doc__.split(
         "\n")[0])
-    parser.add_argument("--config", default="dyna/paper_smart_T3",
-                        help="a JSON file or the name of one in train/configs/ (dyna/...)")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a field (JSON value); ddqn.FIELD=VALUE for the DDQN part")
-    parser.add_argument("--name", help="run name (default: the config's name)")
-    parser.add_argument("--runs-dir", default="runs")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_run_arguments(parser, "dyna/paper_smart_T3",
+                      "a JSON file or the name of one in train/configs/ (dyna/...)",
+                      "override a field (JSON value); ddqn.FIELD=VALUE for the DDQN part")
     args = parser.parse_args(argv)
     try:
         config = DynaConfig.from_file(args.config)
