@@ -104,6 +104,14 @@ class TrainConfig:
     """Share of the run over which ε decays linearly."""
     net_arch: list = field(default_factory=lambda: [128, 128, 128, 128])
     """Hidden layers (paper: four ReLU layers; width not given)."""
+    dueling: bool = False
+    """Dueling head (V + A − mean A, ``train.networks``) instead of SB3's plain Q output."""
+    q_offset: float = 0.0
+    """The network outputs ``q_offset + q_scale × head`` (fixed; ``train.networks``), so the
+    layers fit values of order one; (0, 1) is the plain network. The Dyna learner sets both
+    from its first plan when ``normalise_q`` is on."""
+    q_scale: float = 1.0
+    """See ``q_offset`` (> 0)."""
     input_encoding: str = "fourier"
     """How the Q-network sees the observation (``train.features``): ``fourier``, ``onehot``
     (lattice coordinates one-hot) or ``raw``. With ``raw`` inputs the network could not resolve
@@ -174,6 +182,8 @@ class TrainConfig:
             if getattr(self, name) < 0:
                 raise ValueError(f"train config {name} must be >= 0, got "
                                  f"{getattr(self, name)!r}")
+        if not self.q_scale > 0:
+            raise ValueError(f"train config q_scale must be > 0, got {self.q_scale!r}")
         if not self.net_arch or not all(isinstance(w, int) and w > 0 for w in self.net_arch):
             raise ValueError(f"train config net_arch must list positive widths, got "
                              f"{self.net_arch!r}")
@@ -188,6 +198,7 @@ class TrainConfig:
             "int": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
             "float": (lambda v: isinstance(v, int | float) and not isinstance(v, bool)
                       and math.isfinite(v), "a finite number"),
+            "bool": (lambda v: isinstance(v, bool), "true or false"),
             "str": (lambda v: isinstance(v, str), "a string"),
             "list": (lambda v: isinstance(v, list | tuple), "a list"),
             "dict": (lambda v: isinstance(v, dict), "a mapping"),

@@ -107,6 +107,44 @@ class DoubleDQN(DQN):
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", np.mean(losses))
 
+    def fit_q_values(self, observations: th.Tensor, targets: th.Tensor,
+                     mask: th.Tensor | None = None, prepare: bool = True) -> float:
+        """One gradient step regressing the online network's Q-values of *every* action on
+        ``targets`` (batch, n_actions) — for model-based learners (:mod:`train.dyna`) that know
+        the return of each action. Same optimizer, learning-rate schedule, gradient clipping
+        and update counter as :meth:`train`; the loss is the mean squared error in units of
+        the network's output scale (``q_scale`` of :class:`train.networks.ScaledQNetwork`,
+        1 for SB3's network), over the entries where ``mask`` (same shape, bool) is True.
+        ``prepare=False`` skips setting the training mode and the scheduled learning rate
+        (for the second and later of consecutive calls). Returns the loss."""
+        if getattr(self, "_logger", None) is None:  # set by learn() or set_logger()
+            from stable_baselines3.common.logger import Logger
+
+            self.set_logger(Logger(folder=None, output_formats=[]))
+            prepare = True
+        if prepare:
+            self.policy.set_training_mode(True)
+            self._update_learning_rate(self.policy.optimizer)
+        q_values = self.q_net(observations)
+        if q_values.shape != targets.shape:
+            raise ValueError(f"targets must have shape {tuple(q_values.shape)}, got "
+                             f"{tuple(targets.shape)}")
+        scale = getattr(self.q_net, "q_scale", None)
+        error = (q_values - targets) if scale is None else (q_values - targets) / scale
+        if mask is not None:
+            loss = (error.square() * mask).sum() / mask.sum().clamp(min=1)
+        else:
+            loss = error.square().mean()
+        self.policy.optimizer.zero_grad()
+        loss.backward()
+        th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+        self.policy.optimizer.step()
+        self._n_updates += 1
+        value = float(loss.item())
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/loss", value)
+        return value
+
     # ------------------------------------------------------------------ acting
     def predict(
         self,

@@ -87,6 +87,25 @@ class DynaConfig:
     """Share of every minibatch drawn from real one-step transitions."""
     updates_per_step: int = 2
     """Gradient steps per flight step (one flight step = ``n_flights`` measurements)."""
+    targets: str = "all"
+    """``all``: every sampled state gets the model return of all 12 actions (the first step
+    on the learned map, then the plan's return), fitted by ``DoubleDQN.fit_q_values``;
+    ``one``: a uniform action per state through ``DoubleDQN.train`` (the first version)."""
+    onpolicy_fraction: float = 0.5
+    """Share of each minibatch (``targets = all``) drawn from the states the greedy network
+    itself visits when flown in the learned model (deterministic moves) from observed starts,
+    so the network is corrected where its own policy goes (DAgger-like); the rest are states
+    the flights visited."""
+    onpolicy_every: int = 2_500
+    """Gradient steps between two refreshes of those on-policy states."""
+    onpolicy_starts: int = 4_096
+    """Starts (drawn from the flights' observed starts) of each on-policy refresh."""
+    loop_weight: float = 10.0
+    """Sampling weight of the on-policy states of rollouts that did not arrive within K
+    moves (loops), against 1 for the others."""
+    normalise_q: bool = True
+    """Set the network's output scale (``ddqn.q_offset``, ``ddqn.q_scale``) from the first
+    plan: mean and standard deviation of its return over the observed starts."""
     tau: float = 0.01
     """Polyak coefficient of the target network per gradient step."""
     state_buffer: int = 200_000
@@ -102,7 +121,15 @@ class DynaConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"dyna config {name} must be an integer >= 1, got {value!r}")
-        for name in ("flight_eps", "optimism", "real_fraction"):
+        for name in ("onpolicy_every", "onpolicy_starts"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"dyna config {name} must be an integer >= 1, got {value!r}")
+        if self.targets not in ("all", "one"):
+            raise ValueError(f"dyna config targets must be 'all' or 'one', got {self.targets!r}")
+        if not self.loop_weight >= 1:
+            raise ValueError(f"dyna config loop_weight must be >= 1, got {self.loop_weight!r}")
+        for name in ("flight_eps", "optimism", "real_fraction", "onpolicy_fraction"):
             value = getattr(self, name)
             if not 0 <= value <= 1:
                 raise ValueError(f"dyna config {name} must be in [0, 1], got {value!r}")
@@ -182,6 +209,67 @@ class _ModelExperience:
         self.plan_return = None  # (2, P) return of following the plan to the destination
         dest = flights.coords[flights.dest_point]
         self.distance = np.abs(flights.coords - dest).sum(axis=1)  # lattice Manhattan (F4)
+        self.starts = np.zeros(0, dtype=np.intp)  # distinct start points the flights saw
+        self.onpolicy = None  # (point, band, sampling probability) of the greedy rollouts
+        self.onpolicy_arrival = float("nan")
+
+    def add_starts(self, points: np.ndarray) -> None:
+        if len(points):
+            self.starts = np.union1d(self.starts, points)
+
+    def all_action_targets(self, point: np.ndarray, band: np.ndarray) -> np.ndarray:
+        """(n, 12) model returns: each action's first step on the learned map (the env's
+        reward with the learned rate cost), then the plan's return to the destination."""
+        a = np.arange(12)
+        switched = np.broadcast_to(a >= 6, (len(point), 12))
+        next_band = band[:, None] ^ switched
+        next_point = self.flights.next_point[point[:, None], a % 6]
+        p0 = np.broadcast_to(point[:, None], next_point.shape)
+        reward = self.reward_of(p0.ravel(), next_point.ravel(), next_band.ravel(),
+                                switched.ravel(), self.cost[next_band, next_point].ravel())
+        return reward.reshape(-1, 12) + self.plan_return[next_band, next_point]
+
+    def refresh_onpolicy(self, greedy: Callable) -> None:
+        """Fly ``greedy(point, band) -> actions`` from ``onpolicy_starts`` observed starts
+        (initial band) in the learned model for up to K moves; keep the visited states, those
+        of rollouts that do not arrive weighted by ``loop_weight``."""
+        f, cfg = self.flights, self.config
+        point = self.rng.choice(self.starts, size=cfg.onpolicy_starts)
+        band = np.full(len(point), f.initial_band, dtype=np.int64)
+        live = np.arange(len(point))
+        seen_p, seen_b, seen_r = [], [], []
+        for _ in range(f.max_moves):
+            seen_p.append(point[live]), seen_b.append(band[live]), seen_r.append(live)
+            action = greedy(point[live], band[live])
+            band[live] = band[live] ^ (action >= 6)
+            point[live] = f.next_point[point[live], action % 6]
+            live = live[point[live] != f.dest_point]
+            if live.size == 0:
+                break
+        looped = np.zeros(len(point), dtype=bool)
+        looped[live] = True
+        key = np.concatenate(seen_p) * 2 + np.concatenate(seen_b)
+        unique, inverse = np.unique(key, return_inverse=True)
+        weight = np.ones(len(unique))
+        np.maximum.at(weight, inverse, np.where(looped[np.concatenate(seen_r)],
+                                                cfg.loop_weight, 1.0))
+        self.onpolicy = (unique // 2, unique % 2, np.cumsum(weight) / weight.sum())
+        self.onpolicy_arrival = 1.0 - float(looped.mean())
+
+    def sample_states(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` states: ``onpolicy_fraction`` of them from the on-policy rollouts, the rest
+        from the flights' recent states."""
+        stored = self.size if self.full else self.head
+        n_on = round(self.config.onpolicy_fraction * n) if self.onpolicy is not None else 0
+        idx = self.rng.integers(stored, size=n - n_on)
+        point, band = self.point[idx], self.band[idx]
+        if n_on:
+            op_point, op_band, cdf = self.onpolicy
+            j = np.minimum(np.searchsorted(cdf, self.rng.random(n_on), side="right"),
+                           len(cdf) - 1)
+            point, band = np.concatenate([point, op_point[j]]), np.concatenate([band,
+                                                                               op_band[j]])
+        return point, band
 
     def add(self, step: dict, reward: np.ndarray) -> None:
         n = len(reward)
@@ -203,7 +291,8 @@ class _ModelExperience:
         terms[:, 4] = next_point == self.flights.dest_point
         return terms @ self.weights
 
-    def _encode(self, point, band) -> np.ndarray:
+    def encode(self, point, band) -> np.ndarray:
+        """The env's observation of one UAV at these (point, band) states."""
         pos = self.flights.coords[point]
         return self.codec.encode(pos, pos, band, None, 0, np.ones(len(point), dtype=bool))
 
@@ -243,9 +332,9 @@ class _ModelExperience:
                 break
         # real one-step transitions
         jdx = self.rng.integers(stored, size=n_real)
-        obs = np.concatenate([self._encode(p0, b0), self._encode(self.point[jdx],
+        obs = np.concatenate([self.encode(p0, b0), self.encode(self.point[jdx],
                                                                   self.band[jdx])])
-        next_obs = np.concatenate([self._encode(p, b), self._encode(self.next_point[jdx],
+        next_obs = np.concatenate([self.encode(p, b), self.encode(self.next_point[jdx],
                                                                     self.next_band[jdx])])
         actions = np.concatenate([a0, self.action[jdx]])
         rewards = np.concatenate([ret, self.reward[jdx]])
@@ -291,7 +380,7 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
     atomic_write_text(run_dir / "scenario.json", scenario.to_json())
 
     venv = make_vec_env(env_fn, n_copies=1, seed=tc.seed)  # spaces for SB3 only
-    model = _build_model(tc, venv)
+    model = _build_model(tc, venv, q_policy=config.normalise_q)
     model.set_logger(configure(str(run_dir), ["csv"]))
     flights = Flights(scenario, config.n_flights, seed=int(
         np.random.SeedSequence([tc.seed, 1]).generate_state(1)[0]), radio_map=env.sim.radio_map)
@@ -299,8 +388,10 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
     radio = RadioMapEstimate(scenario.area.shape, scenario.reward.rate_cost_cap)
     experience = _ModelExperience(flights, env.obs_codec, reward_weights(scenario.reward),
                                   tc.gamma, config, rng, model.device)
+    experience.add_starts(flights.point)
     model.replay_buffer = experience
     w = scenario.reward
+    all_targets = config.targets == "all"
 
     def replan():
         cost = radio.cost(config.prior_weight, config.optimism, config.prior_block)
@@ -314,11 +405,30 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
         experience.plan_return = (-value + w.progress * experience.distance
                                   + w.arrival * arrive)
 
+    def greedy(point, band):
+        out = np.empty(len(point), dtype=np.int64)
+        with th.no_grad():
+            for i in range(0, len(point), 65_536):
+                obs = th.as_tensor(experience.encode(point[i:i + 65_536], band[i:i + 65_536]))
+                out[i:i + 65_536] = model.q_net(obs).argmax(dim=1).numpy()
+        return out
+
+    def set_output_scale():
+        # the first plan on measured data: Q-values are of the order of its returns
+        returns = experience.plan_return[flights.initial_band, experience.starts]
+        offset, scale = float(returns.mean()), float(max(returns.std(), 1e-3))
+        model.policy.set_output_scale(offset, scale)
+        atomic_write_text(run_dir / "config.json", json.dumps(
+            tc.replace(q_offset=offset, q_scale=scale).to_dict(), indent=1))
+
     seeds = range(tc.eval_seed_base, tc.eval_seed_base + tc.n_eval_episodes)
     history: list[dict] = []
     started, cpu_started = time.perf_counter(), time.process_time()
     replan()
     done_steps, next_replan, next_eval = 0, config.replan_every, config.eval_every
+    # with all-action targets, updates start after the first plan on measured data
+    learning = not all_targets
+    losses: list[float] = []
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -338,14 +448,32 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
             radio.update(other, step["next_point"], c2, f2)
         experience.add(step, experience.reward_of(step["point"], step["next_point"],
                                                   step["next_band"], step["switched"], cost))
+        restarted = step["arrived"] | step["truncated"]
+        experience.add_starts(flights.point[restarted])
         done_steps += config.n_flights
         # SB3's learning-rate schedule runs on the share of the budget left
         model._current_progress_remaining = max(1.0 - done_steps / config.measurements, 0.0)
-        model.train(config.updates_per_step, tc.batch_size)
-        polyak_update(model.q_net.parameters(), model.q_net_target.parameters(), config.tau)
         if done_steps >= next_replan:
             next_replan += config.replan_every
             replan()
+            if not learning:
+                learning = True
+                if config.normalise_q:
+                    set_output_scale()
+        if learning and all_targets:
+            for k in range(config.updates_per_step):
+                if experience.onpolicy is None or \
+                        model._n_updates % config.onpolicy_every == 0:
+                    experience.refresh_onpolicy(greedy)
+                point, band = experience.sample_states(tc.batch_size)
+                obs = th.as_tensor(experience.encode(point, band))
+                targets = th.as_tensor(experience.all_action_targets(point, band),
+                                       dtype=th.float32)
+                losses.append(model.fit_q_values(obs, targets, prepare=k == 0))
+        elif learning:
+            model.train(config.updates_per_step, tc.batch_size)
+            polyak_update(model.q_net.parameters(), model.q_net_target.parameters(),
+                          config.tau)
         if done_steps >= next_eval or done_steps >= config.measurements:
             next_eval += config.eval_every
             row = {"timesteps": done_steps,
@@ -358,6 +486,11 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
                             if k in ("arrival_rate", "failure_pct", "episode_return")})
             row["seen_fraction"] = float((radio.count > 0).mean())
             row["gradient_steps"] = float(model._n_updates)
+            if all_targets and learning:  # the greedy network flown in the model, now
+                experience.refresh_onpolicy(greedy)
+            row["model_arrival"] = experience.onpolicy_arrival
+            row["loss"] = float(np.mean(losses)) if losses else float("nan")
+            losses.clear()
             row["wall_s"] = time.perf_counter() - started
             row["cpu_s"] = time.process_time() - cpu_started
             history.append(row)

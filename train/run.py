@@ -125,10 +125,13 @@ def _meta() -> dict[str, Any]:
 # --------------------------------------------------------------------------- training
 
 
-def _policy_kwargs(config: TrainConfig) -> dict:
+def _policy_kwargs(config: TrainConfig, q_policy: bool = False) -> dict:
     from train.features import FourierFeatures, LatticeOneHot
 
     kwargs: dict = {"net_arch": list(config.net_arch)}
+    if q_policy or config.dueling or config.q_offset != 0.0 or config.q_scale != 1.0:
+        kwargs.update(dueling=config.dueling, q_offset=config.q_offset, q_scale=config.q_scale,
+                      optimizer_kwargs={"fused": True})  # torch's one-kernel Adam step
     if config.input_encoding == "fourier" and config.fourier_frequencies:
         kwargs["features_extractor_class"] = FourierFeatures
         kwargs["features_extractor_kwargs"] = {"n_frequencies": config.fourier_frequencies}
@@ -139,7 +142,9 @@ def _policy_kwargs(config: TrainConfig) -> dict:
     return kwargs
 
 
-def _build_model(config: TrainConfig, venv):
+def _build_model(config: TrainConfig, venv, q_policy: bool = False):
+    """The config's DoubleDQN on ``venv``; ``q_policy``: use :class:`train.networks.QPolicy`
+    even with a plain head (its output scale can then be set later)."""
     from stable_baselines3.common.utils import LinearSchedule
 
     from train.bridge import SlotReplayBuffer
@@ -148,8 +153,11 @@ def _build_model(config: TrainConfig, venv):
 
     learning_rate = config.learning_rate if config.learning_rate_final is None else \
         LinearSchedule(config.learning_rate, config.learning_rate_final, 1.0)
+    from train.networks import QPolicy
+
+    policy_kwargs = _policy_kwargs(config, q_policy)
     return DoubleDQN(
-        "MlpPolicy", venv, learning_rate=learning_rate, buffer_size=config.buffer_size,
+        QPolicy if "dueling" in policy_kwargs else "MlpPolicy", venv, learning_rate=learning_rate, buffer_size=config.buffer_size,
         learning_starts=config.learning_starts, batch_size=config.batch_size,
         gamma=config.gamma, train_freq=config.train_freq,
         gradient_steps=config.gradient_steps,
@@ -160,7 +168,7 @@ def _build_model(config: TrainConfig, venv):
         replay_buffer_class=FlatSlotReplayBuffer if config.env_backend == "batched"
         else SlotReplayBuffer,
         replay_buffer_kwargs={"n_steps": config.n_steps, "gamma": config.gamma},
-        policy_kwargs=_policy_kwargs(config),
+        policy_kwargs=policy_kwargs,
         seed=config.seed, device="cpu", verbose=0,
     )
 

@@ -202,3 +202,38 @@ def test_learn_updates_the_exploration_rate():
     model = new_model(exploration_final_eps=0.1, exploration_fraction=0.5)
     model.learn(400)
     assert model.exploration_rate == pytest.approx(0.1)
+
+
+def test_dueling_scaled_network_fit_q_values_save_and_load(tmp_path):
+    import torch as th
+
+    from train.config import TrainConfig
+    from train.double_dqn import DoubleDQN
+    from train.networks import ScaledQNetwork
+    from train.run import _build_model, make_env_fn
+    from train.bridge import make_vec_env
+
+    config = TrainConfig.from_dict({"name": "x", "scenario": "tiny", "dueling": True,
+                                    "q_offset": -5.0, "q_scale": 2.0, "net_arch": [16, 16],
+                                    "learning_rate": 0.01})
+    venv = make_vec_env(make_env_fn(config), n_copies=1, seed=0)
+    model = _build_model(config, venv)
+    assert isinstance(model.q_net, ScaledQNetwork) and model.q_net.dueling
+    obs = th.rand(8, venv.observation_space.shape[0])
+    head = model.q_net.q_net(model.q_net.extract_features(obs, model.q_net.features_extractor))
+    th.testing.assert_close(model.q_net(obs), -5.0 + 2.0 * head)
+    target = th.full((8, 12), -3.0)
+    target[:, 4] = -2.0
+    with pytest.raises(ValueError, match="targets must have shape"):
+        model.fit_q_values(obs, target[:, :6])
+    losses = [model.fit_q_values(obs, target) for _ in range(200)]
+    assert losses[-1] < 0.01 * losses[0]
+    assert (model.q_net(obs).argmax(dim=1) == 4).all() and model._n_updates == 200
+    model.save(tmp_path / "m.zip")
+    loaded = DoubleDQN.load(tmp_path / "m.zip")
+    th.testing.assert_close(loaded.q_net(obs), model.q_net(obs))
+    assert float(loaded.q_net.q_scale) == 2.0
+    with pytest.raises(ValueError, match="q_scale"):
+        TrainConfig.from_dict({"name": "x", "q_scale": 0.0})
+    with pytest.raises(ValueError, match="dueling must be true or false"):
+        TrainConfig.from_dict({"name": "x", "dueling": 1})

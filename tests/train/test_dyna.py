@@ -221,3 +221,58 @@ def test_train_config_learning_rate_schedule_and_soft_target():
                        ({"learning_rate_final": -1.0}, "learning_rate_final")):
         with pytest.raises(ValueError, match=match):
             TrainConfig(**bad)
+
+
+def test_all_action_targets_are_each_actions_first_step_plus_the_plan_return(tiny):
+    exp = _experience(tiny, 0)
+    point, band = exp.point[:16], exp.band[:16]
+    targets = exp.all_action_targets(point, band)
+    assert targets.shape == (16, 12)
+    f = exp.flights
+    for i in range(16):
+        for a in (0, 3, 7, 11):  # moves with and without a switch
+            p2, b2 = f.next_point[point[i], a % 6], band[i] ^ (a >= 6)
+            r = exp.reward_of(point[i:i + 1], np.array([p2]), np.array([b2]),
+                              np.array([a >= 6]), np.array([exp.cost[b2, p2]]))[0]
+            assert targets[i, a] == pytest.approx(r + exp.plan_return[b2, p2])
+    # the one-action path draws the same kind of target for its action
+    one = exp.sample(8)
+    obs, act, ret = one.observations.numpy(), one.actions.numpy()[:, 0], one.rewards.numpy()
+    assert np.isfinite(ret).all() and obs.shape[0] == act.shape[0] == 8
+
+
+def test_onpolicy_states_follow_the_greedy_policy_and_weight_loops(tiny):
+    exp = _experience(tiny, 0)
+    f = exp.flights
+    exp.add_starts(f.point)
+    plan = exp.plan
+    exp.refresh_onpolicy(lambda p, b: plan[b, p])  # the plan itself: every rollout arrives
+    point, band, cdf = exp.onpolicy
+    assert exp.onpolicy_arrival == 1.0
+    np.testing.assert_allclose(np.diff(cdf, prepend=0.0), 1.0 / len(point))  # all weight 1
+    assert set(exp.starts) <= set(point[band == f.initial_band])
+    exp.refresh_onpolicy(lambda p, b: np.zeros(len(p), dtype=np.int64))  # +x forever: loops
+    assert exp.onpolicy_arrival < 1.0
+    p2, b2 = exp.sample_states(100)
+    assert len(p2) == len(b2) == 100
+
+
+def test_train_dyna_all_action_targets_set_the_output_scale(tmp_path):
+    import json
+
+    from train.policy import TrainedPolicy
+
+    config = DynaConfig.from_file("dyna/tiny_smart").replace(
+        **QUICK_DYNA, ddqn={"n_eval_episodes": 2, "batch_size": 32, "net_arch": [32, 32]},
+        eval_plan=False, onpolicy_every=2, onpolicy_starts=16)
+    assert config.targets == "all" and config.normalise_q
+    run = train_dyna(config.replace(name="s"), runs_dir=tmp_path, progress=False)
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["q_scale"] != 1.0 and saved["q_offset"] < 0  # from the first plan's returns
+    policy = TrainedPolicy.load(run)
+    assert float(policy.model.q_net.q_scale) == pytest.approx(saved["q_scale"])
+    with (run / "eval.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    # 20 flight steps of 64; updates start with the plan at 640 measurements: steps 10..20
+    assert float(rows[-1]["gradient_steps"]) == 11
+    assert 0.0 <= float(rows[-1]["model_arrival"]) <= 1.0
