@@ -103,6 +103,9 @@ class DynaConfig:
     loop_weight: float = 10.0
     """Sampling weight of the on-policy states of rollouts that did not arrive within K
     moves (loops), against 1 for the others."""
+    advantage_weight: float = 1.0
+    """Weight of the action-gap part of the squared error (``DoubleDQN.fit_q_values``;
+    1 = plain mean squared error over the 12 actions)."""
     normalise_q: bool = True
     """Set the network's output scale (``ddqn.q_offset``, ``ddqn.q_scale``) from the first
     plan: mean and standard deviation of its return over the observed starts."""
@@ -127,6 +130,9 @@ class DynaConfig:
                 raise ValueError(f"dyna config {name} must be an integer >= 1, got {value!r}")
         if self.targets not in ("all", "one"):
             raise ValueError(f"dyna config targets must be 'all' or 'one', got {self.targets!r}")
+        if not self.advantage_weight > 0:
+            raise ValueError(f"dyna config advantage_weight must be > 0, got "
+                             f"{self.advantage_weight!r}")
         if not self.loop_weight >= 1:
             raise ValueError(f"dyna config loop_weight must be >= 1, got {self.loop_weight!r}")
         for name in ("flight_eps", "optimism", "real_fraction", "onpolicy_fraction"):
@@ -349,7 +355,8 @@ class _ModelExperience:
                                    t(discounts[:, None]))
 
 
-def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | None = None,
+def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the run loop
+               planner: Callable | None = None,
                progress: bool = True) -> Path:
     """Run ``config``; return the run directory (``dyna.json``, ``config.json`` — the DDQN
     part as a TrainConfig —, ``eval.csv``, ``model.zip`` — the final DDQN, loadable by
@@ -421,6 +428,41 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
         atomic_write_text(run_dir / "config.json", json.dumps(
             tc.replace(q_offset=offset, q_scale=scale).to_dict(), indent=1))
 
+    def learn():
+        if not all_targets:
+            model.train(config.updates_per_step, tc.batch_size)
+            polyak_update(model.q_net.parameters(), model.q_net_target.parameters(),
+                          config.tau)
+            return
+        for k in range(config.updates_per_step):
+            if experience.onpolicy is None or model._n_updates % config.onpolicy_every == 0:
+                experience.refresh_onpolicy(greedy)
+            point, band = experience.sample_states(tc.batch_size)
+            obs = th.as_tensor(experience.encode(point, band))
+            targets = th.as_tensor(experience.all_action_targets(point, band),
+                                   dtype=th.float32)
+            losses.append(model.fit_q_values(obs, targets, prepare=k == 0,
+                                             advantage_weight=config.advantage_weight))
+
+    def evaluate_row(done_steps: int) -> dict:
+        row = {"timesteps": done_steps, **evaluate_greedy(model, env_fn, seeds).as_dict()}
+        if config.eval_plan:
+            policy = plan_policy(scenario, experience.value, experience.plan,
+                                 flights.dest_point)
+            plan_result = evaluate_greedy(policy, env_fn, seeds)
+            row.update({f"plan_{k}": v for k, v in plan_result.as_dict().items()
+                        if k in ("arrival_rate", "failure_pct", "episode_return")})
+        row["seen_fraction"] = float((radio.count > 0).mean())
+        row["gradient_steps"] = float(model._n_updates)
+        if all_targets and learning:  # the greedy network flown in the model, now
+            experience.refresh_onpolicy(greedy)
+        row["model_arrival"] = experience.onpolicy_arrival
+        row["loss"] = float(np.mean(losses)) if losses else float("nan")
+        losses.clear()
+        row["wall_s"] = time.perf_counter() - started
+        row["cpu_s"] = time.process_time() - cpu_started
+        return row
+
     seeds = range(tc.eval_seed_base, tc.eval_seed_base + tc.n_eval_episodes)
     history: list[dict] = []
     started, cpu_started = time.perf_counter(), time.process_time()
@@ -460,39 +502,11 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs", planner: Callable | N
                 learning = True
                 if config.normalise_q:
                     set_output_scale()
-        if learning and all_targets:
-            for k in range(config.updates_per_step):
-                if experience.onpolicy is None or \
-                        model._n_updates % config.onpolicy_every == 0:
-                    experience.refresh_onpolicy(greedy)
-                point, band = experience.sample_states(tc.batch_size)
-                obs = th.as_tensor(experience.encode(point, band))
-                targets = th.as_tensor(experience.all_action_targets(point, band),
-                                       dtype=th.float32)
-                losses.append(model.fit_q_values(obs, targets, prepare=k == 0))
-        elif learning:
-            model.train(config.updates_per_step, tc.batch_size)
-            polyak_update(model.q_net.parameters(), model.q_net_target.parameters(),
-                          config.tau)
+        if learning:
+            learn()
         if done_steps >= next_eval or done_steps >= config.measurements:
             next_eval += config.eval_every
-            row = {"timesteps": done_steps,
-                   **evaluate_greedy(model, env_fn, seeds).as_dict()}
-            if config.eval_plan:
-                policy = plan_policy(scenario, experience.value, experience.plan,
-                                     flights.dest_point)
-                plan_result = evaluate_greedy(policy, env_fn, seeds)
-                row.update({f"plan_{k}": v for k, v in plan_result.as_dict().items()
-                            if k in ("arrival_rate", "failure_pct", "episode_return")})
-            row["seen_fraction"] = float((radio.count > 0).mean())
-            row["gradient_steps"] = float(model._n_updates)
-            if all_targets and learning:  # the greedy network flown in the model, now
-                experience.refresh_onpolicy(greedy)
-            row["model_arrival"] = experience.onpolicy_arrival
-            row["loss"] = float(np.mean(losses)) if losses else float("nan")
-            losses.clear()
-            row["wall_s"] = time.perf_counter() - started
-            row["cpu_s"] = time.process_time() - cpu_started
+            row = evaluate_row(done_steps)
             history.append(row)
             write_eval_csv(run_dir / "eval.csv", history)
             atomic_write(run_dir / "model.zip", model.save)

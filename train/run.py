@@ -157,7 +157,8 @@ def _build_model(config: TrainConfig, venv, q_policy: bool = False):
 
     policy_kwargs = _policy_kwargs(config, q_policy)
     return DoubleDQN(
-        QPolicy if "dueling" in policy_kwargs else "MlpPolicy", venv, learning_rate=learning_rate, buffer_size=config.buffer_size,
+        QPolicy if "dueling" in policy_kwargs else "MlpPolicy", venv,
+        learning_rate=learning_rate, buffer_size=config.buffer_size,
         learning_starts=config.learning_starts, batch_size=config.batch_size,
         gamma=config.gamma, train_freq=config.train_freq,
         gradient_steps=config.gradient_steps,

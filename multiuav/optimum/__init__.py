@@ -6,7 +6,10 @@
   (``plan_smart``, ``plan_blind``, ``plan_oracle``; stable API, see there);
 * :mod:`multiuav.optimum.solve` — :func:`solve` a scenario for a band policy and objective,
   cached on disk;
-* :mod:`multiuav.optimum.policy` — :class:`OptimumPolicy`, to fly a solution in the env.
+* :mod:`multiuav.optimum.policy` — :class:`OptimumPolicy`, to fly a solution in the env;
+* :mod:`multiuav.optimum.exact_eval` — :func:`evaluate_table`, the exact expected metrics of
+  any deterministic (position, band) smart policy over the whole start distribution, and
+  :func:`policy_table` to tabulate a policy with ``predict`` (e.g. a trained Q-network).
 
 >>> import multiuav
 >>> from multiuav.optimum import OptimumPolicy, OPTIMUM_FEATURES, solve
@@ -21,6 +24,7 @@
 """
 
 from multiuav.optimum.costs import StepCosts, step_costs
+from multiuav.optimum.exact_eval import evaluate_table, policy_table
 from multiuav.optimum.planners import (
     BlindSolution,
     OracleSolution,
@@ -33,5 +37,6 @@ from multiuav.optimum.policy import OPTIMUM_FEATURES, OptimumPolicy
 from multiuav.optimum.solve import OBJECTIVES, OPTIMUM_POLICIES, Optimum, get_step_costs, solve
 
 __all__ = ["OBJECTIVES", "OPTIMUM_FEATURES", "OPTIMUM_POLICIES", "BlindSolution", "Optimum",
-           "OptimumPolicy", "OracleSolution", "SmartSolution", "StepCosts", "get_step_costs",
-           "plan_blind", "plan_oracle", "plan_smart", "solve", "step_costs"]
+           "OptimumPolicy", "OracleSolution", "SmartSolution", "StepCosts", "evaluate_table",
+           "get_step_costs", "plan_blind", "plan_oracle", "plan_smart", "policy_table", "solve",
+           "step_costs"]

@@ -42,6 +42,7 @@ from multiuav.config import Scenario
 from multiuav.fileio import atomic_write
 from multiuav.optimum import costs as costs_mod
 from multiuav.optimum.costs import DEFAULT_NODES, StepCosts, step_costs
+from multiuav.optimum.exact_eval import start_points as _start_points
 from multiuav.optimum.planners import plan_blind, plan_oracle, plan_smart
 from multiuav.physics.radiomap import default_cache_dir, get_radio_map, radio_map_key
 from multiuav.sim.core import Simulator
@@ -262,16 +263,6 @@ def solve(scenario: Scenario, policy: str = "smart", objective: str = "reward",
     _MEMORY.clear()  # one solution at a time (they are ~10 MB each on paper)
     _MEMORY[key] = optimum
     return optimum
-
-
-def _start_points(sim: Simulator) -> NDArray:
-    """Flat indices of every lattice point a start can be drawn at (MODEL §9)."""
-    ep = sim.scenario.episode
-    coords = sim._coords
-    manhattan = np.abs(coords[:, :2] - sim.fixed_dest[:2]).sum(axis=1) * sim.step_m
-    ok = (manhattan >= ep.start_min_manhattan_m - 1e-9) & (
-        manhattan <= ep.start_max_manhattan_m + 1e-9)
-    return np.flatnonzero(ok)
 
 
 def _max_planned_moves(sim: Simulator, policy: str, action: NDArray, dest: int) -> int | None:

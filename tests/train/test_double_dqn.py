@@ -207,11 +207,11 @@ def test_learn_updates_the_exploration_rate():
 def test_dueling_scaled_network_fit_q_values_save_and_load(tmp_path):
     import torch as th
 
+    from train.bridge import make_vec_env
     from train.config import TrainConfig
     from train.double_dqn import DoubleDQN
     from train.networks import ScaledQNetwork
     from train.run import _build_model, make_env_fn
-    from train.bridge import make_vec_env
 
     config = TrainConfig.from_dict({"name": "x", "scenario": "tiny", "dueling": True,
                                     "q_offset": -5.0, "q_scale": 2.0, "net_arch": [16, 16],
