@@ -68,7 +68,9 @@ __all__ = [
 
 #: Bumped whenever code changes what a cell computes. 2: ``optimal`` is the failure-aware oracle
 #: (its cached trainings and scripted cells of format 1 were of the max-rate rule), numeric infos.
-GRID_FORMAT = 2
+#: 3: env v2's fading stream (float32 gains drawn as products of uniforms): every episode's
+#: draws for a seed changed.
+GRID_FORMAT = 3
 BACKENDS = ("serial", "local", "ray")
 RESULT_FILE = "result.json"
 

@@ -11,8 +11,10 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "BOLTZMANN_J_PER_K",
+    "NAKAGAMI_PRODUCT_MAX_M",
     "REFERENCE_TEMPERATURE_K",
     "mmwave_pathloss_db",
+    "nakagami_gains_f32",
     "nakagami_power_gain",
     "noise_power_dbm",
     "pathloss_db",
@@ -143,3 +145,52 @@ def nakagami_power_gain(
     """
     m = np.asarray(m, dtype=float)
     return rng.gamma(m, 1.0 / m, size=size)
+
+
+
+#: Integer Nakagami m up to this are drawn by :func:`nakagami_gains_f32` as a product of m
+#: uniforms (the product of 4 float32 uniforms cannot underflow); other m by NumPy's Gamma
+#: sampler.
+NAKAGAMI_PRODUCT_MAX_M = 4
+
+
+def nakagami_gains_f32(
+    rng: np.random.Generator, ms: ArrayLike, size: tuple[int, ...], out: NDArray | None = None
+) -> NDArray:
+    """Float32 Nakagami-m power gains g ~ Gamma(m, 1/m), E[g] = 1, Var[g] = 1/m (MODEL §6), one
+    set of ``size`` (..., C) for each m of ``ms`` (one per band), stacked on axis −2: shape
+    (*size[:-1], len(ms), C). The env's fading stream (env v2).
+
+    Band by band, in order: an integer m in [1, :data:`NAKAGAMI_PRODUCT_MAX_M`] (every preset:
+    m = 1 sub-6, m = 3 mmWave) draws ``U = rng.random((m, *size), dtype=float32)`` and
+    g = −ln Π_i (1 − U_i) / m — the sum of m unit exponentials (by inversion) over m, i.e.
+    Gamma(m, 1/m) up to the 2^−24 grid of float32 uniforms (one exponential is capped at
+    24 ln 2 ≈ 16.6; P(E > 16.6) = 6·10^−8); any other m draws
+    ``rng.standard_gamma(m, size, dtype=float32) / m``. About 3× faster than float64 Gamma
+    draws. Written into ``out`` (any strides) when given.
+    """
+    ms = [float(m) for m in np.atleast_1d(ms)]
+    if out is None:
+        out = np.empty((*size[:-1], len(ms), size[-1]), dtype=np.float32)
+    ks = [int(m) if m.is_integer() and 1 <= m <= NAKAGAMI_PRODUCT_MAX_M else 0 for m in ms]
+    if all(ks):  # one draw: the bands' uniforms in turn, as band-by-band draws would give
+        u = rng.random((sum(ks), *size), dtype=np.float32)
+        np.subtract(np.float32(1.0), u, out=u)  # (0, 1]
+        j = 0
+        for b, k in enumerate(ks):
+            for i in range(j + 1, j + k):
+                np.multiply(u[j], u[i], out=u[j])
+            out[..., b, :] = u[j]
+            j += k
+        np.log(out, out=out)
+        out *= np.array([-1.0 / k for k in ks], dtype=np.float32)[:, None]
+        return out
+    for b, (m, k) in enumerate(zip(ms, ks, strict=True)):
+        if k:
+            u = np.subtract(np.float32(1.0), rng.random((k, *size), dtype=np.float32))
+            np.log(np.multiply.reduce(u, axis=0), out=out[..., b, :])
+            out[..., b, :] *= np.float32(-1.0 / k)
+        else:
+            np.divide(rng.standard_gamma(m, size=size, dtype=np.float32), np.float32(m),
+                      out=out[..., b, :])
+    return out

@@ -11,7 +11,9 @@ count failure and switch; reward; arrivals terminate, the K-th move truncates.
 Random streams per episode (``multiuav.seeding.named_rng(episode_seed, name)``): ``"starts"``
 (destinations when they vary, then starts) and ``"fading"`` (every link of both bands, every
 step, drawn for all N UAV slots at reset so a UAV's draws do not depend on the others': common
-random numbers across policies).
+random numbers across policies). The fading stream (env v2): for each link kind (LoS / all
+links, then NLoS when m differs), :func:`~multiuav.physics.channel.nakagami_gains_f32` of the
+bands' m, slot-major (N, K+1, [M,] 2, C) (UAV, step, [draw,] band, cell); float32 gains.
 
 Batches: :class:`BatchState` holds B independent episodes of the same N slots each, flat
 (S = B·N slots; slot s belongs to episode s // N, each episode keeps its own t, seed and fading
@@ -30,11 +32,11 @@ from numpy.typing import NDArray
 
 from multiuav.config import N_BANDS, Scenario
 from multiuav.physics.antenna import array_gain_dbi, sector_angles
-from multiuav.physics.channel import nakagami_power_gain, noise_power_dbm
+from multiuav.physics.channel import nakagami_gains_f32, noise_power_dbm
 from multiuav.physics.linkbudget import db_to_linear
 from multiuav.physics.radiomap import RadioMap, get_radio_map
 from multiuav.physics.scene import scene_of
-from multiuav.seeding import named_rng
+from multiuav.seeding import named_pcg64_states, named_rng
 from multiuav.sim.band_rules import BAND_RULES, BandRule, band_rule, oracle_band, switch_band
 from multiuav.sim.coupling import LinkEvaluation, evaluate
 from multiuav.sim.reward import REWARD_TERMS, reward_terms, reward_weights
@@ -66,7 +68,8 @@ class SimState:
     pending_switch: NDArray  # (N,) bool (blind: failure last step)
     n_switches: NDArray  # (N,) int
     n_failures: NDArray  # (N,) int
-    fading: NDArray | None  # (K+1, [M,] 2, N, C) LoS (or all) links
+    fading: NDArray | None  # (K+1, [M,] 2, N, C) float32 LoS (or all) links (a view of the
+    # slot-major (N, K+1, [M,] 2, C) draws)
     fading_nlos: NDArray | None  # same, NLoS links, when m differs by LoS
     link: LinkEvaluation | None = None  # at the current positions and bands
     history: list = field(default_factory=list)  # (pos, band, failure) per step, for render
@@ -74,10 +77,14 @@ class SimState:
     n_episodes: ClassVar[int] = 1
 
     def fading_rows(self, t: int) -> tuple[NDArray | None, NDArray | None]:
-        """The ([M,] 2, N, C) fading gains of step t (LoS / all links, NLoS links or None)."""
+        """The ([M,] 2, N, C) fading gains (float64) of step t (LoS / all links, NLoS links or
+        None)."""
         if self.fading is None:
             return None, None
-        return self.fading[t], None if self.fading_nlos is None else self.fading_nlos[t]
+        # contiguous float64 copies, as the batch hands them to evaluate()
+        return (np.ascontiguousarray(self.fading[t], dtype=np.float64),
+                None if self.fading_nlos is None else
+                np.ascontiguousarray(self.fading_nlos[t], dtype=np.float64))
 
 
 @dataclass
@@ -106,11 +113,14 @@ class BatchState:
     link: LinkEvaluation | None = None  # (S, 2) arrays
 
     def fading_rows(self, t: NDArray) -> tuple[NDArray | None, NDArray | None]:
-        """The ([M,] 2, S, C) fading gains of each slot at its episode's step ``t`` (S,)."""
+        """The ([M,] 2, S, C) fading gains (float64) of each slot at its episode's step ``t``
+        (S,)."""
         if self.fading is None:
             return None, None
-        slots = _index(len(t))
-        rows = [np.ascontiguousarray(np.moveaxis(f[slots, t], 0, -2))
+        s, k1 = self.fading.shape[:2]
+        at = _index(s) * k1 + t
+        rows = [np.ascontiguousarray(np.moveaxis(
+                    np.take(f.reshape(s * k1, *f.shape[2:]), at, axis=0), 0, -2), dtype=np.float64)
                 for f in (self.fading, self.fading_nlos) if f is not None]
         return rows[0], rows[1] if len(rows) > 1 else None
 
@@ -137,6 +147,8 @@ class StepResult:
 _SLOT_FIELDS = ("t", "pos", "dest", "point", "dest_point", "band", "flying", "arrived",
                 "pending_switch", "n_switches", "n_failures")
 _INDEX: dict[int, NDArray] = {}
+#: Resets of at least this many episodes hash their seeds together (cheaper from about 6).
+_VECTOR_SEEDS_MIN = 8
 _FALSE: dict[int, NDArray] = {}
 
 
@@ -184,15 +196,6 @@ def _build_move_table(shape: tuple[int, int, int]) -> tuple[NDArray, NDArray]:
     return coords, table
 
 
-def _gammas(rng: np.random.Generator, ms: NDArray, shape: tuple, out: NDArray | None) -> NDArray:
-    """Gamma(m, 1/m) draws of ``shape`` for each band's m, in band order, stacked on axis −3."""
-    if out is None:
-        out = np.empty((*shape[:-2], len(ms), *shape[-2:]))
-    for b, m in enumerate(ms):
-        out[..., b, :, :] = nakagami_power_gain(rng, m, size=shape)
-    return out
-
-
 class Simulator:
     """N UAVs over one scenario with one band policy (MODEL §7–§10).
 
@@ -230,6 +233,7 @@ class Simulator:
             scenario, cache_dir=cache_dir
         )
         self.shape = np.array(scenario.area.shape)
+        self._shape_column = self.shape[:, None]
         self.max_moves = scenario.episode.max_moves
         self.scene = scene_of(scenario)
         self.mask = self.scene.interference_mask
@@ -271,6 +275,7 @@ class Simulator:
         self.step_m = scenario.area.step_m
         dest = scenario.episode.destination_m
         self.fixed_dest = None if dest is None else self.to_lattice(np.array(dest)[None])[0]
+        self._reused_rngs: tuple[np.random.Generator, np.random.Generator] | None = None
 
     def __reduce__(self):
         # Derived arrays (radio-map views, move table) are rebuilt, not pickled; the radio map
@@ -300,6 +305,9 @@ class Simulator:
         n = self.n_uavs
         pos, dest, band, fading, fading_nlos = self._draw_episode(episode_seed, starts,
                                                                   destinations, bands)
+        # the documented (K+1, [M,] 2, N, C) views of the slot-major draws
+        fading, fading_nlos = (None if f is None else np.moveaxis(f, 0, -2)
+                               for f in (fading, fading_nlos))
         state = SimState(
             episode_seed=int(episode_seed), t=0, pos=pos, dest=dest,
             point=pos @ self._lattice_strides, dest_point=dest @ self._lattice_strides, band=band,
@@ -313,23 +321,27 @@ class Simulator:
         return state
 
     def _draw_episode(self, episode_seed, starts=None, destinations=None, bands=None,
-                      fading_out=None, fading_nlos_out=None):
+                      fading_out=None, fading_nlos_out=None, rngs=None):
         """Destinations, starts, initial bands (N, 3), (N, 3), (N,) and the fading draws of one
-        episode: everything random in it, from its seed alone (streams ``starts``, ``fading``;
-        the gains are written into ``fading_out`` / ``fading_nlos_out`` when given)."""
+        episode: everything random in it, from its seed alone (streams ``starts``, ``fading``,
+        or ``rngs``, the two generators already at those streams' start; the gains are
+        written into ``fading_out`` / ``fading_nlos_out`` when given)."""
         n = self.n_uavs
-        rng = named_rng(episode_seed, "starts")
+        rng, rng_fading = rngs if rngs is not None else (named_rng(episode_seed, "starts"),
+                                                           None)
         if self.fixed_dest is not None:
             dest = np.repeat(self.fixed_dest[None], n, axis=0)
         else:
-            dest = np.stack([rng.integers(0, s, size=n) for s in self.shape], axis=-1)
+            # one call, the draws of x (N), y (N), h (N) in turn (per-element bounds draw the
+            # same values as one call per axis)
+            dest = rng.integers(0, self._shape_column, size=(3, n)).T
         for u, d in (destinations or {}).items():
             dest[u] = d
         pos = self._draw_starts(rng, dest)
         for u, p in (starts or {}).items():
             pos[u] = p
-        same = np.all(pos == dest, axis=1)
-        if np.any(same):
+        same = (pos == dest).all(axis=1)
+        if same.any():
             u = int(np.flatnonzero(same)[0])
             raise ValueError(
                 f"uav_{u}: start equals destination {tuple(self.to_metres(dest[u]).tolist())}"
@@ -337,8 +349,9 @@ class Simulator:
         band = np.full(n, self.rule.initial_band(self.scenario), dtype=np.int64)
         for u, b in (bands or {}).items():
             band[u] = b
-        fading, fading_nlos = self._draw_fading(named_rng(episode_seed, "fading"), fading_out,
-                                                fading_nlos_out)
+        if rng_fading is None:
+            rng_fading = named_rng(episode_seed, "fading")
+        fading, fading_nlos = self._draw_fading(rng_fading, fading_out, fading_nlos_out)
         return pos, dest, band, fading, fading_nlos
 
     def start_facts(self, state: SimState | BatchState) -> StepResult:
@@ -378,9 +391,9 @@ class Simulator:
                 self.scenario.channel.ergodic_draws,
             )
             shape = (s, self.max_moves + 1, *draws, N_BANDS, self.radio_map.n_cells)
-            fading = np.zeros(shape)
+            fading = np.zeros(shape, dtype=np.float32)
             if not self._same_m:
-                fading_nlos = np.zeros(shape)
+                fading_nlos = np.zeros(shape, dtype=np.float32)
         zeros = np.zeros(s, dtype=np.int64)
         state = BatchState(
             n_episodes=b, episode_seed=np.zeros(b, dtype=np.int64), t=zeros.copy(),
@@ -395,25 +408,33 @@ class Simulator:
                                     np.zeros(per_band, dtype=np.intp), np.ones(per_band))
         return state
 
-    def reset_episodes(self, state: BatchState, episodes, seeds) -> NDArray:
+    def reset_episodes(self, state: BatchState, episodes, seeds,
+                       overrides: list[tuple[dict | None, dict | None, dict | None]] | None = None
+                       ) -> NDArray:
         """Start new episodes in rows ``episodes`` of ``state`` (in place), with episode seeds
         ``seeds``: row b then holds exactly the episode ``reset(seed)`` would (same starts,
-        destinations, bands and fading draws). Returns the slots of those rows."""
+        destinations, bands and fading draws). ``overrides``: per episode, None or the
+        ``(starts, destinations, bands)`` of :meth:`reset`. Returns the slots of those rows."""
         n = self.n_uavs
         episodes = np.asarray(episodes, dtype=np.intp).reshape(-1)
         seeds = [int(x) for x in np.asarray(seeds).reshape(-1)]
         if len(seeds) != len(episodes):
             raise ValueError(f"expected one seed per episode ({len(episodes)}), got {len(seeds)}")
+        if overrides is not None and len(overrides) != len(episodes):
+            raise ValueError(f"expected one override per episode ({len(episodes)}), got "
+                             f"{len(overrides)}")
         # Copy before writing: a StepResult of the last step may share these arrays.
         for name in _SLOT_FIELDS:
             setattr(state, name, getattr(state, name).copy())
-        for b, seed in zip(episodes.tolist(), seeds, strict=True):
+        rngs = self._episode_rngs(seeds)
+        for i, (b, seed) in enumerate(zip(episodes.tolist(), seeds, strict=True)):
             sl = slice(b * n, (b + 1) * n)
-            # the row's fading, (K+1, [M,] 2, N, C) views of the batch's (N, K+1, [M,] 2, C)
-            views = [None if f is None else np.moveaxis(f[sl], 0, -2)
-                     for f in (state.fading, state.fading_nlos)]
-            pos, dest, band, _, _ = self._draw_episode(seed, fading_out=views[0],
-                                                       fading_nlos_out=views[1])
+            # the row's fading: the batch's (N, K+1, [M,] 2, C) rows, drawn in place
+            views = [None if f is None else f[sl] for f in (state.fading, state.fading_nlos)]
+            given = (overrides[i] if overrides is not None else None) or (None, None, None)
+            pos, dest, band, _, _ = self._draw_episode(seed, *given, fading_out=views[0],
+                                                       fading_nlos_out=views[1],
+                                                       rngs=next(rngs))
             state.pos[sl], state.dest[sl], state.band[sl] = pos, dest, band
             state.episode_seed[b] = seed
         slots = (episodes[:, None] * n + _index(n)).reshape(-1)
@@ -428,9 +449,11 @@ class Simulator:
         # The start links of the new rows, evaluated together (each episode on its own).
         fading = fading_nlos = None
         if state.fading is not None:
-            fading = np.ascontiguousarray(np.moveaxis(state.fading[slots, 0], 0, -2))
+            fading = np.ascontiguousarray(np.moveaxis(state.fading[slots, 0], 0, -2),
+                                          dtype=np.float64)
             if state.fading_nlos is not None:
-                fading_nlos = np.ascontiguousarray(np.moveaxis(state.fading_nlos[slots, 0], 0, -2))
+                fading_nlos = np.ascontiguousarray(
+                    np.moveaxis(state.fading_nlos[slots, 0], 0, -2), dtype=np.float64)
         link = self._evaluate_links(state.point[slots], state.pos[slots], state.band[slots],
                                     state.flying[slots], fading, fading_nlos, len(episodes))
         for name in ("rate_bps", "sinr_db", "serving_cell", "share"):
@@ -438,6 +461,23 @@ class Simulator:
             merged[slots] = getattr(link, name)
             setattr(state.link, name, merged)
         return slots
+
+    def _episode_rngs(self, seeds: list[int]):
+        """The (starts, fading) generators of each seed in turn (``named_rng``'s). For many
+        seeds, two reused generators set to states hashed for all seeds at once
+        (:func:`~multiuav.seeding.named_pcg64_states`); each pair is valid until the next."""
+        if len(seeds) < _VECTOR_SEEDS_MIN:
+            for seed in seeds:
+                yield named_rng(seed, "starts"), named_rng(seed, "fading")
+            return
+        if self._reused_rngs is None:
+            self._reused_rngs = (np.random.Generator(np.random.PCG64()),
+                                 np.random.Generator(np.random.PCG64()))
+        starts, fading = self._reused_rngs
+        for s, f in zip(*named_pcg64_states(seeds, "starts", "fading"), strict=True):
+            starts.bit_generator.state = s
+            fading.bit_generator.state = f
+            yield starts, fading
 
     def _draw_starts(self, rng: np.random.Generator, dest: NDArray) -> NDArray:
         """Uniform over lattice points at Manhattan distance [min, max] of the destination
@@ -452,7 +492,8 @@ class Simulator:
         if n == 1:  # the same draws, checked with Python ints (batched resets call this a lot)
             (dx, dy), (nx, ny) = dest[0, :2].tolist(), self.shape[:2].tolist()
             for _ in range(10_000):
-                ox, oy = rng.integers(-hi, hi + 1, size=(1, 2))[0].tolist()
+                # two scalar draws: the values of one size-2 draw, without its array overhead
+                ox, oy = int(rng.integers(-hi, hi + 1)), int(rng.integers(-hi, hi + 1))
                 x, y = dx + ox, dy + oy
                 if lo <= abs(ox) + abs(oy) <= hi and 0 <= x < nx and 0 <= y < ny:
                     pos[0, 0], pos[0, 1] = x, y
@@ -481,18 +522,18 @@ class Simulator:
 
     def _draw_fading(self, rng: np.random.Generator, out: NDArray | None = None,
                      out_nlos: NDArray | None = None):
-        """The episode's gains ((K+1, [M,] 2, N, C) per link kind), written into ``out`` /
-        ``out_nlos`` when given (views into a batch), else into new arrays."""
+        """The episode's float32 gains, slot-major (N, K+1, [M,] 2, C) per link kind, written
+        into ``out`` / ``out_nlos`` when given (a batch's rows), else into new arrays."""
         if not self.scenario.channel.fading:
             return None, None
         draws = () if self.scenario.channel.rate == "instantaneous" else (
             self.scenario.channel.ergodic_draws,
         )
-        shape = (self.max_moves + 1, *draws, self.n_uavs, self.radio_map.n_cells)
-        los = _gammas(rng, self.m_los, shape, out)
+        shape = (self.n_uavs, self.max_moves + 1, *draws, self.radio_map.n_cells)
+        los = nakagami_gains_f32(rng, self.m_los, shape, out)
         if self._same_m:
             return los, None
-        return los, _gammas(rng, self.m_nlos, shape, out_nlos)
+        return los, nakagami_gains_f32(rng, self.m_nlos, shape, out_nlos)
 
     # ------------------------------------------------------------------ links
     def _links(self, state: SimState | BatchState, t, flying: NDArray) -> LinkEvaluation:

@@ -91,16 +91,23 @@ def evaluate(
         bandwidth = bandwidth_hz[:, None]
         share = None
     else:
-        activity, share = coupled_activity(k_opt, band, flying, full_buffer, steer_ratio,
-                                           interferer_mw.shape[2], n_episodes)
-        weight = interferer_mw * activity
+        if steer_ratio[0] is None and steer_ratio[1] is None:
+            activity, share = fixed_beam_activity(k_opt, band, flying, full_buffer,
+                                                  interferer_mw.shape[2], n_episodes)
+        else:
+            activity, share = coupled_activity(k_opt, band, flying, full_buffer, steer_ratio,
+                                               interferer_mw.shape[2], n_episodes)
+        weight = interferer_mw if activity is None else interferer_mw * activity
         bandwidth = share * bandwidth_hz[:, None]
     if fading is None:
         sinr = signal_mw / (noise_mw[:, None] + weight.sum(axis=-1))
         spectral = np.log2(1.0 + sinr)
     else:
         signal = fading[..., _BAND_INDEX[:, None], _uav_index(n_uavs), k_opt] * signal_mw
-        interference = (fading * weight).sum(axis=-1)
+        # Σ_j g_j w_j in one pass (no (…, 2, N, C) product array); float64 operands, so NumPy
+        # neither buffers nor casts and every (draw, band, UAV) sums its C terms alike
+        interference = np.einsum("...ouc,ouc->...ou", fading.astype(np.float64, copy=False),
+                                 weight)
         sinr = signal / (noise_mw[:, None] + interference)
         spectral = np.log2(1.0 + sinr)
         if spectral.ndim > 2:  # ergodic: average the spectral efficiency over the draws
@@ -132,6 +139,58 @@ def _uav_index(n: int) -> NDArray:
     if idx is None:
         idx = _UAV_INDEX[n] = np.arange(n)[None, :]
     return idx
+
+
+def fixed_beam_activity(
+    k_opt: NDArray,
+    band: NDArray,
+    flying: NDArray,
+    full_buffer: bool,
+    n_cells: int,
+    n_episodes: int = 1,
+) -> tuple[NDArray | None, NDArray]:
+    """:func:`coupled_activity` without steered beams, from per-episode counts: activity
+    (2, N, C) — ``None`` for ``full_buffer`` (a = 1) — and time share τ (2, N).
+
+    Equal to :func:`coupled_activity` (bit for bit: the same integer-valued counts and one
+    division each) on every entry that :func:`evaluate` uses, i.e. every cell but u's serving
+    cell k_opt[o, u] on option o, whose interferer power is 0 (any finite value is left
+    there). For u on option o and a cell j ≠ k_opt[o, u], with cnt[e, b, j] the UAVs of u's
+    episode e in U that j serves on band b and n = Σ_b cnt[e, b, j] − [u ∈ U, j = k_u]:
+    a = cnt[e, o, j] / n if n > 0 else the idle band mix of u on o. Cost: a few passes over
+    (2, N, C) instead of about fifteen.
+    """
+    n_uavs = k_opt.shape[1]
+    per = n_uavs // n_episodes
+    uav = np.arange(n_uavs)
+    k_cur = k_opt[band, uav]  # (N,)
+    flying_f = flying.astype(float)
+    episode = uav // per
+    cnt = np.bincount((episode * N_BANDS + band) * n_cells + k_cur, weights=flying_f,
+                      minlength=n_episodes * N_BANDS * n_cells)
+    cnt = cnt.reshape(n_episodes, N_BANDS, n_cells)
+    tot = cnt[:, 0] + cnt[:, 1]  # (B, C): UAVs in U served by cell j (either band)
+    # τ on option o: 1 / (the others served by k_opt[o, u], plus u)
+    own_k = flying_f * (k_opt == k_cur)  # (2, N): u is in U and k_opt[o, u] is its cell
+    share = 1.0 / (tot[episode, k_opt] - own_k + 1.0)
+    if full_buffer:
+        return None, share
+    # idle cells follow u's episode's band mix, u counted once, on option o
+    on_band = (band[None, :] == _BAND_INDEX[:, None]).astype(float)  # (2, N)
+    band_tot = cnt.sum(axis=2)  # (B, 2)
+    others_on = band_tot[episode].T - flying_f[None, :] * on_band  # (2, N)
+    u_size = band_tot.sum(axis=1)[episode] - flying_f + 1.0  # (N,)
+    idle = (others_on + 1.0) / u_size[None, :]  # (2, N)
+    busy = (cnt / np.maximum(tot, 1.0)[:, None, :]).transpose(1, 0, 2)  # (2, B, C)
+    activity = np.where((tot == 0)[None, :, None, :], idle.reshape(N_BANDS, n_episodes, per, 1),
+                        busy[:, :, None, :]).reshape(N_BANDS, n_uavs, n_cells)
+    # u's own cell k_u on the other option: u has left it, the others remain
+    fly = np.flatnonzero(flying)
+    j = k_cur[fly]
+    n_left = tot[episode[fly], j] - 1.0  # (F,)
+    left = cnt[episode[fly], :, j].T / np.maximum(n_left, 1.0)  # (2, F)
+    activity[:, fly, j] = np.where(n_left > 0, left, idle[:, fly])
+    return activity, share
 
 
 def coupled_activity(

@@ -136,9 +136,20 @@ def test_rows_replay_the_parallel_env(n_uavs, policy, coupling):
     # no fading
     {"scenario": "tiny", "n_uavs": 2, "band_policy": "optimal", **SHORT,
      "channel": {"fading": False}},
+    # m differing by LoS (a second set of draws) and a non-integer m (NumPy's Gamma sampler)
+    {"scenario": "tiny", "n_uavs": 2, "band_policy": "smart", **SHORT,
+     "bands": {"sub6": {"nakagami_m_los": 1.5}, "mmwave": {"nakagami_m_nlos": 2.0}}},
 ])
 def test_rows_replay_the_parallel_env_variants(kwargs):
     _replay(kwargs, n_rows=2, n_steps=16)
+
+
+@pytest.mark.parametrize("n_uavs", [1, 3])
+def test_many_rows_reset_together_replay_the_parallel_env(n_uavs):
+    # resets of >= 8 rows hash their seeds together (multiuav.seeding.named_pcg64_states)
+    counts = _replay({"scenario": "tiny", "n_uavs": n_uavs, "band_policy": "blind", **SHORT},
+                     n_rows=10, n_steps=14)
+    assert counts[2] >= 8
 
 
 def test_seeds_of_later_episodes_are_documented_and_reproducible():

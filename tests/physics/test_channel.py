@@ -7,6 +7,7 @@ import pytest
 
 from multiuav.physics.channel import (
     mmwave_pathloss_db,
+    nakagami_gains_f32,
     nakagami_power_gain,
     noise_power_dbm,
     shadowing_sigma_db,
@@ -88,3 +89,36 @@ def test_nakagami_power_has_unit_mean_and_gamma_variance(m):
     assert g.mean() == pytest.approx(1.0, rel=0.01)
     assert g.var() == pytest.approx(1.0 / m, rel=0.03)  # Gamma(m, 1/m): variance 1/m
     assert np.all(g >= 0)
+
+
+@pytest.mark.parametrize("ms", [(1.0, 3.0), (2.0, 4.0), (1.5, 3.0), (6.0, 0.5)])
+def test_env_fading_gains_have_the_gamma_mean_and_variance(ms):
+    # (1, 3): every preset (products of uniforms); 1.5, 6 and 0.5: NumPy's Gamma sampler
+    g = nakagami_gains_f32(np.random.default_rng(2), ms, (4, 50_000, 3))
+    assert g.shape == (4, 50_000, 2, 3) and g.dtype == np.float32
+    assert np.all(np.isfinite(g)) and np.all(g > 0)
+    for b, m in enumerate(ms):
+        assert g[..., b, :].mean() == pytest.approx(1.0, rel=0.01)
+        assert g[..., b, :].var() == pytest.approx(1.0 / m, rel=0.03)
+        # third central moment of Gamma(m, 1/m): 2 / m**2 (checks the shape, not only two
+        # moments)
+        assert ((g[..., b, :] - 1.0) ** 3).mean() == pytest.approx(2.0 / m**2, rel=0.12)
+
+
+def test_env_fading_gains_band_by_band_and_into_strided_out():
+    rng = np.random.default_rng(3)
+    both = nakagami_gains_f32(rng, (1.0, 3.0), (2, 5, 4))
+    # the stream is band by band: m uniforms per gain of band 0, then of band 1
+    u = np.random.default_rng(3).random((4, 2, 5, 4), dtype=np.float32)
+    sub6 = -np.log(np.float32(1.0) - u[0])
+    mm = -np.log((np.float32(1.0) - u[1]) * (np.float32(1.0) - u[2])
+                 * (np.float32(1.0) - u[3])) * np.float32(1 / 3)
+    np.testing.assert_allclose(both[..., 0, :], sub6, rtol=1e-6)
+    np.testing.assert_allclose(both[..., 1, :], mm, rtol=1e-6)
+    out = np.zeros((5, 2, 2, 4), dtype=np.float32).transpose(1, 0, 2, 3)  # not contiguous
+    nakagami_gains_f32(np.random.default_rng(3), (1.0, 3.0), (2, 5, 4), out=out)
+    np.testing.assert_array_equal(out, both)
+    # the fallback (a non-integer m) draws band by band too, and is reproducible
+    a = nakagami_gains_f32(np.random.default_rng(4), (1.5, 3.0), (3, 7))
+    b = nakagami_gains_f32(np.random.default_rng(4), (1.5, 3.0), (3, 7))
+    np.testing.assert_array_equal(a, b)

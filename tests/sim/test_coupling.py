@@ -9,7 +9,7 @@ import multiuav
 from multiuav.physics.channel import noise_power_dbm
 from multiuav.physics.linkbudget import db_to_linear, link_budget
 from multiuav.physics.scene import build_city
-from multiuav.sim.coupling import coupled_activity, evaluate
+from multiuav.sim.coupling import coupled_activity, evaluate, fixed_beam_activity
 
 B = {"sub6": 180e3, "mmwave": 1.8e6}
 NOISE_MW = {b: db_to_linear(noise_power_dbm(bw)) for b, bw in B.items()}
@@ -134,6 +134,31 @@ def test_general_kernel_equals_the_lone_uav_shortcut():
         sig = fading[[0, 1], 1, serving[:, 1]] * signal[:, 1]
         sinr = sig / (noise + (fading[:, 1] * weight[:, 1]).sum(-1))
         np.testing.assert_allclose(fast.rate_bps[1], bw * np.log2(1 + sinr), rtol=1e-12)
+
+
+@pytest.mark.parametrize("full_buffer", [False, True])
+def test_fixed_beam_kernel_equals_the_general_kernel(full_buffer):
+    # evaluate() uses fixed_beam_activity without steered beams: it must give the general
+    # kernel's activity on every cell but the serving one (whose interferer power is 0), and
+    # its time shares, bit for bit, for batches of episodes with shared and lone cells
+    rng = np.random.default_rng(1)
+    mask = ~np.eye(6, dtype=bool)
+    for n_episodes, per in ((1, 5), (4, 3), (3, 1)):
+        n = n_episodes * per
+        for _ in range(20):
+            serving = rng.integers(0, 6, (2, n))  # few cells: many shared
+            band = rng.integers(0, 2, n)
+            flying = rng.random(n) < 0.7
+            fast, share = fixed_beam_activity(serving, band, flying, full_buffer, 6, n_episodes)
+            ref, ref_share = coupled_activity(serving, band, flying, full_buffer, (None, None),
+                                              6, n_episodes)
+            np.testing.assert_array_equal(share, ref_share)
+            used = mask[serving]  # (2, N, C)
+            if full_buffer:
+                assert fast is None and np.all(ref[used] == 1.0)
+            else:
+                np.testing.assert_array_equal(fast[used], ref[used])
+                assert np.all(np.isfinite(fast))
 
 
 @pytest.mark.parametrize("coupling", ["network_band", "full_buffer"])
