@@ -180,10 +180,9 @@ def nakagami_gains_f32(
         for b, k in enumerate(ks):
             for i in range(j + 1, j + k):
                 np.multiply(u[j], u[i], out=u[j])
-            out[..., b, :] = u[j]
+            np.log(u[j], out=u[j])
+            np.multiply(u[j], np.float32(-1.0 / k), out=out[..., b, :])
             j += k
-        np.log(out, out=out)
-        out *= np.array([-1.0 / k for k in ks], dtype=np.float32)[:, None]
         return out
     for b, (m, k) in enumerate(zip(ms, ks, strict=True)):
         if k:

@@ -481,42 +481,40 @@ class Simulator:
 
     def _draw_starts(self, rng: np.random.Generator, dest: NDArray) -> NDArray:
         """Uniform over lattice points at Manhattan distance [min, max] of the destination
-        (horizontal), at a uniform height level (MODEL §9). Rejection sampling, vectorised."""
+        (horizontal), at a uniform height level (MODEL §9). Rejection sampling."""
         ep = self.scenario.episode
         # at least one step: a start above or below the destination could be the destination
         lo = max(1, int(np.ceil(ep.start_min_manhattan_m / self.step_m - 1e-9)))
         hi = int(np.floor(ep.start_max_manhattan_m / self.step_m + 1e-9))
         n = len(dest)
-        pos = np.zeros((n, 3), dtype=np.int64)
-        todo = np.arange(n)
-        if n == 1:  # the same draws, checked with Python ints (batched resets call this a lot)
-            (dx, dy), (nx, ny) = dest[0, :2].tolist(), self.shape[:2].tolist()
-            for _ in range(10_000):
-                # two scalar draws: the values of one size-2 draw, without its array overhead
-                ox, oy = int(rng.integers(-hi, hi + 1)), int(rng.integers(-hi, hi + 1))
-                x, y = dx + ox, dy + oy
+        (nx, ny), dxy = self.shape[:2].tolist(), dest[:, :2].tolist()
+        xy: list = [None] * n
+        todo = list(range(n))
+        # The draws of a vectorised sampler (per round, one (len(todo), 2) draw for the slots
+        # still to place, in slot order), checked with Python ints (a few slots per episode).
+        for _ in range(10_000):
+            if not todo:
+                break
+            if len(todo) == 1:  # two scalar draws: the values of one size-2 draw, sooner
+                offsets = [(int(rng.integers(-hi, hi + 1)), int(rng.integers(-hi, hi + 1)))]
+            else:
+                offsets = rng.integers(-hi, hi + 1, size=(len(todo), 2)).tolist()
+            left = []
+            for u, (ox, oy) in zip(todo, offsets, strict=True):
+                x, y = dxy[u][0] + ox, dxy[u][1] + oy
                 if lo <= abs(ox) + abs(oy) <= hi and 0 <= x < nx and 0 <= y < ny:
-                    pos[0, 0], pos[0, 1] = x, y
-                    todo = todo[:0]
-                    break
-        else:
-            for _ in range(10_000):
-                if todo.size == 0:
-                    break
-                offset = rng.integers(-hi, hi + 1, size=(todo.size, 2))
-                manhattan = np.abs(offset).sum(axis=1)
-                xy = dest[todo, :2] + offset
-                ok = (manhattan >= lo) & (manhattan <= hi) & np.all(
-                    (xy >= 0) & (xy < self.shape[:2]), axis=1
-                )
-                pos[todo[ok], :2] = xy[ok]
-                todo = todo[~ok]
-        if todo.size:
+                    xy[u] = (x, y)
+                else:
+                    left.append(u)
+            todo = left
+        if todo:
             raise ValueError(
                 f"no start within Manhattan distance [{ep.start_min_manhattan_m}, "
                 f"{ep.start_max_manhattan_m}] m of destination "
                 f"{self.to_metres(dest[todo[0]])} inside the area"
             )
+        pos = np.empty((n, 3), dtype=np.int64)
+        pos[:, :2] = xy
         pos[:, 2] = rng.integers(0, self.shape[2], size=n)
         return pos
 

@@ -172,25 +172,36 @@ def fixed_beam_activity(
     tot = cnt[:, 0] + cnt[:, 1]  # (B, C): UAVs in U served by cell j (either band)
     # τ on option o: 1 / (the others served by k_opt[o, u], plus u)
     own_k = flying_f * (k_opt == k_cur)  # (2, N): u is in U and k_opt[o, u] is its cell
-    share = 1.0 / (tot[episode, k_opt] - own_k + 1.0)
+    share = 1.0 / (np.take(tot, episode * n_cells + k_opt) - own_k + 1.0)
     if full_buffer:
         return None, share
-    # idle cells follow u's episode's band mix, u counted once, on option o
-    on_band = (band[None, :] == _BAND_INDEX[:, None]).astype(float)  # (2, N)
+    # Idle cells follow u's episode's band mix, u counted once, on option o: the same for
+    # every u of a class (0 not in U, 1 in U on sub-6, 2 in U on mmWave) of an episode.
     band_tot = cnt.sum(axis=2)  # (B, 2)
-    others_on = band_tot[episode].T - flying_f[None, :] * on_band  # (2, N)
-    u_size = band_tot.sum(axis=1)[episode] - flying_f + 1.0  # (N,)
-    idle = (others_on + 1.0) / u_size[None, :]  # (2, N)
-    busy = (cnt / np.maximum(tot, 1.0)[:, None, :]).transpose(1, 0, 2)  # (2, B, C)
-    activity = np.where((tot == 0)[None, :, None, :], idle.reshape(N_BANDS, n_episodes, per, 1),
-                        busy[:, :, None, :]).reshape(N_BANDS, n_uavs, n_cells)
+    # (B, 3, 2); the maximum only keeps classes absent from an episode finite
+    idle = ((band_tot[:, None, :] - _CLASS_ON + 1.0)
+            / np.maximum(band_tot.sum(axis=1)[:, None] - _CLASS_IN_U + 1.0, 1.0)[:, :, None])
+    busy = cnt / np.maximum(tot, 1.0)[:, None, :]  # (B, 2, C)
+    per_class = np.where((tot == 0)[None, :, None, :], idle.transpose(2, 0, 1)[..., None],
+                         busy.transpose(1, 0, 2)[:, :, None, :])  # (2, B, 3, C)
+    cls = flying * (1 + band)
+    activity = np.take(per_class.reshape(N_BANDS, n_episodes * 3, n_cells), episode * 3 + cls,
+                       axis=1)  # (2, N, C)
     # u's own cell k_u on the other option: u has left it, the others remain
     fly = np.flatnonzero(flying)
-    j = k_cur[fly]
-    n_left = tot[episode[fly], j] - 1.0  # (F,)
-    left = cnt[episode[fly], :, j].T / np.maximum(n_left, 1.0)  # (2, F)
-    activity[:, fly, j] = np.where(n_left > 0, left, idle[:, fly])
+    j, e = k_cur[fly], episode[fly]
+    n_left = np.take(tot, e * n_cells + j) - 1.0  # (F,)
+    at = (e * N_BANDS)[None, :] + _BAND_INDEX[:, None]  # (2, F): (episode, option) rows
+    left = np.take(cnt, at * n_cells + j) / np.maximum(n_left, 1.0)
+    idle_fly = np.take(idle, (e * 3 + cls[fly])[None, :] * N_BANDS + _BAND_INDEX[:, None])
+    np.put(activity, (_BAND_INDEX[:, None] * n_uavs + fly) * n_cells + j,
+           np.where(n_left > 0, left, idle_fly))
     return activity, share
+
+
+#: Per class of UAV (0 not in U, 1 in U on sub-6, 2 in U on mmWave): counted on option o, in U.
+_CLASS_ON = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+_CLASS_IN_U = np.array([0.0, 1.0, 1.0])
 
 
 def coupled_activity(
