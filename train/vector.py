@@ -19,6 +19,9 @@ SuperSuit bridge, which stays the reference path (``TrainConfig.env_backend = "s
   env's documented seeds, which are the ParallelEnv's unseeded resets — the very episodes a
   bridge copy plays. So for the same seeds both backends produce the same transitions
   (tested on ``tiny``: same replay contents, same network).
+* Reset options as the bridge: :meth:`set_options` (one dict for every row, or one per row:
+  multiuav's ``{"start": ..., "destination": ..., "band": ...}``) applies to the next
+  :meth:`reset` only (the vector env's ``reset(options=...)``; auto-resets take none).
 
 One difference: the info of a live, not-done slot is ``{}`` (the bridge copies the
 ParallelEnv's per-agent info dict there); every slot's numeric infos of the last step are in
@@ -56,6 +59,7 @@ class BatchedVecEnv(VecEnv):
         super().__init__(self.n_copies * self.n_agents, vector.single_observation_space,
                          vector.single_action_space)
         self._copy_seeds: list[int] | None = None
+        self._copy_options: list[dict | None] | None = None
         self._returns = np.zeros(self.num_envs, dtype=np.float64)
         self._lengths = np.zeros(self.num_envs, dtype=np.int64)
         self._final_obs = np.zeros((self.num_envs, *vector.single_observation_space.shape),
@@ -74,8 +78,21 @@ class BatchedVecEnv(VecEnv):
         self._copy_seeds = [copy_seed(seed, c) for c in range(self.n_copies)]
         return [s for s in self._copy_seeds for _ in range(self.n_agents)]
 
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        """Reset options for the next :meth:`reset`: one dict for every row (episode copy), or
+        a list with one dict per row (as :meth:`train.bridge.MultiAgentVecEnv.set_options`)."""
+        if options is None or isinstance(options, dict):
+            self._copy_options = None if not options else [options] * self.n_copies
+            return
+        options = list(options)
+        if len(options) != self.n_copies:
+            raise ValueError(f"expected one options dict per copy ({self.n_copies}), "
+                             f"got {len(options)}")
+        self._copy_options = [opt or None for opt in options]
+
     def reset(self) -> np.ndarray:
-        obs, infos = self.vector.reset(seed=self._copy_seeds)
+        options, self._copy_options = self._copy_options, None
+        obs, infos = self.vector.reset(seed=self._copy_seeds, options=options)
         self._copy_seeds = None
         self._reset_seeds()
         self._reset_options()

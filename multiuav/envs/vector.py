@@ -53,10 +53,17 @@ Infos (numeric arrays, ``(B, N)`` unless stated) — the ParallelEnv's per-agent
     ``episode_seed`` (B,), ``final_obs``, ``_final_obs`` (above). ``reset`` returns the same
     keys for the start positions (``failure`` there is informational).
 
+Reset options
+    ``reset(seed=s, options=...)`` takes the ParallelEnv's options (``{"start": {agent:
+    (x, y, h)}, "destination": {...}, "band": {agent: name}}``, metres and band names; same
+    checks and errors): one dict for every row, or a sequence of one dict (or None) per row.
+    They place the episodes this reset starts only; auto-reset episodes are drawn from their
+    seeds (as a ParallelEnv's ``reset()`` without options). Row b with options o is
+    ``parallel_env(...).reset(seed=s + b, options=o)``.
+
 Bad input
-    Actions of the wrong shape, a non-integer dtype or an out-of-range entry, bad seeds,
-    ``num_envs`` < 1 → ``ValueError`` naming it. Reset options are not supported (use the
-    ParallelEnv to place UAVs).
+    Actions of the wrong shape, a non-integer dtype or an out-of-range entry, bad seeds, bad
+    reset options, ``num_envs`` < 1 → ``ValueError`` naming it.
 
 Memory
     Each episode in flight pre-draws its fading, (K+1) × 2 × N × C float64 gains (K = 200,
@@ -84,6 +91,7 @@ from numpy.typing import NDArray
 
 from multiuav.config import Scenario
 from multiuav.envs.codec import ActionCodec, ObservationCodec, default_features
+from multiuav.envs.parallel import MultiUAVParallelEnv
 from multiuav.scenarios import get_scenario
 from multiuav.seeding import next_episode_seed
 from multiuav.sim.core import BatchState, Simulator, StepResult
@@ -127,6 +135,7 @@ class MultiUAVVectorEnv:
         self.sim = Simulator(self.scenario, n_uavs, band_policy, cache_dir=cache_dir)
         self.num_envs, self.n_uavs = int(num_envs), self.sim.n_uavs
         self.possible_agents = [f"uav_{i}" for i in range(self.n_uavs)]
+        self._slot = {agent: i for i, agent in enumerate(self.possible_agents)}
         features = obs_features if obs_features is not None else default_features(
             self.scenario, band_policy)
         self.obs_codec = ObservationCodec(self.scenario, tuple(features), n_neighbours)
@@ -176,15 +185,30 @@ class MultiUAVVectorEnv:
         self._rngs = [np.random.default_rng(s) for s in seeds]
         return seeds
 
-    def reset(self, seed=None, options: dict | None = None):
+    # the ParallelEnv's parser of reset options (same checks, errors and warnings)
+    _parse_options = MultiUAVParallelEnv._parse_options
+    _option_slot = MultiUAVParallelEnv._option_slot
+
+    def reset(self, seed=None, options=None):
         """Start an episode in every row; returns ``(obs, infos)`` (module docstring)."""
-        if options is not None:
-            raise ValueError("MultiUAVVectorEnv.reset does not take options; use "
-                             "multiuav.parallel_env to place UAVs")
+        b = self.num_envs
+        if options is None or isinstance(options, dict):
+            per_row = [options] * b
+        elif isinstance(options, str | bytes) or not hasattr(options, "__len__"):
+            raise ValueError(f"reset options must be a dict or one dict (or None) per row "
+                             f"({b}), got {options!r}")
+        else:
+            per_row = list(options)
+            if len(per_row) != b:
+                raise ValueError(f"reset options: expected one dict (or None) per row ({b}), "
+                                 f"got {len(per_row)}")
+        overrides = None
+        if any(o is not None for o in per_row):
+            overrides = [self._parse_options(o) for o in per_row]
         seeds = self._first_seeds(seed)
         if self.state is None:
             self.state = self.sim.batch_state(self.num_envs)
-        self.sim.reset_episodes(self.state, np.arange(self.num_envs), seeds)
+        self.sim.reset_episodes(self.state, np.arange(self.num_envs), seeds, overrides)
         start = self.sim.start_facts(self.state)
         obs = self._encode(slice(None), start.rate_bps, self.num_envs)
         return obs.reshape(self.num_envs, self.n_uavs, -1), self._start_infos(start)

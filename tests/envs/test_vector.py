@@ -54,13 +54,14 @@ def _actions(venv, rng, n_act):
     return a.reshape(venv.num_envs, venv.n_uavs)
 
 
-def _replay(kwargs: dict, n_rows: int, n_steps: int, seed: int = 7):
-    """Step the vector env and, row by row, a ParallelEnv with the same seeds and actions;
-    assert equality of everything; return counts of (terminations, truncations, resets)."""
+def _replay(kwargs: dict, n_rows: int, n_steps: int, seed: int = 7, options=None):
+    """Step the vector env and, row by row, a ParallelEnv with the same seeds (and reset
+    options: one per row) and actions; assert equality of everything; return counts of
+    (terminations, truncations, resets)."""
     venv = multiuav.vector_env(num_envs=n_rows, **kwargs)
     n, n_act = venv.n_uavs, venv.action_codec.n
     rng = np.random.default_rng(seed)
-    vec_obs, vec_infos = venv.reset(seed=seed)
+    vec_obs, vec_infos = venv.reset(seed=seed, options=options)
     assert vec_obs.shape == (n_rows, n, venv.obs_codec.size) and vec_obs.dtype == np.float32
     steps, actions = [], []
     for _ in range(n_steps):
@@ -72,7 +73,7 @@ def _replay(kwargs: dict, n_rows: int, n_steps: int, seed: int = 7):
     for b in range(n_rows):
         penv = multiuav.parallel_env(**kwargs)
         agents = penv.possible_agents
-        obs, infos = penv.reset(seed=seed + b)
+        obs, infos = penv.reset(seed=seed + b, options=None if options is None else options[b])
         rng_seeds = np.random.default_rng(seed + b)  # the documented seeds of later episodes
         for u, a in enumerate(agents):
             np.testing.assert_array_equal(vec_obs[b, u], obs[a])
@@ -144,6 +145,24 @@ def test_rows_replay_the_parallel_env_variants(kwargs):
     _replay(kwargs, n_rows=2, n_steps=16)
 
 
+def test_reset_options_place_the_rows_like_the_parallel_env():
+    # one row placed next to its destination (arrives at once), one with a band, one drawn;
+    # the rows' later episodes are drawn from their seeds
+    options = [{"start": {"uav_0": (310.0, 320.0, 70.0)}, "destination": {"uav_1": (
+        0.0, 0.0, 60.0)}}, {"band": {"uav_1": "mmwave"}}, None]
+    counts = _replay({"scenario": "tiny", "n_uavs": 2, "band_policy": "smart", **SHORT},
+                     n_rows=3, n_steps=16, options=options)
+    assert counts[2] >= 2
+    venv = multiuav.vector_env("tiny", num_envs=3, n_uavs=2)
+    _, infos = venv.reset(seed=1, options=options)
+    assert infos["position_m"][0, 0].tolist() == [310.0, 320.0, 70.0]
+    assert infos["destination_m"][0, 1].tolist() == [0.0, 0.0, 60.0]
+    assert infos["band"][1].tolist() == [0, 1]
+    # one dict for every row
+    _, infos = venv.reset(seed=1, options={"band": {"uav_0": "mmwave"}})
+    assert infos["band"][:, 0].tolist() == [1, 1, 1]
+
+
 @pytest.mark.parametrize("n_uavs", [1, 3])
 def test_many_rows_reset_together_replay_the_parallel_env(n_uavs):
     # resets of >= 8 rows hash their seeds together (multiuav.seeding.named_pcg64_states)
@@ -191,8 +210,12 @@ def test_bad_arguments_raise_value_errors():
         env.reset(seed=[1, 2, 3])
     with pytest.raises(ValueError, match="non-negative"):
         env.reset(seed=-1)
-    with pytest.raises(ValueError, match="options"):
-        env.reset(seed=0, options={"start": {}})
+    with pytest.raises(ValueError, match="reset option 'start': unknown agent 'uav_7'"):
+        env.reset(seed=0, options={"start": {"uav_7": (0.0, 0.0, 60.0)}})
+    with pytest.raises(ValueError, match=r"one dict \(or None\) per row \(2\), got 3"):
+        env.reset(seed=0, options=[None, None, None])
+    with pytest.raises(ValueError, match="reset options must be a dict"):
+        env.reset(seed=0, options="start")
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros((2, 1), dtype=np.int64))
 

@@ -56,6 +56,37 @@ def test_batched_training_equals_supersuit_training(extra):
         assert torch.equal(p, q)
 
 
+def test_reset_options_as_the_bridge():
+    # SB3's set_options: both backends place the next reset's episodes the same way (here
+    # uav_0 of row 0 one step from the destination: it arrives at once) and then draw
+    from train.bridge import make_vec_env
+
+    early = {"start": {"uav_0": (310.0, 320.0, 70.0)}}
+    kwargs = {"n_uavs": 2, "band_policy": "blind", **SHORT}
+    for options in (early, [early, {"band": {"uav_1": "mmwave"}}]):
+        ref = make_vec_env(lambda: multiuav.parallel_env("tiny", **kwargs), n_copies=2, seed=3)
+        fast = BatchedVecEnv(multiuav.vector_env("tiny", num_envs=2, **kwargs), seed=3)
+        ref.set_options(options)
+        fast.set_options(options)
+        np.testing.assert_array_equal(ref.reset(), fast.reset())
+        rng = np.random.default_rng(0)
+        for t in range(40):
+            actions = rng.integers(0, 6, size=4)
+            actions[0] = 0 if t == 0 else actions[0]  # +x: uav_0 of row 0 arrives at step 1
+            a, b = ref.step(actions), fast.step(actions)
+            for x, y in zip(a[:3], b[:3], strict=True):
+                np.testing.assert_array_equal(x, y)
+            if t == 0:
+                assert a[2][0] and b[3][0]["is_success"]
+            for i in np.flatnonzero(a[2]):
+                np.testing.assert_array_equal(a[3][i]["terminal_observation"],
+                                              b[3][i]["terminal_observation"])
+        # the options were for that reset only
+        np.testing.assert_array_equal(ref.reset(), fast.reset())
+    with pytest.raises(ValueError, match="one options dict per copy"):
+        fast.set_options([early])
+
+
 def test_batched_vec_env_contract():
     venv = BatchedVecEnv(multiuav.vector_env("tiny", num_envs=2, n_uavs=3, **SHORT), seed=0)
     checked = VecCheckNan(VecMonitor(venv), raise_exception=True)
