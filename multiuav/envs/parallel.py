@@ -162,6 +162,14 @@ class MultiUAVParallelEnv(ParallelEnv):
         ``parallel_api_test`` passes ``{"options": 1}``).
 
     Version history
+        v2 (unreleased; CHANGELOG.md): the fading stream. Every link's gains are float32 draws
+        of ``multiuav.physics.channel.nakagami_gains_f32`` (integer m ≤ 4: −ln of a product of
+        m uniforms over m; other m: NumPy's Gamma sampler), slot-major from the episode's
+        ``"fading"`` stream, and the interference sum is one ``einsum``: a seed gives the same
+        starts, destinations and bands as in v1 but other fading draws, so other rates,
+        failures and rewards. Spaces, dynamics and the distribution Gamma(m, 1/m) are
+        unchanged. The ids (``multiuav_v1``, ``multiuav/SingleUAV-v1``) are kept until the
+        next release.
         v1 (unreleased, after multiuav 0.1.0; CHANGELOG.md): every info value is numeric.
         ``band`` is an index into ``BAND_NAMES`` (was the name); ``serving_cell`` (du, sector)
         became ``serving_du`` and ``serving_sector``; the dicts ``reward_terms`` and

@@ -66,8 +66,8 @@ Bad input
     reset options, ``num_envs`` < 1 → ``ValueError`` naming it.
 
 Memory
-    Each episode in flight pre-draws its fading, (K+1) × 2 × N × C float64 gains (K = 200,
-    C = 15 for ``paper``: 48 KiB per UAV; doubled when m differs between LoS and NLoS, × M for
+    Each episode in flight pre-draws its fading, (K+1) × 2 × N × C float32 gains (K = 200,
+    C = 15 for ``paper``: 24 KiB per UAV; doubled when m differs between LoS and NLoS, × M for
     the ergodic rate), which dominates the batch state (README "Batched env").
 
 >>> import multiuav, numpy as np

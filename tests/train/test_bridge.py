@@ -98,11 +98,11 @@ def test_wrapper_keeps_slots_and_runs_in_markov_vector_env():
 
 
 def test_early_arrival_is_done_at_its_step_with_its_real_final_observation():
-    venv = make_vec_env(tiny_env, n_copies=1, seed=5)
+    venv = make_vec_env(tiny_env, n_copies=1, seed=3)  # seed 3: uav_1 fails (env v2 fading)
     venv.set_options(EARLY)
     obs = venv.reset()
     raw = tiny_env()  # the same episode, by hand
-    raw_obs, _ = raw.reset(seed=copy_seed(5, 0), options=EARLY)
+    raw_obs, _ = raw.reset(seed=copy_seed(3, 0), options=EARLY)
     np.testing.assert_array_equal(obs, np.stack([raw_obs["uav_0"], raw_obs["uav_1"]]))
 
     obs, rew, done, infos = venv.step(np.array(EARLY_ACTIONS))
