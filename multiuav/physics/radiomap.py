@@ -165,18 +165,30 @@ class RadioMap:
         the point's serving cell (N_BANDS, P, C) mW, and the serving cell's RSRP (N_BANDS, P)
         mW; P = flat lattice points. Read-only, computed once per map and mask and kept on the
         map (so they live and die with it: every simulator of the map shares them)."""
+        return self._point_views(mask)[1:]
+
+    def point_record(self, mask: NDArray) -> NDArray:
+        """:meth:`point_powers` as one read-only (P, N_BANDS, C + 1) array (its views): per
+        point and band the C interferer powers, then the serving cell's RSRP, mW — one
+        contiguous row per point, so a simulator step gathers both with one ``take``."""
+        return self._point_views(mask)[0]
+
+    def _point_views(self, mask: NDArray) -> tuple[NDArray, NDArray, NDArray]:
         views = self.__dict__.setdefault("_point_powers", {})
         key = (mask.shape, mask.tobytes())
         if key not in views:
             n_points = int(np.prod(self.shape))
             serving = self.serving_cell.reshape(N_BANDS, n_points).astype(np.intp)
             rsrp = self.rsrp_mw.reshape(N_BANDS, n_points, -1)
-            interferer = rsrp * mask[serving]
-            signal = np.take_along_axis(self.serving_rsrp_mw.reshape(N_BANDS, n_points, -1),
-                                        serving[..., None], -1)[..., 0]
-            interferer.setflags(write=False)
-            signal.setflags(write=False)
-            views[key] = (interferer, signal)
+            n_cells = rsrp.shape[-1]
+            record = np.empty((n_points, N_BANDS, n_cells + 1))
+            np.multiply(rsrp, mask[serving], out=record[..., :n_cells].transpose(1, 0, 2))
+            record[..., n_cells] = np.take_along_axis(
+                self.serving_rsrp_mw.reshape(N_BANDS, n_points, -1), serving[..., None], -1
+            )[..., 0].T
+            record.setflags(write=False)
+            views[key] = (record, record[..., :n_cells].transpose(1, 0, 2),
+                          record[..., n_cells].T)
         return views[key]
 
     def index_of(self, points_m: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:

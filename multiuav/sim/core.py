@@ -260,7 +260,8 @@ class Simulator:
         _nx, ny, nh = rm.shape
         self._lattice_strides = np.array([ny * nh, nh, 1])
         self._serving_flat = rm.serving_cell.reshape(N_BANDS, n_points).astype(np.intp)
-        self._interferer_flat, self._signal_flat = rm.point_powers(self.mask)
+        self._interferer_flat, self._signal_flat = rm.point_powers(self.mask)  # views of:
+        self._point_record = rm.point_record(self.mask)  # (P, 2, C + 1)
         self._los_flat = rm.los.reshape(n_points, -1)
         # LoS of the link to the serving DU, per band and point (one gather per step).
         self._serving_los_flat = np.take_along_axis(
@@ -556,9 +557,11 @@ class Simulator:
                 else None
                 for b in range(N_BANDS)
             )
+        # one row per slot: both bands' interferer powers and serving RSRP (P, 2, C + 1)
+        record = np.take(self._point_record, point, axis=0).transpose(1, 0, 2)
+        n_cells = record.shape[-1] - 1
         return evaluate(
-            np.take(self._interferer_flat, point, axis=1),
-            np.take(self._signal_flat, point, axis=1), serving_cell,
+            record[..., :n_cells], record[..., n_cells], serving_cell,
             band, flying, fading, self.noise_mw, self.bandwidth_hz, self.full_buffer,
             ratios, n_episodes,
         )
@@ -656,9 +659,8 @@ class Simulator:
         truncated = flying & (state.t >= self.max_moves)
         state.arrived = state.arrived | arrived
         state.flying = flying & ~truncated
-        at = band * self._n_points + point
-        serving = np.take(self._serving_flat, at)
-        los = np.take(self._serving_los_flat, at)
+        serving = link.serving_cell[uav, band]  # the cell serving the new point on its band
+        los = np.take(self._serving_los_flat, band * self._n_points + point)
         # BLAS computes a one-row product as a dot and more rows as gemv (different rounding):
         # one UAV per episode always takes the dot, so a batch of such episodes matches one.
         reward = np.vecdot(terms, self._weights) if self.n_uavs == 1 else terms @ self._weights
