@@ -78,17 +78,8 @@ class BatchedVecEnv(VecEnv):
         self._copy_seeds = [copy_seed(seed, c) for c in range(self.n_copies)]
         return [s for s in self._copy_seeds for _ in range(self.n_agents)]
 
-    def set_options(self, options: list[dict] | dict | None = None) -> None:
-        """Reset options for the next :meth:`reset`: one dict for every row (episode copy), or
-        a list with one dict per row (as :meth:`train.bridge.MultiAgentVecEnv.set_options`)."""
-        if options is None or isinstance(options, dict):
-            self._copy_options = None if not options else [options] * self.n_copies
-            return
-        options = list(options)
-        if len(options) != self.n_copies:
-            raise ValueError(f"expected one options dict per copy ({self.n_copies}), "
-                             f"got {len(options)}")
-        self._copy_options = [opt or None for opt in options]
+    # one dict for every row (episode copy) or one per row, for the next reset only
+    set_options = MultiAgentVecEnv.set_options
 
     def reset(self) -> np.ndarray:
         options, self._copy_options = self._copy_options, None
