@@ -91,7 +91,9 @@ def evaluate(
         bandwidth = bandwidth_hz[:, None]
         share = None
     else:
-        if steer_ratio[0] is None and steer_ratio[1] is None:
+        if steer_ratio[0] is None and steer_ratio[1] is None \
+                and n_uavs >= FIXED_BEAM_KERNEL_MIN_SLOTS:
+            # the same weights bit for bit (tested), cheaper from about a hundred slots
             activity, share = fixed_beam_activity(k_opt, band, flying, full_buffer,
                                                   interferer_mw.shape[2], n_episodes)
         else:
@@ -119,6 +121,9 @@ def evaluate(
     return LinkEvaluation(rate.T, 10.0 * np.log10(sinr).T, k_opt.T, share.T)
 
 
+#: From this many slots evaluate() uses :func:`fixed_beam_activity` (without steered beams);
+#: below, :func:`coupled_activity` (fewer NumPy calls). Both give the same weights.
+FIXED_BEAM_KERNEL_MIN_SLOTS = 128
 _BAND_INDEX = np.arange(N_BANDS)
 _UAV_INDEX: dict[int, NDArray] = {}
 _FULL_SHARE: dict[int, NDArray] = {}

@@ -163,6 +163,16 @@ def test_reset_options_place_the_rows_like_the_parallel_env():
     assert infos["band"][:, 0].tolist() == [1, 1, 1]
 
 
+def test_a_batch_on_the_fixed_beam_kernel_replays_the_parallel_env():
+    # 40 rows of 4: the batch evaluates its links with coupling.fixed_beam_activity, each
+    # ParallelEnv (4 slots) with coupling.coupled_activity
+    from multiuav.sim.coupling import FIXED_BEAM_KERNEL_MIN_SLOTS
+
+    assert 4 < FIXED_BEAM_KERNEL_MIN_SLOTS <= 160
+    _replay({"scenario": "tiny", "n_uavs": 4, "band_policy": "optimal", **SHORT},
+            n_rows=40, n_steps=12)
+
+
 @pytest.mark.parametrize("n_uavs", [1, 3])
 def test_many_rows_reset_together_replay_the_parallel_env(n_uavs):
     # resets of >= 8 rows hash their seeds together (multiuav.seeding.named_pcg64_states)
