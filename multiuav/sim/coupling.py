@@ -91,16 +91,25 @@ def evaluate(
         bandwidth = bandwidth_hz[:, None]
         share = None
     else:
-        activity, share = coupled_activity(k_opt, band, flying, full_buffer, steer_ratio,
-                                           interferer_mw.shape[2], n_episodes)
-        weight = interferer_mw * activity
+        if steer_ratio[0] is None and steer_ratio[1] is None \
+                and n_uavs >= FIXED_BEAM_KERNEL_MIN_SLOTS:
+            # the same weights bit for bit (tested), cheaper from about a hundred slots
+            activity, share = fixed_beam_activity(k_opt, band, flying, full_buffer,
+                                                  interferer_mw.shape[2], n_episodes)
+        else:
+            activity, share = coupled_activity(k_opt, band, flying, full_buffer, steer_ratio,
+                                               interferer_mw.shape[2], n_episodes)
+        weight = interferer_mw if activity is None else interferer_mw * activity
         bandwidth = share * bandwidth_hz[:, None]
     if fading is None:
         sinr = signal_mw / (noise_mw[:, None] + weight.sum(axis=-1))
         spectral = np.log2(1.0 + sinr)
     else:
         signal = fading[..., _BAND_INDEX[:, None], _uav_index(n_uavs), k_opt] * signal_mw
-        interference = (fading * weight).sum(axis=-1)
+        # Σ_j g_j w_j in one pass (no (…, 2, N, C) product array); float64 operands, so NumPy
+        # neither buffers nor casts and every (draw, band, UAV) sums its C terms alike
+        interference = np.einsum("...ouc,ouc->...ou", fading.astype(np.float64, copy=False),
+                                 weight)
         sinr = signal / (noise_mw[:, None] + interference)
         spectral = np.log2(1.0 + sinr)
         if spectral.ndim > 2:  # ergodic: average the spectral efficiency over the draws
@@ -112,6 +121,9 @@ def evaluate(
     return LinkEvaluation(rate.T, 10.0 * np.log10(sinr).T, k_opt.T, share.T)
 
 
+#: From this many slots evaluate() uses :func:`fixed_beam_activity` (without steered beams);
+#: below, :func:`coupled_activity` (fewer NumPy calls). Both give the same weights.
+FIXED_BEAM_KERNEL_MIN_SLOTS = 128
 _BAND_INDEX = np.arange(N_BANDS)
 _UAV_INDEX: dict[int, NDArray] = {}
 _FULL_SHARE: dict[int, NDArray] = {}
@@ -132,6 +144,69 @@ def _uav_index(n: int) -> NDArray:
     if idx is None:
         idx = _UAV_INDEX[n] = np.arange(n)[None, :]
     return idx
+
+
+def fixed_beam_activity(
+    k_opt: NDArray,
+    band: NDArray,
+    flying: NDArray,
+    full_buffer: bool,
+    n_cells: int,
+    n_episodes: int = 1,
+) -> tuple[NDArray | None, NDArray]:
+    """:func:`coupled_activity` without steered beams, from per-episode counts: activity
+    (2, N, C) — ``None`` for ``full_buffer`` (a = 1) — and time share τ (2, N).
+
+    Equal to :func:`coupled_activity` (bit for bit: the same integer-valued counts and one
+    division each) on every entry that :func:`evaluate` uses, i.e. every cell but u's serving
+    cell k_opt[o, u] on option o, whose interferer power is 0 (any finite value is left
+    there). For u on option o and a cell j ≠ k_opt[o, u], with cnt[e, b, j] the UAVs of u's
+    episode e in U that j serves on band b and n = Σ_b cnt[e, b, j] − [u ∈ U, j = k_u]:
+    a = cnt[e, o, j] / n if n > 0 else the idle band mix of u on o. Cost: a few passes over
+    (2, N, C) instead of about fifteen.
+    """
+    n_uavs = k_opt.shape[1]
+    per = n_uavs // n_episodes
+    uav = np.arange(n_uavs)
+    k_cur = k_opt[band, uav]  # (N,)
+    flying_f = flying.astype(float)
+    episode = uav // per
+    cnt = np.bincount((episode * N_BANDS + band) * n_cells + k_cur, weights=flying_f,
+                      minlength=n_episodes * N_BANDS * n_cells)
+    cnt = cnt.reshape(n_episodes, N_BANDS, n_cells)
+    tot = cnt[:, 0] + cnt[:, 1]  # (B, C): UAVs in U served by cell j (either band)
+    # τ on option o: 1 / (the others served by k_opt[o, u], plus u)
+    own_k = flying_f * (k_opt == k_cur)  # (2, N): u is in U and k_opt[o, u] is its cell
+    share = 1.0 / (np.take(tot, episode * n_cells + k_opt) - own_k + 1.0)
+    if full_buffer:
+        return None, share
+    # Idle cells follow u's episode's band mix, u counted once, on option o: the same for
+    # every u of a class (0 not in U, 1 in U on sub-6, 2 in U on mmWave) of an episode.
+    band_tot = cnt.sum(axis=2)  # (B, 2)
+    # (B, 3, 2); the maximum only keeps classes absent from an episode finite
+    idle = ((band_tot[:, None, :] - _CLASS_ON + 1.0)
+            / np.maximum(band_tot.sum(axis=1)[:, None] - _CLASS_IN_U + 1.0, 1.0)[:, :, None])
+    busy = cnt / np.maximum(tot, 1.0)[:, None, :]  # (B, 2, C)
+    per_class = np.where((tot == 0)[None, :, None, :], idle.transpose(2, 0, 1)[..., None],
+                         busy.transpose(1, 0, 2)[:, :, None, :])  # (2, B, 3, C)
+    cls = flying * (1 + band)
+    activity = np.take(per_class.reshape(N_BANDS, n_episodes * 3, n_cells), episode * 3 + cls,
+                       axis=1)  # (2, N, C)
+    # u's own cell k_u on the other option: u has left it, the others remain
+    fly = np.flatnonzero(flying)
+    j, e = k_cur[fly], episode[fly]
+    n_left = np.take(tot, e * n_cells + j) - 1.0  # (F,)
+    at = (e * N_BANDS)[None, :] + _BAND_INDEX[:, None]  # (2, F): (episode, option) rows
+    left = np.take(cnt, at * n_cells + j) / np.maximum(n_left, 1.0)
+    idle_fly = np.take(idle, (e * 3 + cls[fly])[None, :] * N_BANDS + _BAND_INDEX[:, None])
+    np.put(activity, (_BAND_INDEX[:, None] * n_uavs + fly) * n_cells + j,
+           np.where(n_left > 0, left, idle_fly))
+    return activity, share
+
+
+#: Per class of UAV (0 not in U, 1 in U on sub-6, 2 in U on mmWave): counted on option o, in U.
+_CLASS_ON = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+_CLASS_IN_U = np.array([0.0, 1.0, 1.0])
 
 
 def coupled_activity(
