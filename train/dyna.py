@@ -103,6 +103,10 @@ class DynaConfig:
     loop_weight: float = 10.0
     """Sampling weight of the on-policy states of rollouts that did not arrive within K
     moves (loops), against 1 for the others."""
+    polish_updates: int = 0
+    """Gradient steps after the last measurement, on the final plan (frozen targets; the
+    learning-rate schedule runs over all updates, so its low end lands here). While the plan
+    is still replanned the targets move and the network lags behind them."""
     advantage_weight: float = 1.0
     """Weight of the action-gap part of the squared error (``DoubleDQN.fit_q_values``;
     1 = plain mean squared error over the 12 actions)."""
@@ -120,14 +124,13 @@ class DynaConfig:
 
     def __post_init__(self) -> None:
         for name in ("measurements", "n_flights", "replan_every", "prior_block",
-                     "updates_per_step", "state_buffer", "eval_every"):
+                     "updates_per_step", "state_buffer", "eval_every", "onpolicy_every",
+                     "onpolicy_starts"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"dyna config {name} must be an integer >= 1, got {value!r}")
-        for name in ("onpolicy_every", "onpolicy_starts"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"dyna config {name} must be an integer >= 1, got {value!r}")
+        if self.polish_updates and self.targets != "all":
+            raise ValueError("dyna config polish_updates needs targets = 'all'")
         if self.targets not in ("all", "one"):
             raise ValueError(f"dyna config targets must be 'all' or 'one', got {self.targets!r}")
         if not self.advantage_weight > 0:
@@ -141,10 +144,10 @@ class DynaConfig:
                 raise ValueError(f"dyna config {name} must be in [0, 1], got {value!r}")
         if not 0 < self.tau <= 1:
             raise ValueError(f"dyna config tau must be in (0, 1], got {self.tau!r}")
-        if isinstance(self.rollout_steps, bool) or not isinstance(self.rollout_steps, int) \
-                or self.rollout_steps < 0:
-            raise ValueError(f"dyna config rollout_steps must be an integer >= 0, got "
-                             f"{self.rollout_steps!r}")
+        for name in ("rollout_steps", "polish_updates"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"dyna config {name} must be an integer >= 0, got {value!r}")
         if self.rollout_steps == 0 and self.train_config().gamma != 1:
             raise ValueError("dyna config rollout_steps = 0 (to the destination) needs "
                              "ddqn.gamma = 1")
@@ -428,13 +431,13 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
         atomic_write_text(run_dir / "config.json", json.dumps(
             tc.replace(q_offset=offset, q_scale=scale).to_dict(), indent=1))
 
-    def learn():
+    def learn(n_updates: int = config.updates_per_step):
         if not all_targets:
-            model.train(config.updates_per_step, tc.batch_size)
+            model.train(n_updates, tc.batch_size)
             polyak_update(model.q_net.parameters(), model.q_net_target.parameters(),
                           config.tau)
             return
-        for k in range(config.updates_per_step):
+        for k in range(n_updates):
             if experience.onpolicy is None or model._n_updates % config.onpolicy_every == 0:
                 experience.refresh_onpolicy(greedy)
             point, band = experience.sample_states(tc.batch_size)
@@ -446,6 +449,7 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
 
     def evaluate_row(done_steps: int) -> dict:
         row = {"timesteps": done_steps, **evaluate_greedy(model, env_fn, seeds).as_dict()}
+        row["polished"] = float(model._n_updates >= total_updates and config.polish_updates > 0)
         if config.eval_plan:
             policy = plan_policy(scenario, experience.value, experience.plan,
                                  flights.dest_point)
@@ -462,6 +466,16 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
         row["wall_s"] = time.perf_counter() - started
         row["cpu_s"] = time.process_time() - cpu_started
         return row
+
+    n_steps = -(-config.measurements // config.n_flights)  # flight steps in the run
+    first_learning_step = -(-config.replan_every // config.n_flights) if all_targets else 1
+    total_updates = (max(n_steps - first_learning_step + 1, 0) * config.updates_per_step
+                     + config.polish_updates)
+
+    def progress_left(done_steps: int) -> float:
+        if all_targets:  # share of the gradient steps left (measurements, then polishing)
+            return max(1.0 - model._n_updates / max(total_updates, 1), 0.0)
+        return max(1.0 - done_steps / config.measurements, 0.0)
 
     seeds = range(tc.eval_seed_base, tc.eval_seed_base + tc.n_eval_episodes)
     history: list[dict] = []
@@ -494,7 +508,7 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
         experience.add_starts(flights.point[restarted])
         done_steps += config.n_flights
         # SB3's learning-rate schedule runs on the share of the budget left
-        model._current_progress_remaining = max(1.0 - done_steps / config.measurements, 0.0)
+        model._current_progress_remaining = progress_left(done_steps)
         if done_steps >= next_replan:
             next_replan += config.replan_every
             replan()
@@ -518,6 +532,13 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
             bar.refresh()
     if bar is not None:
         bar.close()
+    if config.polish_updates and learning:  # the final plan, frozen
+        for start in range(0, config.polish_updates, config.updates_per_step):
+            model._current_progress_remaining = progress_left(done_steps)
+            learn(min(config.updates_per_step, config.polish_updates - start))
+        history.append(evaluate_row(done_steps))
+        write_eval_csv(run_dir / "eval.csv", history)
+        atomic_write(run_dir / "model.zip", model.save)
 
     def save_map(tmp: str) -> None:
         with open(tmp, "wb") as fh:

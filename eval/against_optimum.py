@@ -1,0 +1,107 @@
+"""A trained run against the exact optimum of the same task (one UAV, fixed destination).
+
+    python -m eval.against_optimum runs/dyna_paper_smart_T3 [runs/...] [--episodes 200] [--json]
+
+For each run folder (``python -m train`` or ``python -m train.dyna``): its final greedy
+network (``train.policy.TrainedPolicy``) and the exact optimum of its band policy and
+threshold (:func:`eval.optimum.evaluate_optimum`) are flown on the same evaluation seeds
+2 000 000 + i (common random numbers), and the ratio of their % failures is printed with the
+paired optimality gap (``eval.metrics.optimality_gap``: learned − optimum, 95 % CI).
+For a smart run whose network sees (position, band) only, the exact metrics over every start
+(``multiuav.optimum.evaluate_table``: arrival, expected % failures, no Monte Carlo) are added
+for both, and ``exact_ratio`` is their ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+__all__ = ["against_optimum", "main"]
+
+
+def against_optimum(run_dir, episodes: int = 200, progress: bool = False) -> dict:
+    """One run's comparison (the keys the module docstring lists)."""
+    import multiuav
+    from eval.metrics import optimality_gap
+    from eval.optimum import EVAL_SEED_BASE, evaluate_optimum
+    from multiuav.evaluation import rollout
+    from multiuav.optimum import evaluate_table, policy_table, solve
+    from train.policy import TrainedPolicy
+    from train.run import make_env_fn
+
+    policy = TrainedPolicy.load(run_dir)
+    config = policy.config
+    if config.n_uavs != 1:
+        raise ValueError(f"{run_dir}: the exact optimum is for one UAV, the run has "
+                         f"n_uavs = {config.n_uavs}")
+    seeds = range(EVAL_SEED_BASE, EVAL_SEED_BASE + episodes)
+    learned, _ = rollout(policy, make_env_fn(config), seeds, policy_name="learned")
+    optimum, _, _ = evaluate_optimum(config.scenario, config.band_policy, config.threshold,
+                                     seeds=seeds, overrides=config.scenario_overrides or None,
+                                     progress=progress)
+
+    def pct(records):
+        return 100.0 * sum(r.failures for r in records) / max(sum(r.steps for r in records), 1)
+
+    out = {"run": str(run_dir), "method": config.band_policy, "threshold": config.threshold,
+           "episodes": episodes,
+           "learned_failure_pct": pct(learned), "optimum_failure_pct": pct(optimum),
+           "learned_arrival": sum(r.arrived for r in learned) / len(learned),
+           "optimum_arrival": sum(r.arrived for r in optimum) / len(optimum)}
+    out["ratio"] = out["learned_failure_pct"] / max(out["optimum_failure_pct"], 1e-12)
+    gap = optimality_gap(learned, optimum)
+    out["gap_failure_pct"] = {"value": gap.value, "low": gap.low, "high": gap.high}
+    features = tuple(config.obs_features or ("position", "band"))
+    if config.band_policy == "smart" and set(features) <= {"position", "band"}:
+        scenario = multiuav.get_scenario(config.scenario, {**config.scenario_overrides,
+                                                           "threshold": config.threshold})
+        table = policy_table(policy, scenario, features)
+        exact = evaluate_table(scenario, table)
+        best = solve(scenario, "smart")
+        if best.action.ndim == 2:  # a stationary optimum has a table too
+            out["optimum_exact"] = evaluate_table(scenario, best.action)
+        out["learned_exact"] = exact
+        if "optimum_exact" in out:
+            out["exact_ratio"] = exact["failure_pct"] / out["optimum_exact"]["failure_pct"]
+    return out
+
+
+def _line(row: dict) -> str:
+    text = (f"{row['method']:>7} {row['threshold']}: learned "
+            f"{row['learned_failure_pct']:6.2f} % (arrival {row['learned_arrival']:.3f}) vs "
+            f"optimum {row['optimum_failure_pct']:6.2f} % "
+            f"-> ratio {row['ratio']:.2f} (gap {row['gap_failure_pct']['value']:+.2f} "
+            f"[{row['gap_failure_pct']['low']:+.2f}, {row['gap_failure_pct']['high']:+.2f}])")
+    if "exact_ratio" in row:
+        text += (f"; exact over {row['learned_exact']['n_starts']} starts: "
+                 f"{row['learned_exact']['failure_pct']:.2f} % (arrival "
+                 f"{row['learned_exact']['arrival']:.4f}) vs "
+                 f"{row['optimum_exact']['failure_pct']:.2f} % -> {row['exact_ratio']:.2f}")
+    return text + f"  [{row['run']}]"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eval.against_optimum",
+                                     description=__doc__.split("\n")[0])
+    parser.add_argument("runs", nargs="+", help="run folders")
+    parser.add_argument("--episodes", type=int, default=200,
+                        help="evaluation episodes (seeds 2 000 000 + i), default 200")
+    parser.add_argument("--json", action="store_true", help="one JSON object per line")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error("--episodes must be >= 1")
+    for run in args.runs:
+        try:
+            row = against_optimum(Path(run), args.episodes)
+        except (ValueError, FileNotFoundError) as exc:
+            print(f"error: {run}: {exc}", file=sys.stderr)
+            return 2
+        print(json.dumps(row) if args.json else _line(row), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
