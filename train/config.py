@@ -112,6 +112,9 @@ class TrainConfig:
     from its first plan when ``normalise_q`` is on."""
     q_scale: float = 1.0
     """See ``q_offset`` (> 0)."""
+    mask_blocked_moves: bool = False
+    """Greedy actions only among the moves that stay inside the flight area (invalid-action
+    masking, ``train.networks``); a blocked move is a one-step hover that never helps."""
     input_encoding: str = "fourier"
     """How the Q-network sees the observation (``train.features``): ``fourier``, ``onehot``
     (lattice coordinates one-hot) or ``raw``. With ``raw`` inputs the network could not resolve

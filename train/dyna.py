@@ -420,7 +420,7 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
         with th.no_grad():
             for i in range(0, len(point), 65_536):
                 obs = th.as_tensor(experience.encode(point[i:i + 65_536], band[i:i + 65_536]))
-                out[i:i + 65_536] = model.q_net(obs).argmax(dim=1).numpy()
+                out[i:i + 65_536] = model.q_net._predict(obs).numpy()  # masked if so
         return out
 
     def set_output_scale():

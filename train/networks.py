@@ -10,6 +10,13 @@
   reward's scale; the Q-values the network returns stay in the reward's units (TD targets,
   ``predict`` and evaluation are unchanged). The defaults (0, 1) are the plain network.
 
+* **Blocked-move mask** (``position_index``, invalid-action masking): a move that would leave
+  the flight area keeps the UAV where it is for one step (MODEL §9), a hover that can never
+  help; the greedy action (``predict``) is then chosen among the moves that stay inside the
+  area, read from the normalised position in the observation (entries ``position_index`` ..
+  + 2, in [0, 1]). The Q-values themselves (training, TD targets) are not masked. Off by
+  default.
+
 ``policy_kwargs={"dueling": True, "q_offset": -40.0, "q_scale": 10.0}`` with
 ``policy=QPolicy``; :func:`train.run._build_model` does this from the
 :class:`~train.config.TrainConfig` fields ``dueling``, ``q_offset`` and ``q_scale``.
@@ -49,8 +56,13 @@ class ScaledQNetwork(QNetwork):
     """SB3's ``QNetwork`` with an optional dueling head and a fixed output affine map."""
 
     def __init__(self, *args, dueling: bool = False, q_offset: float = 0.0,
-                 q_scale: float = 1.0, **kwargs) -> None:
+                 q_scale: float = 1.0, position_index: int | None = None, **kwargs) -> None:
         super().__init__(*args, **kwargs)
+        if position_index is not None and (isinstance(position_index, bool) or not isinstance(
+                position_index, int) or position_index < 0):
+            raise ValueError(f"position_index must be None or an integer >= 0, got "
+                             f"{position_index!r}")
+        self.position_index = position_index
         if not (math.isfinite(q_offset) and math.isfinite(q_scale) and q_scale > 0):
             raise ValueError(f"q_offset must be finite and q_scale finite and > 0, got "
                              f"{q_offset!r}, {q_scale!r}")
@@ -72,10 +84,27 @@ class ScaledQNetwork(QNetwork):
     def forward(self, obs) -> th.Tensor:
         return self.q_offset + self.q_scale * super().forward(obs)
 
+    def blocked_moves(self, obs: th.Tensor) -> th.Tensor:
+        """(batch, n_actions) bool: the action's move (action mod 6; MODEL §9 order +x, −x,
+        +y, −y, +z, −z) would leave the area."""
+        i = self.position_index
+        pos = obs.flatten(1)[:, i:i + 3]
+        tol = 1e-4  # lattice steps are >= 1/200 apart in [0, 1]
+        per_move = th.stack([pos[:, 0] >= 1 - tol, pos[:, 0] <= tol, pos[:, 1] >= 1 - tol,
+                             pos[:, 1] <= tol, pos[:, 2] >= 1 - tol, pos[:, 2] <= tol], dim=1)
+        n = int(self.action_space.n)
+        return per_move[:, th.arange(n) % 6]
+
+    def _predict(self, observation, deterministic: bool = True) -> th.Tensor:
+        q_values = self(observation)
+        if self.position_index is not None:
+            q_values = q_values.masked_fill(self.blocked_moves(observation), -th.inf)
+        return q_values.argmax(dim=1).reshape(-1)
+
     def _get_constructor_parameters(self) -> dict:
         data = super()._get_constructor_parameters()
         data.update(dueling=self.dueling, q_offset=float(self.q_offset),
-                    q_scale=float(self.q_scale))
+                    q_scale=float(self.q_scale), position_index=self.position_index)
         return data
 
 
@@ -83,9 +112,9 @@ class QPolicy(DQNPolicy):
     """``DQNPolicy`` whose online and target networks are :class:`ScaledQNetwork`."""
 
     def __init__(self, *args, dueling: bool = False, q_offset: float = 0.0,
-                 q_scale: float = 1.0, **kwargs) -> None:
+                 q_scale: float = 1.0, position_index: int | None = None, **kwargs) -> None:
         self._head_kwargs = {"dueling": bool(dueling), "q_offset": float(q_offset),
-                             "q_scale": float(q_scale)}
+                             "q_scale": float(q_scale), "position_index": position_index}
         super().__init__(*args, **kwargs)
 
     def make_q_net(self) -> ScaledQNetwork:

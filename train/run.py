@@ -129,8 +129,15 @@ def _policy_kwargs(config: TrainConfig, q_policy: bool = False) -> dict:
     from train.features import FourierFeatures, LatticeOneHot
 
     kwargs: dict = {"net_arch": list(config.net_arch)}
-    if q_policy or config.dueling or config.q_offset != 0.0 or config.q_scale != 1.0:
+    if q_policy or config.dueling or config.q_offset != 0.0 or config.q_scale != 1.0 \
+            or config.mask_blocked_moves:
+        position_index = None
+        if config.mask_blocked_moves:
+            env = multiuav.parallel_env(**env_kwargs(config))
+            position_index = env.obs_codec.slices["position"].start
+            env.close()
         kwargs.update(dueling=config.dueling, q_offset=config.q_offset, q_scale=config.q_scale,
+                      position_index=position_index,
                       optimizer_kwargs={"fused": True})  # torch's one-kernel Adam step
     if config.input_encoding == "fourier" and config.fourier_frequencies:
         kwargs["features_extractor_class"] = FourierFeatures

@@ -237,3 +237,28 @@ def test_dueling_scaled_network_fit_q_values_save_and_load(tmp_path):
         TrainConfig.from_dict({"name": "x", "q_scale": 0.0})
     with pytest.raises(ValueError, match="dueling must be true or false"):
         TrainConfig.from_dict({"name": "x", "dueling": 1})
+
+
+def test_blocked_moves_are_never_greedy_with_the_mask():
+    import torch as th
+
+    from train.bridge import make_vec_env
+    from train.config import TrainConfig
+    from train.run import _build_model, make_env_fn
+
+    config = TrainConfig.from_dict({"name": "x", "scenario": "tiny", "mask_blocked_moves": True,
+                                    "net_arch": [16]})
+    venv = make_vec_env(make_env_fn(config), n_copies=1, seed=0)
+    model = _build_model(config, venv)
+    net = model.q_net
+    assert net.position_index == 0
+    obs = th.tensor([[1.0, 0.5, 0.0, 0.0], [0.5, 0.5, 0.5, 1.0]])  # at +x edge and bottom
+    blocked = net.blocked_moves(obs)
+    assert blocked[0].nonzero().flatten().tolist() == [0, 5, 6, 11]  # +x, −z (and switched)
+    assert not blocked[1].any()
+    with th.no_grad():  # make +x the best action everywhere: the mask must pick another
+        head = net.q_net[-1]
+        head.bias.zero_()
+        head.bias[0] = 100.0
+    actions, _ = model.predict(obs.numpy(), deterministic=True)
+    assert actions[0] not in (0, 5, 6, 11) and actions[1] == 0
