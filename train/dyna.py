@@ -110,6 +110,9 @@ class DynaConfig:
     advantage_weight: float = 1.0
     """Weight of the action-gap part of the squared error (``DoubleDQN.fit_q_values``;
     1 = plain mean squared error over the 12 actions)."""
+    cycle_weight: float = 100.0
+    """Sampling weight of the states on the cycle itself of such a rollout (the states it
+    visits twice): where the greedy action points back."""
     normalise_q: bool = True
     """Set the network's output scale (``ddqn.q_offset``, ``ddqn.q_scale``) from the first
     plan: mean and standard deviation of its return over the observed starts."""
@@ -136,6 +139,8 @@ class DynaConfig:
         if not self.advantage_weight > 0:
             raise ValueError(f"dyna config advantage_weight must be > 0, got "
                              f"{self.advantage_weight!r}")
+        if not self.cycle_weight >= 1:
+            raise ValueError(f"dyna config cycle_weight must be >= 1, got {self.cycle_weight!r}")
         if not self.loop_weight >= 1:
             raise ValueError(f"dyna config loop_weight must be >= 1, got {self.loop_weight!r}")
         for name in ("flight_eps", "optimism", "real_fraction", "onpolicy_fraction"):
@@ -241,7 +246,8 @@ class _ModelExperience:
     def refresh_onpolicy(self, greedy: Callable) -> None:
         """Fly ``greedy(point, band) -> actions`` from ``onpolicy_starts`` observed starts
         (initial band) in the learned model for up to K moves; keep the visited states, those
-        of rollouts that do not arrive weighted by ``loop_weight``."""
+        of rollouts that do not arrive weighted by ``loop_weight``, those on their cycles by
+        ``cycle_weight``."""
         f, cfg = self.flights, self.config
         point = self.rng.choice(self.starts, size=cfg.onpolicy_starts)
         band = np.full(len(point), f.initial_band, dtype=np.int64)
@@ -258,10 +264,15 @@ class _ModelExperience:
         looped = np.zeros(len(point), dtype=bool)
         looped[live] = True
         key = np.concatenate(seen_p) * 2 + np.concatenate(seen_b)
+        rollout = np.concatenate(seen_r)
+        # a state a rollout visits twice lies on its cycle
+        pair, pair_inverse, pair_count = np.unique(rollout * (2 * f.n_points) + key,
+                                                   return_inverse=True, return_counts=True)
+        on_cycle = pair_count[pair_inverse] >= 2
         unique, inverse = np.unique(key, return_inverse=True)
         weight = np.ones(len(unique))
-        np.maximum.at(weight, inverse, np.where(looped[np.concatenate(seen_r)],
-                                                cfg.loop_weight, 1.0))
+        np.maximum.at(weight, inverse, np.where(on_cycle, cfg.cycle_weight, np.where(
+            looped[rollout], cfg.loop_weight, 1.0)))
         self.onpolicy = (unique // 2, unique % 2, np.cumsum(weight) / weight.sum())
         self.onpolicy_arrival = 1.0 - float(looped.mean())
 

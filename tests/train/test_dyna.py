@@ -253,6 +253,11 @@ def test_onpolicy_states_follow_the_greedy_policy_and_weight_loops(tiny):
     assert set(exp.starts) <= set(point[band == f.initial_band])
     exp.refresh_onpolicy(lambda p, b: np.zeros(len(p), dtype=np.int64))  # +x forever: loops
     assert exp.onpolicy_arrival < 1.0
+    point, band, cdf = exp.onpolicy
+    weight = np.diff(cdf, prepend=0.0) * (exp.config.cycle_weight * len(point))
+    edge = f.next_point[point, 0] == point  # the +x edge: the cycle (a hover) of every rollout
+    np.testing.assert_allclose(weight[edge].min(), weight.max())
+    assert weight[~edge].max() < weight[edge].min()
     p2, b2 = exp.sample_states(100)
     assert len(p2) == len(b2) == 100
 
