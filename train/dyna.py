@@ -266,8 +266,8 @@ class _ModelExperience:
         key = np.concatenate(seen_p) * 2 + np.concatenate(seen_b)
         rollout = np.concatenate(seen_r)
         # a state a rollout visits twice lies on its cycle
-        pair, pair_inverse, pair_count = np.unique(rollout * (2 * f.n_points) + key,
-                                                   return_inverse=True, return_counts=True)
+        _, pair_inverse, pair_count = np.unique(rollout * (2 * f.n_points) + key,
+                                                return_inverse=True, return_counts=True)
         on_cycle = pair_count[pair_inverse] >= 2
         unique, inverse = np.unique(key, return_inverse=True)
         weight = np.ones(len(unique))
