@@ -12,13 +12,23 @@ The learner alternates three things, all seeded from ``seed`` (same seed, same r
    :class:`~train.radio_model.RadioMapEstimate`.
 2. **Planning**: every ``replan_every`` measurements the shortest path over (point, band)
    (MODEL §14) is recomputed on the *estimated* costs (prior for rarely seen points).
-3. **Double DQN updates** of :class:`train.double_dqn.DoubleDQN` (SB3), on minibatches of
-   model experience: a visited state, a uniform action, then ``rollout_steps`` steps simulated
-   on the learned map along the plan (rewards from the learned map, moves and switches
-   deterministic as in the env); the TD target is the n-step return plus the Double DQN
-   bootstrap (online argmax, target evaluation) where the rollout has not arrived. A share
-   ``real_fraction`` of each minibatch are real one-step transitions (measured rewards).
-   The target network follows the online one by Polyak averaging (``tau`` per update).
+3. **Double DQN updates** of :class:`train.double_dqn.DoubleDQN` (SB3) on model experience.
+   ``targets = "all"`` (the default, second version): a sampled state gets the model return
+   of each of its 12 actions — the action's step on the learned map (the env's reward with the
+   learned rate cost; moves and switches deterministic as in the env), then the plan's return
+   to the destination — and ``DoubleDQN.fit_q_values`` regresses all 12 Q-values on them. The
+   states are the flights' recent states and (``onpolicy_fraction``) the states the greedy
+   network itself visits when flown in the learned model from observed starts (refreshed
+   every ``onpolicy_every`` updates; rollouts that loop weighted ``loop_weight``, their cycle
+   states ``cycle_weight``), so the network is corrected where its own policy goes. Updates
+   start with the first plan on measured data (its returns set the network's output scale,
+   ``normalise_q``); ``polish_updates`` more follow the last measurement, on the final plan.
+   ``targets = "one"`` (the first version): a uniform action per state, then
+   ``rollout_steps`` steps simulated along the plan; the TD target is the n-step return plus
+   the Double DQN bootstrap (online argmax, target evaluation) where the rollout has not
+   arrived, trained by ``DoubleDQN.train``; a share ``real_fraction`` of each minibatch are
+   real one-step transitions (measured rewards); the target network follows the online one
+   by Polyak averaging (``tau`` per update).
 
 What is evaluated is the Q-network's greedy policy in the env (``eval.csv``: greedy arrival,
 % failures, return on the evaluation seeds), as for every other run; the plan's own greedy
