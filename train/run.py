@@ -134,8 +134,12 @@ def _policy_kwargs(config: TrainConfig, q_policy: bool = False) -> dict:
         position_index = None
         if config.mask_blocked_moves:
             env = multiuav.parallel_env(**env_kwargs(config))
-            position_index = env.obs_codec.slices["position"].start
+            slices = env.obs_codec.slices
             env.close()
+            if "position" not in slices:
+                raise ValueError("train config mask_blocked_moves needs the position in the "
+                                 f"observation (obs_features {config.obs_features!r})")
+            position_index = slices["position"].start
         kwargs.update(dueling=config.dueling, q_offset=config.q_offset, q_scale=config.q_scale,
                       position_index=position_index,
                       optimizer_kwargs={"fused": True})  # torch's one-kernel Adam step

@@ -262,3 +262,7 @@ def test_blocked_moves_are_never_greedy_with_the_mask():
         head.bias[0] = 100.0
     actions, _ = model.predict(obs.numpy(), deterministic=True)
     assert actions[0] not in (0, 5, 6, 11) and actions[1] == 0
+    from train.run import _policy_kwargs
+
+    with pytest.raises(ValueError, match="needs the position"):
+        _policy_kwargs(config.replace(obs_features=["band", "rate"]))
