@@ -108,18 +108,17 @@ class DoubleDQN(DQN):
         self.logger.record("train/loss", np.mean(losses))
 
     def fit_q_values(self, observations: th.Tensor, targets: th.Tensor,
-                     mask: th.Tensor | None = None, prepare: bool = True,
-                     advantage_weight: float = 1.0) -> float:
+                     prepare: bool = True, advantage_weight: float = 1.0) -> float:
         """One gradient step regressing the online network's Q-values of *every* action on
         ``targets`` (batch, n_actions) — for model-based learners (:mod:`train.dyna`) that know
         the return of each action. Same optimizer, learning-rate schedule, gradient clipping
         and update counter as :meth:`train`; the loss is the mean squared error in units of
         the network's output scale (``q_scale`` of :class:`train.networks.ScaledQNetwork`,
-        1 for SB3's network), over the entries where ``mask`` (same shape, bool) is True.
+        1 for SB3's network).
         The squared error of a state splits exactly into the error of its mean over the
         actions and the error of the centred values (the action gaps, which alone decide the
         greedy action); ``advantage_weight`` weighs the second part (1: plain mean squared
-        error; it applies without a ``mask``).
+        error).
         ``prepare=False`` skips setting the training mode and the scheduled learning rate
         (for the second and later of consecutive calls). Returns the loss."""
         if getattr(self, "_logger", None) is None:  # set by learn() or set_logger()
@@ -136,11 +135,8 @@ class DoubleDQN(DQN):
                              f"{tuple(targets.shape)}")
         scale = getattr(self.q_net, "q_scale", None)
         error = (q_values - targets) if scale is None else (q_values - targets) / scale
-        if mask is not None:
-            loss = (error.square() * mask).sum() / mask.sum().clamp(min=1)
-        else:
-            mean = error.mean(dim=1, keepdim=True)
-            loss = mean.square().mean() + advantage_weight * (error - mean).square().mean()
+        mean = error.mean(dim=1, keepdim=True)
+        loss = mean.square().mean() + advantage_weight * (error - mean).square().mean()
         self.policy.optimizer.zero_grad()
         loss.backward()
         th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)

@@ -233,13 +233,17 @@ class _ModelExperience:
         self.plan_return = None  # (2, P) return of following the plan to the destination
         dest = flights.coords[flights.dest_point]
         self.distance = np.abs(flights.coords - dest).sum(axis=1)  # lattice Manhattan (F4)
-        self.starts = np.zeros(0, dtype=np.intp)  # distinct start points the flights saw
+        self.is_start = np.zeros(flights.n_points, dtype=bool)  # start points seen so far
         self.onpolicy = None  # (point, band, sampling probability) of the greedy rollouts
         self.onpolicy_arrival = float("nan")
 
     def add_starts(self, points: np.ndarray) -> None:
-        if len(points):
-            self.starts = np.union1d(self.starts, points)
+        self.is_start[points] = True
+
+    @property
+    def starts(self) -> np.ndarray:
+        """Distinct start points the flights saw (flat lattice indices, sorted)."""
+        return np.flatnonzero(self.is_start)
 
     def all_action_targets(self, point: np.ndarray, band: np.ndarray) -> np.ndarray:
         """(n, 12) model returns: each action's first step on the learned map (the env's

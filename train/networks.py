@@ -34,6 +34,12 @@ from torch import nn
 __all__ = ["DuelingHead", "QPolicy", "ScaledQNetwork"]
 
 
+def _check_scale(q_offset: float, q_scale: float) -> None:
+    if not (math.isfinite(q_offset) and math.isfinite(q_scale) and q_scale > 0):
+        raise ValueError(f"q_offset must be finite and q_scale finite and > 0, got "
+                         f"{q_offset!r}, {q_scale!r}")
+
+
 class DuelingHead(nn.Module):
     """Hidden layers, then V(s) (one unit) and A(s, ·) (``n_actions`` units);
     returns V + A − mean_a A."""
@@ -63,9 +69,7 @@ class ScaledQNetwork(QNetwork):
             raise ValueError(f"position_index must be None or an integer >= 0, got "
                              f"{position_index!r}")
         self.position_index = position_index
-        if not (math.isfinite(q_offset) and math.isfinite(q_scale) and q_scale > 0):
-            raise ValueError(f"q_offset must be finite and q_scale finite and > 0, got "
-                             f"{q_offset!r}, {q_scale!r}")
+        _check_scale(q_offset, q_scale)
         self.dueling = bool(dueling)
         if self.dueling:
             self.q_net = DuelingHead(self.features_dim, int(self.action_space.n),
@@ -75,9 +79,7 @@ class ScaledQNetwork(QNetwork):
 
     def set_output_scale(self, q_offset: float, q_scale: float) -> None:
         """Set the fixed affine map (before training: it changes every Q-value)."""
-        if not (math.isfinite(q_offset) and math.isfinite(q_scale) and q_scale > 0):
-            raise ValueError(f"q_offset must be finite and q_scale finite and > 0, got "
-                             f"{q_offset!r}, {q_scale!r}")
+        _check_scale(q_offset, q_scale)
         self.q_offset.fill_(float(q_offset))
         self.q_scale.fill_(float(q_scale))
 
