@@ -1,7 +1,19 @@
-"""Dyna Double DQN with a learned radio map (SNARM's idea, Zeng et al.) for one smart UAV.
+"""Dyna Double DQN with a learned radio map (SNARM's idea, Zeng et al.) for one UAV.
 
     python -m train.dyna --config dyna/paper_smart_T3
+    python -m train.dyna --config dyna/paper_blind_T3      # or dyna/paper_optimal_T<k>
     python -m train.dyna --config dyna/tiny_smart --set measurements=200000 --name quick
+
+Band policies (``ddqn.band_policy``; :class:`_BandModel` and its subclasses hold what differs):
+``smart`` (12 actions, model state (point, band)); ``blind`` (6 moves, model state (point,
+band, pending): the network must see ``obs_features`` position, band and ``pending``, blind's
+whole state, so it can reach the blind bound of MODEL §14; the map keeps the failure rate
+beside the rate cost, the planner is ``plan_blind``); ``optimal`` (6 moves, the
+failure-aware oracle picks the band from both bands' rates, which it sees: each measurement
+tells what the oracle does at that point for either band it arrives on, the map keeps the
+oracle's rate cost and switch rate per (band arrived on, point), the planner is
+``plan_oracle``). For the two stochastic rules the model return of an action is the
+expectation over the rule's band change at the next point.
 
 The learner alternates three things, all seeded from ``seed`` (same seed, same run):
 
@@ -201,13 +213,203 @@ class DynaConfig:
         return DynaConfig.from_dict({**self.to_dict(), **changes, "ddqn": ddqn})
 
 
-def plan_policy(scenario, value, action, dest_point: int):
-    """A plan (value and action per (band, point)) as a policy with ``predict``: the exact
-    optimum's :class:`~multiuav.optimum.OptimumPolicy` flying the learner's plan."""
-    from multiuav.optimum import Optimum, OptimumPolicy
+def plan_policy(scenario, value, action, dest_point: int, policy: str = "smart",
+                obs_features=None):
+    """A plan (value and action per (model state, point)) as a policy with ``predict``: the
+    exact optimum's :class:`~multiuav.optimum.OptimumPolicy` flying the learner's plan in an
+    env with ``obs_features`` (default: the optimum's own)."""
+    from multiuav.optimum import OptimumPolicy
 
-    return OptimumPolicy(Optimum(scenario, "smart", "reward", np.asarray(value),
-                                 np.asarray(action), int(dest_point)))
+    optimum = BAND_MODELS[policy].optimum(scenario, np.asarray(value), np.asarray(action),
+                                          dest_point)
+    return OptimumPolicy(optimum, tuple(obs_features) if obs_features else None)
+
+
+class _BandModel:
+    """What the learner knows of one band rule's one-UAV dynamics (MODEL §10, §14): its
+    model state, the statistics its learned map keeps, the plan on them, and each action's
+    model return. The model state ``s`` of a UAV is an index: its band for ``smart`` and
+    ``optimal``, band + 2 · pending for ``blind`` (the planners' (p, b, pending))."""
+
+    policy = "smart"
+    n_states = 2
+    n_actions = 12
+    needs: tuple[str, ...] = ("position", "band")  # observation features the network needs
+
+    def __init__(self, flights: Flights, config: DynaConfig, planner: Callable | None) -> None:
+        self.flights, self.config, self.planner = flights, config, planner
+
+    def state(self, band, pending):
+        return np.asarray(band, dtype=np.int64)
+
+    def band_pending(self, s):
+        return s % 2, s >= 2
+
+    @property
+    def start_state(self) -> int:
+        return int(self.flights.initial_band)
+
+    def measure(self, radio: RadioMapEstimate, step: dict) -> None:
+        """Add the step's measurements: the rate of the band flown (both with
+        ``measure_both``)."""
+        radio.update(step["next_band"], step["next_point"], step["cost"], step["failure"])
+        if self.config.measure_both:
+            other = 1 - step["next_band"]
+            rows = np.arange(len(other))
+            c2, f2 = self.flights.step_cost(step["rates"][rows, other], other)
+            radio.update(other, step["next_point"], c2, f2)
+
+    def learned_costs(self, radio: RadioMapEstimate) -> dict:
+        cfg = self.config
+        return {"rate": radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block)}
+
+    def plan(self, costs: dict, w) -> tuple[np.ndarray, np.ndarray]:
+        """(value, action), each (n_states, P)."""
+        from multiuav.optimum import plan_smart
+
+        planner = self.planner or plan_smart
+        f = self.flights
+        sol = planner(f.next_point, f.dest_point, w.rate * costs["rate"], w.time, w.switch)
+        return np.asarray(sol.value), np.asarray(sol.action, dtype=np.int64)
+
+    def targets(self, exp, point, s) -> np.ndarray:
+        """(n, n_actions): each action's first step on the learned map (the env's reward with
+        the learned costs), then the plan's return to the destination."""
+        a = np.arange(12)
+        switched = np.broadcast_to(a >= 6, (len(point), 12))
+        next_band = s[:, None] ^ switched
+        next_point = self.flights.next_point[point[:, None], a % 6]
+        p0 = np.broadcast_to(point[:, None], next_point.shape)
+        reward = exp.reward_of(p0.ravel(), next_point.ravel(), switched.ravel(),
+                               exp.cost[next_band, next_point].ravel())
+        return reward.reshape(-1, 12) + exp.plan_return[next_band, next_point]
+
+    def model_step(self, exp, point, s, action, rng):
+        """The next model state of each (point, s) under ``action`` (moves and switches are
+        deterministic; the stochastic rules draw their band change from the learned map)."""
+        return self.flights.next_point[point, action % 6], s ^ (action >= 6)
+
+    @classmethod
+    def optimum(cls, scenario, value, action, dest_point):
+        """A plan (value, action) (n_states, P) as an :class:`~multiuav.optimum.Optimum`."""
+        from multiuav.optimum import Optimum
+
+        return Optimum(scenario, cls.policy, "reward", value, action, int(dest_point))
+
+
+class _BlindModel(_BandModel):
+    """``blind``: the move only; the band switches before the move when the last step failed.
+    The map keeps the rate cost and the failure rate of each (band, point)."""
+
+    policy = "blind"
+    n_states = 4
+    n_actions = 6
+    needs = ("position", "band", "pending")
+
+    def state(self, band, pending):
+        return np.asarray(band, dtype=np.int64) + 2 * np.asarray(pending, dtype=np.int64)
+
+    def learned_costs(self, radio):
+        cfg = self.config
+        return {"rate": radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block),
+                "fail": radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block,
+                                   failures=True)}
+
+    def plan(self, costs, w):
+        from multiuav.optimum import plan_blind
+
+        f = self.flights
+        sol = plan_blind(f.next_point, f.dest_point, w.rate * costs["rate"], costs["fail"],
+                         w.time, w.switch)
+        n = f.n_points  # [band, pending, p] -> [band + 2 pending, p]
+        value = np.asarray(sol.value).transpose(1, 0, 2).reshape(4, n)
+        action = np.asarray(sol.action, dtype=np.int64).transpose(1, 0, 2).reshape(4, n)
+        return value, action
+
+    def targets(self, exp, point, s):
+        band, pending = self.band_pending(s)
+        flown = np.broadcast_to((band ^ pending)[:, None], (len(point), 6))
+        next_point = self.flights.next_point[point[:, None], np.arange(6)]
+        p0 = np.broadcast_to(point[:, None], next_point.shape)
+        switched = np.broadcast_to(pending[:, None], next_point.shape)
+        fail = exp.costs["fail"][flown, next_point]
+        reward = exp.reward_of(p0.ravel(), next_point.ravel(), switched.ravel(),
+                               exp.cost[flown, next_point].ravel()).reshape(-1, 6)
+        ret = exp.plan_return
+        return reward + (1 - fail) * ret[flown, next_point] + fail * ret[flown + 2, next_point]
+
+    def model_step(self, exp, point, s, action, rng):
+        band, pending = self.band_pending(s)
+        flown = band ^ pending
+        p2 = self.flights.next_point[point, action % 6]
+        failed = rng.random(len(point)) < exp.costs["fail"][flown, p2]
+        return p2, flown + 2 * failed
+
+    @classmethod
+    def optimum(cls, scenario, value, action, dest_point):
+        from multiuav.optimum import Optimum
+
+        n = value.shape[1]
+        return Optimum(scenario, "blind", "reward",
+                       value.reshape(2, 2, n).transpose(1, 0, 2),
+                       action.reshape(2, 2, n).transpose(1, 0, 2), int(dest_point))
+
+
+class _OracleModel(_BandModel):
+    """``optimal``: the move only; at the new point the failure-aware oracle picks the band
+    from both bands' rates (which it sees, as in the env). Each measurement of both rates at
+    a point tells what the oracle does there for *either* band it arrives on: the map keeps,
+    per (band arrived on, point), the rate cost of the band the oracle picks and how often
+    it switches."""
+
+    policy = "optimal"
+    n_actions = 6
+
+    def measure(self, radio, step):
+        from multiuav.sim.band_rules import oracle_band
+
+        f = self.flights
+        rates, point = step["rates"], step["next_point"]
+        acted = np.ones(len(point), dtype=bool)
+        for b in range(2):
+            arrived_on = np.full(len(point), b, dtype=np.int64)
+            chosen = oracle_band(rates, arrived_on, f.threshold_bps, acted)
+            cost, _ = f.step_cost(rates[np.arange(len(point)), chosen], chosen)
+            radio.update(arrived_on, point, cost, chosen != b)
+
+    def learned_costs(self, radio):
+        cfg = self.config
+        return {"rate": radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block),
+                "switch": radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block,
+                                     failures=True)}
+
+    def plan(self, costs, w):
+        from multiuav.optimum import plan_oracle
+
+        f = self.flights
+        step = w.rate * costs["rate"] + w.switch * costs["switch"]
+        sol = plan_oracle(f.next_point, f.dest_point, step, 1.0 - costs["switch"], w.time)
+        return np.asarray(sol.value), np.asarray(sol.action, dtype=np.int64)
+
+    def targets(self, exp, point, s):
+        arrive = np.broadcast_to(s[:, None], (len(point), 6))
+        next_point = self.flights.next_point[point[:, None], np.arange(6)]
+        p0 = np.broadcast_to(point[:, None], next_point.shape)
+        switch = exp.costs["switch"][arrive, next_point]
+        reward = exp.reward_of(p0.ravel(), next_point.ravel(), switch.ravel(),
+                               exp.cost[arrive, next_point].ravel()).reshape(-1, 6)
+        ret = exp.plan_return
+        return reward + (1 - switch) * ret[arrive, next_point] + switch * ret[1 - arrive,
+                                                                              next_point]
+
+    def model_step(self, exp, point, s, action, rng):
+        p2 = self.flights.next_point[point, action % 6]
+        switched = rng.random(len(point)) < exp.costs["switch"][s, p2]
+        return p2, s ^ switched
+
+
+BAND_MODELS = {"smart": _BandModel, "blind": _BlindModel, "optimal": _OracleModel}
+
 
 
 class _ModelExperience:
@@ -215,22 +417,26 @@ class _ModelExperience:
     real one-step transitions (stands in for SB3's replay buffer; ``sample`` is all it uses)."""
 
     def __init__(self, flights: Flights, obs_codec, weights: np.ndarray, gamma: float,
-                 config: DynaConfig, rng: np.random.Generator, device) -> None:
+                 config: DynaConfig, rng: np.random.Generator, device,
+                 model: _BandModel | None = None) -> None:
         self.flights, self.codec, self.rng = flights, obs_codec, rng
+        self.model = model if model is not None else BAND_MODELS[flights.band_policy](
+            flights, config, None)
         self.weights, self.gamma, self.config, self.device = weights, gamma, config, device
         size = config.state_buffer
         self.size, self.full, self.head = size, False, 0
         self.point = np.zeros(size, dtype=np.intp)
-        self.band = np.zeros(size, dtype=np.int64)
+        self.state = np.zeros(size, dtype=np.int64)  # model state (band [+ 2 pending])
         self.action = np.zeros(size, dtype=np.int64)
         self.next_point = np.zeros(size, dtype=np.intp)
-        self.next_band = np.zeros(size, dtype=np.int64)
+        self.next_state = np.zeros(size, dtype=np.int64)
         self.reward = np.zeros(size)
         self.done = np.zeros(size, dtype=bool)
+        self.costs = {}  # the learned map's (2, P) arrays (rate cost, and the rule's others)
         self.cost = None  # (2, P) learned rate cost
-        self.plan = None  # (2, P) plan actions
-        self.value = None  # (2, P) the plan's cost to go
-        self.plan_return = None  # (2, P) return of following the plan to the destination
+        self.plan = None  # (S, P) plan actions, S = the model's n_states
+        self.value = None  # (S, P) the plan's cost to go
+        self.plan_return = None  # (S, P) return of following the plan to the destination
         dest = flights.coords[flights.dest_point]
         self.distance = np.abs(flights.coords - dest).sum(axis=1)  # lattice Manhattan (F4)
         self.is_start = np.zeros(flights.n_points, dtype=bool)  # start points seen so far
@@ -245,78 +451,77 @@ class _ModelExperience:
         """Distinct start points the flights saw (flat lattice indices, sorted)."""
         return np.flatnonzero(self.is_start)
 
-    def all_action_targets(self, point: np.ndarray, band: np.ndarray) -> np.ndarray:
-        """(n, 12) model returns: each action's first step on the learned map (the env's
-        reward with the learned rate cost), then the plan's return to the destination."""
-        a = np.arange(12)
-        switched = np.broadcast_to(a >= 6, (len(point), 12))
-        next_band = band[:, None] ^ switched
-        next_point = self.flights.next_point[point[:, None], a % 6]
-        p0 = np.broadcast_to(point[:, None], next_point.shape)
-        reward = self.reward_of(p0.ravel(), next_point.ravel(), next_band.ravel(),
-                                switched.ravel(), self.cost[next_band, next_point].ravel())
-        return reward.reshape(-1, 12) + self.plan_return[next_band, next_point]
+    def all_action_targets(self, point: np.ndarray, state: np.ndarray) -> np.ndarray:
+        """(n, n_actions) model returns of every action from each (point, model state): the
+        action's first step on the learned map (the env's reward with the learned costs,
+        in expectation over the rule's band change), then the plan's return to the
+        destination (:meth:`_BandModel.targets`)."""
+        return self.model.targets(self, point, state)
 
     def refresh_onpolicy(self, greedy: Callable) -> None:
-        """Fly ``greedy(point, band) -> actions`` from ``onpolicy_starts`` observed starts
-        (initial band) in the learned model for up to K moves; keep the visited states, those
-        of rollouts that do not arrive weighted by ``loop_weight``, those on their cycles by
-        ``cycle_weight``."""
-        f, cfg = self.flights, self.config
+        """Fly ``greedy(point, state) -> actions`` from ``onpolicy_starts`` observed starts
+        (the initial band, nothing pending) in the learned model for up to K moves; keep the
+        visited states, those of rollouts that do not arrive weighted by ``loop_weight``,
+        those on their cycles by ``cycle_weight``."""
+        f, cfg, n_states = self.flights, self.config, self.model.n_states
         point = self.rng.choice(self.starts, size=cfg.onpolicy_starts)
-        band = np.full(len(point), f.initial_band, dtype=np.int64)
+        state = np.full(len(point), self.model.start_state, dtype=np.int64)
         live = np.arange(len(point))
-        seen_p, seen_b, seen_r = [], [], []
+        seen_p, seen_s, seen_r = [], [], []
         for _ in range(f.max_moves):
-            seen_p.append(point[live]), seen_b.append(band[live]), seen_r.append(live)
-            action = greedy(point[live], band[live])
-            band[live] = band[live] ^ (action >= 6)
-            point[live] = f.next_point[point[live], action % 6]
+            seen_p.append(point[live]), seen_s.append(state[live]), seen_r.append(live)
+            action = greedy(point[live], state[live])
+            point[live], state[live] = self.model.model_step(self, point[live], state[live],
+                                                             action, self.rng)
             live = live[point[live] != f.dest_point]
             if live.size == 0:
                 break
         looped = np.zeros(len(point), dtype=bool)
         looped[live] = True
-        key = np.concatenate(seen_p) * 2 + np.concatenate(seen_b)
+        key = np.concatenate(seen_p) * n_states + np.concatenate(seen_s)
         rollout = np.concatenate(seen_r)
         # a state a rollout visits twice lies on its cycle
-        _, pair_inverse, pair_count = np.unique(rollout * (2 * f.n_points) + key,
+        _, pair_inverse, pair_count = np.unique(rollout * (n_states * f.n_points) + key,
                                                 return_inverse=True, return_counts=True)
         on_cycle = pair_count[pair_inverse] >= 2
         unique, inverse = np.unique(key, return_inverse=True)
         weight = np.ones(len(unique))
         np.maximum.at(weight, inverse, np.where(on_cycle, cfg.cycle_weight, np.where(
             looped[rollout], cfg.loop_weight, 1.0)))
-        self.onpolicy = (unique // 2, unique % 2, np.cumsum(weight) / weight.sum())
+        self.onpolicy = (unique // n_states, unique % n_states,
+                         np.cumsum(weight) / weight.sum())
         self.onpolicy_arrival = 1.0 - float(looped.mean())
 
     def sample_states(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """``n`` states: ``onpolicy_fraction`` of them from the on-policy rollouts, the rest
-        from the flights' recent states."""
+        """``n`` (point, model state) pairs: ``onpolicy_fraction`` of them from the on-policy
+        rollouts, the rest from the flights' recent states."""
         stored = self.size if self.full else self.head
         n_on = round(self.config.onpolicy_fraction * n) if self.onpolicy is not None else 0
         idx = self.rng.integers(stored, size=n - n_on)
-        point, band = self.point[idx], self.band[idx]
+        point, state = self.point[idx], self.state[idx]
         if n_on:
-            op_point, op_band, cdf = self.onpolicy
+            op_point, op_state, cdf = self.onpolicy
             j = np.minimum(np.searchsorted(cdf, self.rng.random(n_on), side="right"),
                            len(cdf) - 1)
-            point, band = np.concatenate([point, op_point[j]]), np.concatenate([band,
-                                                                               op_band[j]])
-        return point, band
+            point = np.concatenate([point, op_point[j]])
+            state = np.concatenate([state, op_state[j]])
+        return point, state
 
     def add(self, step: dict, reward: np.ndarray) -> None:
         n = len(reward)
         idx = (self.head + np.arange(n)) % self.size
-        self.point[idx], self.band[idx] = step["point"], step["band"]
+        self.point[idx] = step["point"]
+        self.state[idx] = self.model.state(step["band"], step["pending"])
         self.action[idx] = step["action"]
-        self.next_point[idx], self.next_band[idx] = step["next_point"], step["next_band"]
+        self.next_point[idx] = step["next_point"]
+        self.next_state[idx] = self.model.state(step["next_band"], step["next_pending"])
         self.reward[idx], self.done[idx] = reward, step["arrived"]
         self.full = self.full or self.head + n >= self.size
         self.head = (self.head + n) % self.size
 
-    def reward_of(self, point, next_point, next_band, switched, rate_cost) -> np.ndarray:
-        """The env's reward (MODEL §10 with the config's F4 / F5 weights) of the given steps."""
+    def reward_of(self, point, next_point, switched, rate_cost) -> np.ndarray:
+        """The env's reward (MODEL §10 with the config's F4 / F5 weights) of the given steps
+        (``switched`` may be a switch probability: the expected reward)."""
         terms = np.empty((len(point), 5))
         terms[:, 0] = -1.0
         terms[:, 1] = -rate_cost
@@ -325,10 +530,12 @@ class _ModelExperience:
         terms[:, 4] = next_point == self.flights.dest_point
         return terms @ self.weights
 
-    def encode(self, point, band) -> np.ndarray:
-        """The env's observation of one UAV at these (point, band) states."""
+    def encode(self, point, state) -> np.ndarray:
+        """The env's observation of one UAV at these (point, model state) states."""
         pos = self.flights.coords[point]
-        return self.codec.encode(pos, pos, band, None, 0, np.ones(len(point), dtype=bool))
+        band, pending = self.model.band_pending(np.asarray(state))
+        return self.codec.encode(pos, pos, band, None, 0, np.ones(len(point), dtype=bool),
+                                 pending=pending)
 
     def sample(self, batch_size: int, env=None):
         import torch as th
@@ -340,7 +547,7 @@ class _ModelExperience:
         f, nxt = self.flights, self.flights.next_point
         # simulated: visited state, uniform action, then the plan on the learned map
         idx = self.rng.integers(stored, size=n_sim)
-        p0, b0 = self.point[idx], self.band[idx]
+        p0, b0 = self.point[idx], self.state[idx]
         a0 = self.rng.integers(12, size=n_sim)
         p, b = p0.copy(), b0.copy()
         ret = np.zeros(n_sim)
@@ -349,14 +556,14 @@ class _ModelExperience:
         if self.config.rollout_steps == 0:  # first step, then the plan's return from there
             switched = a0 >= 6
             b, p = b0 ^ switched, nxt[p0, a0 % 6]
-            ret = self.reward_of(p0, p, b, switched, self.cost[b, p]) + self.plan_return[b, p]
+            ret = self.reward_of(p0, p, switched, self.cost[b, p]) + self.plan_return[b, p]
             done[:] = True
         for k in range(self.config.rollout_steps):
             a = a0 if k == 0 else self.plan[b, p]
             switched = a >= 6
             b2 = b ^ switched
             p2 = nxt[p, a % 6]
-            r = self.reward_of(p, p2, b2, switched, self.cost[b2, p2])
+            r = self.reward_of(p, p2, switched, self.cost[b2, p2])
             live = ~done
             ret += np.where(live, disc * r, 0.0)
             disc = np.where(live, disc * self.gamma, disc)
@@ -367,9 +574,9 @@ class _ModelExperience:
         # real one-step transitions
         jdx = self.rng.integers(stored, size=n_real)
         obs = np.concatenate([self.encode(p0, b0), self.encode(self.point[jdx],
-                                                                  self.band[jdx])])
+                                                                  self.state[jdx])])
         next_obs = np.concatenate([self.encode(p, b), self.encode(self.next_point[jdx],
-                                                                    self.next_band[jdx])])
+                                                                    self.next_state[jdx])])
         actions = np.concatenate([a0, self.action[jdx]])
         rewards = np.concatenate([ret, self.reward[jdx]])
         dones = np.concatenate([done, self.done[jdx]])
@@ -394,14 +601,20 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.utils import polyak_update
 
+    from multiuav.envs.codec import default_features
     from train.bridge import make_vec_env
     from train.run import _build_model, evaluate_greedy, make_env_fn
 
-    if planner is None:
-        from multiuav.optimum import plan_smart as planner
     tc = config.train_config()
-    if tc.band_policy != "smart" or tc.n_uavs != 1:
-        raise ValueError("the Dyna learner flies one smart UAV (band_policy 'smart', n_uavs 1)")
+    if tc.band_policy not in BAND_MODELS or tc.n_uavs != 1:
+        raise ValueError(f"the Dyna learner flies one UAV (n_uavs 1) with band_policy one of "
+                         f"{tuple(BAND_MODELS)}; got {tc.band_policy!r}, n_uavs {tc.n_uavs}")
+    model_cls = BAND_MODELS[tc.band_policy]
+    if config.targets == "one" and tc.band_policy != "smart":
+        raise ValueError("dyna targets = 'one' (the first version) is for smart only")
+    if planner is not None and tc.band_policy != "smart":
+        raise ValueError("a custom planner is for smart only")
+    features = tuple(tc.obs_features) if tc.obs_features else None
     th.set_num_threads(tc.torch_threads)
     run_dir = Path(runs_dir) / config.name
     if run_dir.exists() and any(run_dir.glob("*.zip")):
@@ -412,28 +625,38 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
     env_fn = make_env_fn(tc)
     env = env_fn()
     scenario = env.scenario
+    features = features or default_features(scenario, tc.band_policy)
+    missing = [f for f in model_cls.needs if f not in features]
+    extra = [f for f in features if f not in ("position", "band", "pending")]
+    if missing or extra:
+        raise ValueError(
+            f"the {tc.band_policy} Dyna learner's network sees its model state: ddqn."
+            f"obs_features must hold {list(model_cls.needs)} (and at most 'pending' more); "
+            f"got {list(features)}" + (f" (missing {missing})" if missing else "")
+            + (f" ({extra} cannot be encoded from a model state)" if extra else ""))
     atomic_write_text(run_dir / "scenario.json", scenario.to_json())
 
     venv = make_vec_env(env_fn, n_copies=1, seed=tc.seed)  # spaces for SB3 only
     model = _build_model(tc, venv, q_policy=config.normalise_q)
     model.set_logger(configure(str(run_dir), ["csv"]))
     flights = Flights(scenario, config.n_flights, seed=int(
-        np.random.SeedSequence([tc.seed, 1]).generate_state(1)[0]), radio_map=env.sim.radio_map)
+        np.random.SeedSequence([tc.seed, 1]).generate_state(1)[0]), radio_map=env.sim.radio_map,
+        band_policy=tc.band_policy)
     rng = np.random.default_rng([tc.seed, 2])
     radio = RadioMapEstimate(scenario.area.shape, scenario.reward.rate_cost_cap)
+    band_model = model_cls(flights, config, planner)
     experience = _ModelExperience(flights, env.obs_codec, reward_weights(scenario.reward),
-                                  tc.gamma, config, rng, model.device)
+                                  tc.gamma, config, rng, model.device, band_model)
     experience.add_starts(flights.point)
     model.replay_buffer = experience
     w = scenario.reward
     all_targets = config.targets == "all"
 
     def replan():
-        cost = radio.cost(config.prior_weight, config.optimism, config.prior_block)
-        solution = planner(flights.next_point, flights.dest_point, w.rate * cost, w.time,
-                           w.switch)
-        value, action = np.asarray(solution.value), np.asarray(solution.action, dtype=np.int64)
-        experience.cost, experience.plan, experience.value = cost, action, value
+        costs = band_model.learned_costs(radio)
+        value, action = band_model.plan(costs, w)
+        experience.costs, experience.cost = costs, costs["rate"]
+        experience.plan, experience.value = action, value
         # The plan's return to the destination under the env's reward: −(its cost) plus the
         # F4 potential (distance left) and the F5 bonus still to come (γ = 1).
         arrive = np.arange(flights.n_points) != flights.dest_point
@@ -450,7 +673,7 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
 
     def set_output_scale():
         # the first plan on measured data: Q-values are of the order of its returns
-        returns = experience.plan_return[flights.initial_band, experience.starts]
+        returns = experience.plan_return[band_model.start_state, experience.starts]
         offset, scale = float(returns.mean()), float(max(returns.std(), 1e-3))
         model.policy.set_output_scale(offset, scale)
         atomic_write_text(run_dir / "config.json", json.dumps(
@@ -477,7 +700,7 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
         row["polished"] = float(model._n_updates >= total_updates and config.polish_updates > 0)
         if config.eval_plan:
             policy = plan_policy(scenario, experience.value, experience.plan,
-                                 flights.dest_point)
+                                 flights.dest_point, tc.band_policy, features)
             plan_result = evaluate_greedy(policy, env_fn, seeds)
             row.update({f"plan_{k}": v for k, v in plan_result.as_dict().items()
                         if k in ("arrival_rate", "failure_pct", "episode_return")})
@@ -515,20 +738,16 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
         from tqdm.auto import tqdm
 
         bar = tqdm(total=config.measurements, desc=config.name, unit="step", dynamic_ncols=True)
-    rows = np.arange(config.n_flights)
     while done_steps < config.measurements:
-        plan_action = experience.plan[flights.band, flights.point]
+        plan_action = experience.plan[band_model.state(flights.band, flights.pending),
+                                      flights.point]
         explore = rng.random(config.n_flights) < config.flight_eps
-        actions = np.where(explore, rng.integers(12, size=config.n_flights), plan_action)
+        actions = np.where(explore, rng.integers(flights.n_actions, size=config.n_flights),
+                           plan_action)
         step = flights.step(actions)
-        cost, failure = step["cost"], step["failure"]
-        radio.update(step["next_band"], step["next_point"], cost, failure)
-        if config.measure_both:
-            other = 1 - step["next_band"]
-            c2, f2 = flights.step_cost(step["rates"][rows, other], other)
-            radio.update(other, step["next_point"], c2, f2)
+        band_model.measure(radio, step)
         experience.add(step, experience.reward_of(step["point"], step["next_point"],
-                                                  step["next_band"], step["switched"], cost))
+                                                  step["switched"], step["cost"]))
         restarted = step["arrived"] | step["truncated"]
         experience.add_starts(flights.point[restarted])
         done_steps += config.n_flights
@@ -566,8 +785,12 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
         atomic_write(run_dir / "model.zip", model.save)
 
     def save_map(tmp: str) -> None:
+        # optimal: per (band arrived on, point), the rate cost of the band the oracle picks
+        # and how often it switches
+        third = "switch_sum" if tc.band_policy == "optimal" else "fail_sum"
         with open(tmp, "wb") as fh:
-            np.savez(fh, count=radio.count, cost_sum=radio.cost_sum, fail_sum=radio.fail_sum)
+            np.savez(fh, count=radio.count, cost_sum=radio.cost_sum,
+                     **{third: radio.fail_sum})
 
     atomic_write(run_dir / "radio_map_estimate.npz", save_map)
     venv.close()

@@ -14,7 +14,10 @@ average of what was measured on that band, shrunk towards an optimistic value).
 
 What a smart UAV measures (the realism constraint): only the rate on the band it flew the step
 on. ``Flights.step`` returns both bands' rates (the env's info has them too); the learners use
-the current band only unless they are told to be an oracle (``measure_both``).
+the current band only unless they are told to be an oracle (``measure_both``). The band rule of
+the flights is any of :mod:`multiuav.sim.band_rules` (``smart``: the action says keep /
+switch; ``blind``: the switch pending after a failure; ``optimal``: the failure-aware oracle,
+which reads both bands' rates at the new point, as in the env).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.config import Scenario
+from multiuav.sim.band_rules import band_rule
 from multiuav.sim.core import Simulator
 from multiuav.sim.coupling import evaluate
 
@@ -30,7 +34,7 @@ __all__ = ["Flights", "RadioMapEstimate"]
 
 
 class Flights:
-    """B independent one-UAV episodes (smart band control), stepped together.
+    """B independent one-UAV episodes of one band rule, stepped together.
 
     Args:
         scenario: the scenario (fixed destination required: the learned map and plan are per
@@ -38,16 +42,22 @@ class Flights:
         n_flights: B, the number of UAVs flown in parallel (each its own one-UAV world).
         seed: seeds the starts and the fading draws.
         radio_map: an already built radio map (default: the simulator fetches it).
+        band_policy: the band rule (default ``smart``); its action space is the env's
+            (``smart``: 12 actions, move = a mod 6, switch = a div 6; others: the 6 moves).
 
-    State arrays (B,): ``point`` (flat lattice index), ``band`` (0 sub-6, 1 mmWave), ``t``
-    (moves done in the current episode). Episodes restart at once when they end.
+    State arrays (B,): ``point`` (flat lattice index), ``band`` (0 sub-6, 1 mmWave),
+    ``pending`` (a switch pending for the next step: ``blind`` after a failure), ``t`` (moves
+    done in the current episode). Episodes restart at once when they end.
     """
 
     def __init__(self, scenario: Scenario, n_flights: int = 256, seed: int = 0,
-                 radio_map=None) -> None:
+                 radio_map=None, band_policy: str = "smart") -> None:
         if isinstance(n_flights, bool) or not isinstance(n_flights, int) or n_flights < 1:
             raise ValueError(f"n_flights must be an integer >= 1, got {n_flights!r}")
-        self.sim = sim = Simulator(scenario, 1, "smart", radio_map=radio_map)
+        self.rule = band_rule(band_policy)
+        self.band_policy = band_policy
+        self.n_actions = 6 * self.rule.switch_actions
+        self.sim = sim = Simulator(scenario, 1, band_policy, radio_map=radio_map)
         if sim.fixed_dest is None:
             raise ValueError("Flights needs a scenario with a fixed destination "
                              f"({scenario.name!r} draws one per episode)")
@@ -61,11 +71,13 @@ class Flights:
         self.max_moves = sim.max_moves
         self.threshold_bps = sim.threshold_bps
         self.cost_cap = scenario.reward.rate_cost_cap
-        self.initial_band = 0 if scenario.episode.initial_band == "sub6" else 1
+        self.initial_band = self.rule.initial_band(scenario)
         self._m = (sim.m_los, sim.m_nlos)
         self._rows = np.arange(n_flights)
+        self._acted = np.ones(n_flights, dtype=bool)
         self.point = np.zeros(n_flights, dtype=np.intp)
         self.band = np.zeros(n_flights, dtype=np.int64)
+        self.pending = np.zeros(n_flights, dtype=bool)
         self.t = np.zeros(n_flights, dtype=np.int64)
         self._restart(np.ones(n_flights, dtype=bool))
 
@@ -77,6 +89,7 @@ class Flights:
         pos = self.sim._draw_starts(self.rng, dest)
         self.point[which] = pos @ self.sim._lattice_strides
         self.band[which] = self.initial_band
+        self.pending[which] = False
         self.t[which] = 0
 
     def rates(self, point: NDArray, fading: bool = True) -> NDArray:
@@ -106,30 +119,47 @@ class Flights:
         return cost, rate < threshold
 
     def step(self, actions: NDArray) -> dict[str, NDArray]:
-        """Apply smart actions (B,) (move = a mod 6, switch = a div 6) to every flight.
+        """Apply actions (B,) to every flight, in the env's step order (MODEL §10): the switch
+        before the move (``smart``: the action's; ``blind``: the pending one), the move, the
+        links at the new point (both bands), the rule's band change there (``optimal``), the
+        failure on the band flown, the switch pending for the next step.
 
-        Returns (B,) arrays: ``point``, ``band`` (before), ``action``, ``next_point``,
-        ``next_band``, ``rates`` (B, 2) at the new point, ``cost`` and ``failure`` on the
-        flown band, ``switched``, ``arrived``, ``truncated``. Finished flights restart.
+        Returns (B,) arrays: ``point``, ``band`` and ``pending`` (before), ``action``,
+        ``next_point``, ``next_band`` (the band flown), ``next_pending``, ``rates`` (B, 2) at
+        the new point, ``cost`` and ``failure`` on the flown band, ``switched``, ``arrived``,
+        ``truncated``. Finished flights restart.
         """
         actions = np.asarray(actions, dtype=np.int64)
         if actions.shape != (self.n,):
             raise ValueError(f"actions must have shape ({self.n},), got {actions.shape}")
-        move, switch = actions % 6, actions >= 6
-        point, band = self.point.copy(), self.band.copy()
-        next_band = band ^ switch
+        if actions.size and (actions.min() < 0 or actions.max() >= self.n_actions):
+            raise ValueError(f"actions must be in [0, {self.n_actions}) for band policy "
+                             f"{self.band_policy!r}, got {actions.min()}..{actions.max()}")
+        move = actions % 6
+        request = actions >= 6 if self.rule.switch_actions == 2 else None
+        point, band, pending = self.point.copy(), self.band.copy(), self.pending.copy()
+        before = self.rule.before_move(self._acted, request, pending)
+        switched = np.zeros(self.n, dtype=bool) if before is None else before.copy()
+        flown = band ^ switched
         next_point = self.next_point[point, move]
         rates = self.rates(next_point)
-        rate = rates[self._rows, next_band]
-        cost, failure = self.step_cost(rate, next_band)
+        after = self.rule.after_link(rates, flown, self.threshold_bps, self._acted)
+        if after is not None:
+            flown = flown ^ after
+            switched = switched | after
+        rate = rates[self._rows, flown]
+        cost, failure = self.step_cost(rate, flown)
+        next_pending = self.rule.pending_after(failure, pending)
         arrived = next_point == self.dest_point
         self.t += 1
         truncated = ~arrived & (self.t >= self.max_moves)
-        self.point, self.band = next_point.copy(), next_band.copy()
+        self.point, self.band = next_point.copy(), flown.copy()
+        self.pending = np.asarray(next_pending, dtype=bool).copy()
         self._restart(arrived | truncated)
-        return {"point": point, "band": band, "action": actions, "next_point": next_point,
-                "next_band": next_band, "rates": rates, "cost": cost, "failure": failure,
-                "switched": switch, "arrived": arrived, "truncated": truncated}
+        return {"point": point, "band": band, "pending": pending, "action": actions,
+                "next_point": next_point, "next_band": flown, "next_pending": next_pending,
+                "rates": rates, "cost": cost, "failure": failure, "switched": switched,
+                "arrived": arrived, "truncated": truncated}
 
 
 class RadioMapEstimate:

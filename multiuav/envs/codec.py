@@ -11,6 +11,8 @@ feature        size meaning                                                 boun
 ============== ==== ======================================================= ==========
 ``position``   3    x / x_max, y / y_max, (h − h_min) / (h_max − h_min)     [0, 1]
 ``band``       1    current band (0 sub-6, 1 mmWave)                        {0, 1}
+``pending``    1    1 when a band switch is pending for the next step        {0, 1}
+                    (``blind``: the last step failed), else 0
 ``destination``3    the destination, normalised like ``position``           [0, 1]
 ``offset``     3    destination − position, normalised like ``position``    [−1, 1]
 ``rate``       1    min(R / R_TH, 4) / 4 of the last step on the current band [0, 1]
@@ -32,8 +34,8 @@ from multiuav.sim.core import MOVES
 
 __all__ = ["FEATURES", "ActionCodec", "ObservationCodec", "default_features"]
 
-FEATURES: tuple[str, ...] = ("position", "band", "destination", "offset", "rate", "time",
-                             "neighbours")
+FEATURES: tuple[str, ...] = ("position", "band", "pending", "destination", "offset", "rate",
+                             "time", "neighbours")
 RATE_RATIO_CAP = 4.0
 
 
@@ -89,8 +91,8 @@ class ObservationCodec:
         self.slices: dict[str, slice] = {}  # where each feature sits in the observation
         start = 0
         for f in self.features:
-            size = {"position": 3, "band": 1, "destination": 3, "offset": 3, "rate": 1,
-                    "time": 1, "neighbours": 5 * self.n_neighbours}[f]
+            size = {"position": 3, "band": 1, "pending": 1, "destination": 3, "offset": 3,
+                    "rate": 1, "time": 1, "neighbours": 5 * self.n_neighbours}[f]
             self.slices[f] = slice(start, start + size)
             start += size
             lo = -1.0 if f in ("neighbours", "offset") else 0.0
@@ -107,13 +109,16 @@ class ObservationCodec:
         )
         self.size = self.space.shape[0]
 
-    def encode(self, pos, dest, band, rate_ratio, t, flying, n_episodes: int = 1) -> NDArray:
+    def encode(self, pos, dest, band, rate_ratio, t, flying, n_episodes: int = 1,
+               pending=None) -> NDArray:
         """(N, size) float32 observations of every slot.
 
         Args: pos, dest (N, 3) lattice indices; band (N,); rate_ratio (N,) R / R_TH (only
         read with the ``rate`` feature); t moves done (an int, or (N,) per slot); flying (N,)
         bool (neighbours are flying UAVs only); n_episodes: the N slots are that many
-        episodes of N / n_episodes slots (neighbours are looked for within each episode).
+        episodes of N / n_episodes slots (neighbours are looked for within each episode);
+        pending (N,) bool, the switches pending for the next step (only read with the
+        ``pending`` feature; None = nothing pending).
         """
         n = len(pos)
         if self.features == ("position", "band"):  # the paper's smart state: the hot path
@@ -127,6 +132,9 @@ class ObservationCodec:
                 parts.append(pos * self._scale)
             elif f == "band":
                 parts.append(band[:, None])
+            elif f == "pending":
+                parts.append(np.zeros((n, 1)) if pending is None else
+                             np.asarray(pending, dtype=np.float32)[:, None])
             elif f == "destination":
                 parts.append(dest * self._scale)
             elif f == "offset":

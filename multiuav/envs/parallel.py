@@ -169,7 +169,10 @@ class MultiUAVParallelEnv(ParallelEnv):
         starts, destinations and bands as in v1 but other fading draws, so other rates,
         failures and rewards. Spaces, dynamics and the distribution Gamma(m, 1/m) are
         unchanged. The ids (``multiuav_v1``, ``multiuav/SingleUAV-v1``) are kept until the
-        next release.
+        next release. New observation feature ``pending`` (opt-in through ``obs_features``;
+        1 when a band switch is pending for the next step: ``blind`` after a failure), so a
+        learner can see blind's whole state (position, band, pending); the default
+        observations are unchanged.
         v1 (unreleased, after multiuav 0.1.0; CHANGELOG.md): every info value is numeric.
         ``band`` is an index into ``BAND_NAMES`` (was the name); ``serving_cell`` (du, sector)
         became ``serving_du`` and ``serving_sector``; the dicts ``reward_terms`` and
@@ -388,7 +391,7 @@ class MultiUAVParallelEnv(ParallelEnv):
         if self.obs_codec.uses_rate:
             rate_ratio = rate_bps / self.sim.threshold_bps[state.band]
         return self.obs_codec.encode(state.pos, state.dest, state.band, rate_ratio, state.t,
-                                     state.flying)
+                                     state.flying, pending=state.pending_switch)
 
     def _positions_m(self, lattice) -> list[tuple[float, float, float]]:
         step, h0 = float(self.sim.step_m), float(self.sim.origin_m[2])

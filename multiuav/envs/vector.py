@@ -263,7 +263,8 @@ class MultiUAVVectorEnv:
         band = s.band[slots]
         ratio = rate_bps / self.sim.threshold_bps[band] if self.obs_codec.uses_rate else None
         return self.obs_codec.encode(s.pos[slots], s.dest[slots], band, ratio, s.t[slots],
-                                     s.flying[slots], n_episodes)
+                                     s.flying[slots], n_episodes,
+                                     pending=s.pending_switch[slots])
 
     def _state_infos(self) -> dict:
         s = self.state

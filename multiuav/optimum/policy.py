@@ -7,10 +7,11 @@ which cannot carry the band (nor blind's pending switch), so these optima are fl
 whose observation adds them (:data:`OPTIMUM_FEATURES`); observation features never change the
 dynamics, so it is the same MDP. A time-indexed smart solution (K-capped, see
 :func:`~multiuav.optimum.solve.solve`) reads the moves left from the ``time`` feature.
-Blind's pending flag is "the last step failed": from the
-``rate`` feature (min(R / R_TH, 4) / 4 < 1/4) except at the episode's first step (``time``
-feature = 1), when nothing is pending. (The float32 feature rounds R / R_TH within 6e-8 below 1
-up to the threshold: such a step is read as passing, a probability ~1e-7 per step.)
+Blind's pending flag is the ``pending`` feature where the observation has it, else "the last
+step failed": from the ``rate`` feature (min(R / R_TH, 4) / 4 < 1/4) except at the episode's
+first step (``time`` feature = 1), when nothing is pending. (The float32 feature rounds R / R_TH
+within 6e-8 below 1 up to the threshold: such a step is read as passing, a probability ~1e-7
+per step.)
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ class OptimumPolicy:
         self._timed = optimum.action.ndim == 3 if optimum.policy == "smart" else False
         needed = ("position", "band", "time") if self._timed else {
             "smart": ("position", "band")}.get(optimum.policy, OPTIMUM_FEATURES[optimum.policy])
+        if optimum.policy == "blind" and "pending" in features:
+            needed = ("position", "band", "pending")
         missing = [f for f in needed if f not in features]
         if missing:
             raise ValueError(f"the {optimum.policy} optimum needs the observation features "
@@ -55,6 +58,9 @@ class OptimumPolicy:
         point = pos @ self._strides
         band = np.rint(obs[:, self._slices["band"]][:, 0]).astype(np.int64)
         action = self.optimum.action
+        if self.optimum.policy == "blind" and "pending" in self._slices:
+            pending = np.rint(obs[:, self._slices["pending"]][:, 0]).astype(np.int64)
+            return action[band, pending, point].astype(np.int64), state
         if self.optimum.policy == "blind":
             failed = obs[:, self._slices["rate"]][:, 0] < np.float32(1.0 / RATE_RATIO_CAP)
             first = obs[:, self._slices["time"]][:, 0] >= 1.0

@@ -262,6 +262,30 @@ def test_observation_features_layout():
         assert space.contains(obs[a])
 
 
+def test_pending_feature_is_blinds_pending_switch():
+    env = _env("blind", obs_features=("position", "band", "pending"))
+    space = env.observation_space("uav_0")
+    assert space.shape == (5,)
+    obs, _ = env.reset(seed=3)
+    assert obs["uav_0"][4] == 0.0  # nothing pending at the start
+    seen = set()
+    for _ in range(60):
+        obs, _, _, _, infos = env.step({"uav_0": 0 if _ % 20 < 10 else 1})
+        if not env.agents:
+            break
+        info = infos["uav_0"]
+        # pending = this step failed; the band in the observation is the one flown
+        assert obs["uav_0"][4] == float(info["failure"]) == float(env.state.pending_switch[0])
+        assert obs["uav_0"][3] == info["band"]
+        assert space.contains(obs["uav_0"])
+        seen.add(bool(info["failure"]))
+    assert seen == {True, False}
+    smart = _env("smart", obs_features=("position", "band", "pending"))
+    obs, _ = smart.reset(seed=0)
+    obs, *_ = smart.step({"uav_0": 0})
+    assert obs["uav_0"][4] == 0.0  # no rule but blind has a pending switch
+
+
 def test_progress_shaping_sums_to_the_start_distance_on_arrival():
     # Potential-based: Σ F4 = d(start) − d(end) = d(start) for an arriving episode.
     env = _env("sub6", reward={"progress": 1.0})

@@ -129,6 +129,9 @@ def test_rows_replay_the_parallel_env(n_uavs, policy, coupling):
      "bands": {"mmwave": {"beam": "steered"}}},
     {"scenario": "tiny", "n_uavs": 2, "band_policy": "blind", **SHORT,
      "bands": {"mmwave": {"beam": "steered"}}, "network": {"coupling": "full_buffer"}},
+    # blind's whole state in the observation (the pending switch)
+    {"scenario": "tiny", "n_uavs": 2, "band_policy": "blind", **SHORT,
+     "obs_features": ("position", "band", "pending")},
     # ergodic rate (M draws per step), every optional observation feature
     {"scenario": "tiny", "n_uavs": 3, "band_policy": "smart", **SHORT,
      "channel": {"rate": "ergodic", "ergodic_draws": 3},

@@ -96,8 +96,8 @@ def _experience(tiny, rollout_steps, seed=0):
                        + w.arrival * (np.arange(flights.n_points) != flights.dest_point))
     for _ in range(5):
         step = flights.step(np.random.default_rng(4).integers(12, size=8))
-        exp.add(step, exp.reward_of(step["point"], step["next_point"], step["next_band"],
-                                    step["switched"], step["cost"]))
+        exp.add(step, exp.reward_of(step["point"], step["next_point"], step["switched"],
+                                    step["cost"]))
     return exp
 
 
@@ -225,15 +225,15 @@ def test_train_config_learning_rate_schedule_and_soft_target():
 
 def test_all_action_targets_are_each_actions_first_step_plus_the_plan_return(tiny):
     exp = _experience(tiny, 0)
-    point, band = exp.point[:16], exp.band[:16]
+    point, band = exp.point[:16], exp.state[:16]
     targets = exp.all_action_targets(point, band)
     assert targets.shape == (16, 12)
     f = exp.flights
     for i in range(16):
         for a in (0, 3, 7, 11):  # moves with and without a switch
             p2, b2 = f.next_point[point[i], a % 6], band[i] ^ (a >= 6)
-            r = exp.reward_of(point[i:i + 1], np.array([p2]), np.array([b2]),
-                              np.array([a >= 6]), np.array([exp.cost[b2, p2]]))[0]
+            r = exp.reward_of(point[i:i + 1], np.array([p2]), np.array([a >= 6]),
+                              np.array([exp.cost[b2, p2]]))[0]
             assert targets[i, a] == pytest.approx(r + exp.plan_return[b2, p2])
     # the one-action path draws the same kind of target for its action
     one = exp.sample(8)
@@ -281,3 +281,169 @@ def test_train_dyna_all_action_targets_set_the_output_scale(tmp_path):
     # 20 flight steps of 64; updates start with the plan at 640 measurements: steps 10..20
     assert float(rows[-1]["gradient_steps"]) == 11
     assert 0.0 <= float(rows[-1]["model_arrival"]) <= 1.0
+
+
+# ---------------------------------------------------------------- blind and optimal learners
+
+def test_blind_flights_switch_after_a_failure_and_optimal_flights_follow_the_oracle(tiny):
+    from multiuav.sim.band_rules import oracle_band
+
+    blind = Flights(tiny, n_flights=256, seed=3, band_policy="blind")
+    assert blind.n_actions == 6
+    with pytest.raises(ValueError, match=r"\[0, 6\)"):
+        blind.step(np.full(256, 6))
+    seen_failure = False
+    for _ in range(30):
+        out = blind.step(np.random.default_rng(0).integers(6, size=256))
+        # the switch before this move is the pending one; it flips the band flown
+        np.testing.assert_array_equal(out["switched"], out["pending"])
+        np.testing.assert_array_equal(out["next_band"], out["band"] ^ out["pending"])
+        np.testing.assert_array_equal(out["next_pending"], out["failure"])
+        seen_failure |= bool(out["failure"].any())
+        live = ~(out["arrived"] | out["truncated"])
+        np.testing.assert_array_equal(blind.pending[live], out["failure"][live])
+    assert seen_failure
+    oracle = Flights(tiny, n_flights=256, seed=4, band_policy="optimal")
+    for _ in range(30):
+        out = oracle.step(np.random.default_rng(1).integers(6, size=256))
+        chosen = oracle_band(out["rates"], out["band"], oracle.threshold_bps,
+                             np.ones(256, dtype=bool))
+        np.testing.assert_array_equal(out["next_band"], chosen)
+        np.testing.assert_array_equal(out["switched"], chosen != out["band"])
+        assert not out["next_pending"].any()
+
+
+def _policy_experience(tiny, policy):
+    """An experience of ``policy`` whose map holds the *exact* expected costs."""
+    from multiuav.optimum import solve
+    from train.dyna import BAND_MODELS
+
+    features = {"blind": ("position", "band", "pending")}.get(policy, ("position", "band"))
+    env = multiuav.parallel_env(tiny, band_policy=policy, obs_features=features)
+    config = DynaConfig(ddqn={"scenario": "tiny", "band_policy": policy,
+                              "obs_features": list(features)})
+    flights = Flights(env.scenario, n_flights=16, seed=0, band_policy=policy)
+    w = env.scenario.reward
+    model = BAND_MODELS[policy](flights, config, None)
+    exp = _ModelExperience(flights, env.obs_codec,
+                           np.array([w.time, w.rate, w.switch, w.progress, w.arrival]), 1.0,
+                           config, np.random.default_rng(0), "cpu", model)
+    exact = step_costs(env.scenario)
+    costs = {"rate": exact.c_rate, "fail": exact.p_fail} if policy == "blind" else {
+        "rate": exact.oracle_rate_cost, "switch": exact.oracle_switch()}
+    value, action = model.plan(costs, w)
+    exp.costs, exp.cost, exp.plan, exp.value = costs, costs["rate"], action, value
+    exp.plan_return = (-value + w.progress * exp.distance
+                       + w.arrival * (np.arange(flights.n_points) != flights.dest_point))
+    return exp, solve(env.scenario, policy, use_disk=False), env
+
+
+@pytest.mark.parametrize("policy", ["blind", "optimal"])
+def test_blind_and_oracle_models_plan_the_exact_optimum_and_their_targets_are_bellman(
+        tiny, policy):
+    exp, best, _ = _policy_experience(tiny, policy)
+    model, f = exp.model, exp.flights
+    n_states = model.n_states
+    assert exp.value.shape == exp.plan.shape == (n_states, f.n_points)
+    # on the exact costs the model's plan is the exact optimum (the model state's layout)
+    if policy == "blind":
+        np.testing.assert_allclose(exp.value.reshape(2, 2, -1).transpose(1, 0, 2), best.value)
+    else:
+        np.testing.assert_allclose(exp.value, best.value)
+    rng = np.random.default_rng(5)
+    point = rng.integers(f.n_points, size=64)
+    state = rng.integers(n_states, size=64)
+    targets = exp.all_action_targets(point, state)
+    assert targets.shape == (64, 6)
+    finite = np.isfinite(exp.value[state, point]) & (point != f.dest_point)
+    # the best target of a state is minus its optimal cost to go (Bellman's equation) ...
+    np.testing.assert_allclose(targets[finite].max(axis=1), -exp.value[state, point][finite],
+                               atol=1e-6)
+    # ... and one target by hand
+    i = int(np.flatnonzero(finite)[0])
+    p, s, m = point[i], state[i], 2
+    p2 = f.next_point[p, m]
+    w = exp.weights  # time, rate, switch, progress, arrival
+    shaping = w[3] * (exp.distance[p] - exp.distance[p2]) + w[4] * (p2 == f.dest_point)
+    if policy == "blind":
+        band, pend = s % 2, s // 2
+        b = band ^ pend
+        fail = exp.costs["fail"][b, p2]
+        cont = (1 - fail) * exp.plan_return[b, p2] + fail * exp.plan_return[b + 2, p2]
+        hand = -w[0] - w[1] * exp.cost[b, p2] - w[2] * pend + shaping + cont
+    else:
+        sw = exp.costs["switch"][s, p2]
+        cont = (1 - sw) * exp.plan_return[s, p2] + sw * exp.plan_return[1 - s, p2]
+        hand = -w[0] - w[1] * exp.cost[s, p2] - w[2] * sw + shaping + cont
+    assert targets[i, m] == pytest.approx(hand)
+
+
+@pytest.mark.parametrize("policy", ["blind", "optimal"])
+def test_model_rollouts_of_the_plan_arrive_and_the_plan_flies_in_the_env(tiny, policy):
+    from train.run import evaluate_greedy
+
+    exp, _, env = _policy_experience(tiny, policy)
+    exp.add_starts(exp.flights.point)
+    exp.refresh_onpolicy(lambda p, s: exp.plan[s, p])
+    assert exp.onpolicy_arrival == 1.0
+    _, state, _ = exp.onpolicy
+    assert state.max() < exp.model.n_states
+    policy_obj = plan_policy(tiny, exp.value, exp.plan, exp.flights.dest_point, policy,
+                             env.obs_codec.features)
+    features = env.obs_codec.features
+
+    def env_fn():
+        return multiuav.parallel_env(tiny, band_policy=policy, obs_features=features)
+
+    result = evaluate_greedy(policy_obj, env_fn, range(2_000_000, 2_000_020))
+    assert result.arrival_rate == 1.0
+
+
+def test_oracle_map_averages_to_the_exact_oracle_costs(tiny):
+    from train.dyna import BAND_MODELS
+
+    config = DynaConfig(ddqn={"scenario": "tiny", "band_policy": "optimal"})
+    flights = Flights(tiny, n_flights=4000, seed=6, band_policy="optimal")
+    model = BAND_MODELS["optimal"](flights, config, None)
+    radio = RadioMapEstimate(tiny.area.shape, tiny.reward.rate_cost_cap)
+    exact = step_costs(tiny)
+    points = np.array([0, 777, 3000, 5000])
+    for p in points:
+        rates = flights.rates(np.full(4000, p))
+        model.measure(radio, {"rates": rates, "next_point": np.full(4000, p)})
+    est_cost = radio.cost_sum[:, points] / radio.count[:, points]
+    est_switch = radio.fail_sum[:, points] / radio.count[:, points]
+    np.testing.assert_array_equal(radio.count[:, points], 4000)  # both bands, every visit
+    np.testing.assert_allclose(est_switch, exact.oracle_switch()[:, points], atol=0.03)
+    np.testing.assert_allclose(est_cost, exact.oracle_rate_cost[:, points], rtol=0.05,
+                               atol=0.02)
+
+
+@pytest.mark.parametrize("policy", ["blind", "optimal"])
+def test_train_dyna_blind_and_optimal_run_deterministically(tmp_path, policy):
+    from train.policy import TrainedPolicy
+
+    features = ["position", "band", "pending"] if policy == "blind" else ["position", "band"]
+    config = DynaConfig.from_file("dyna/tiny_smart").replace(
+        **QUICK_DYNA, onpolicy_every=2, onpolicy_starts=16,
+        ddqn={"n_eval_episodes": 3, "batch_size": 32, "net_arch": [32, 32],
+              "band_policy": policy, "obs_features": features, "mask_blocked_moves": True})
+    rows = []
+    for name in ("a", "b"):
+        run = train_dyna(config.replace(name=name), runs_dir=tmp_path, progress=False)
+        with (run / "eval.csv").open() as fh:
+            rows.append([{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")}
+                         for r in csv.DictReader(fh)])
+    assert rows[0] == rows[1] and float(rows[0][-1]["gradient_steps"]) == 11
+    assert "plan_failure_pct" in rows[0][0]
+    policy_obj = TrainedPolicy.load(tmp_path / "a")
+    assert policy_obj.config.band_policy == policy
+    saved = np.load(tmp_path / "a" / "radio_map_estimate.npz")
+    assert ("switch_sum" if policy == "optimal" else "fail_sum") in saved.files
+    if policy == "blind":  # the network must see the pending switch
+        bad = config.replace(name="c", ddqn={"obs_features": ["position", "band"]})
+        with pytest.raises(ValueError, match="pending"):
+            train_dyna(bad, runs_dir=tmp_path, progress=False)
+    with pytest.raises(ValueError, match="cannot be encoded"):
+        train_dyna(config.replace(name="d", ddqn={"obs_features": [*features, "time"]}),
+                   runs_dir=tmp_path, progress=False)
