@@ -76,6 +76,13 @@ def test_optimum_claims_command_prints_every_contrast(capsys):
     assert "growth smart-blind T1->T3" in out
 
 
+def test_optimum_claims_of_runs_names_a_missing_run(tmp_path, capsys):
+    from eval.optimum_claims import main
+
+    assert main(["--runs", str(tmp_path), "--episodes", "2"]) == 2
+    assert "dyna_paper_smart_T1" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("shaping", [0.0, 3.0])
 def test_paper_return_leaves_out_the_training_terms(shaping):
     """The return of the gap is the paper's (time, rate, switch terms), not the env's shaped one."""
