@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv test run reproduce study maps lint bench docs clean-cache
+.PHONY: venv test run reproduce reproduce-dyna study maps lint bench docs clean-cache
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -29,6 +29,23 @@ run: $(STAMP)
 # Paper scale: the nine trainings x 3 seeds + evaluation (resumable, cached under results/cache).
 reproduce: $(STAMP)
 	$(PY) -m eval.reproduce --full
+
+# The Dyna DDQN learners of the nine one-UAV tasks (smart / blind / optimal x T1 / T2 / T3),
+# one training seed each, against their exact optima, and the paper's claims judged on them
+# (README "Training"; about 8-9 min per run on one core, 9 runs in a row). A finished run (its
+# radio_map_estimate.npz is written last) is kept; an unfinished one is started again.
+DYNA_RUNS ?= results/dyna
+reproduce-dyna: $(STAMP)
+	@for m in smart blind optimal; do for t in T1 T2 T3; do \
+	  run=$(DYNA_RUNS)/dyna_paper_$${m}_$$t; \
+	  if [ -f $$run/radio_map_estimate.npz ]; then echo "$$run: done"; continue; fi; \
+	  rm -rf $$run; \
+	  $(PY) -m train.dyna --config dyna/paper_$${m}_$$t --runs-dir $(DYNA_RUNS) || exit 1; \
+	done; done
+	$(PY) -m eval.against_optimum $(DYNA_RUNS)/dyna_paper_* --episodes 200 \
+	  | tee $(DYNA_RUNS)/against_optimum.txt
+	$(PY) -m eval.optimum_claims --runs $(DYNA_RUNS) > $(DYNA_RUNS)/claims.json
+	@echo "written: $(DYNA_RUNS)/against_optimum.txt, $(DYNA_RUNS)/claims.json"
 
 # The multi-UAV study (issue 6): N = 1..16, transfer, neighbour features, both couplings.
 study: $(STAMP)
