@@ -259,9 +259,18 @@ class _BandModel:
             c2, f2 = self.flights.step_cost(step["rates"][rows, other], other)
             radio.update(other, step["next_point"], c2, f2)
 
+    #: the name of the map's second statistic (its ``fail_sum``), if the rule's plan needs it
+    second: str | None = None
+
     def learned_costs(self, radio: RadioMapEstimate) -> dict:
+        """The learned map as the planner's (2, P) arrays: ``rate`` (mean rate cost) and, for
+        rules with a :attr:`second` statistic, its estimated probability under that name."""
         cfg = self.config
-        return {"rate": radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block)}
+        costs = {"rate": radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block)}
+        if self.second is not None:
+            costs[self.second] = radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block,
+                                            failures=True)
+        return costs
 
     def plan(self, costs: dict, w) -> tuple[np.ndarray, np.ndarray]:
         """(value, action), each (n_states, P)."""
@@ -305,15 +314,11 @@ class _BlindModel(_BandModel):
     n_states = 4
     n_actions = 6
     needs = ("position", "band", "pending")
+    second = "fail"
 
     def state(self, band, pending):
         return np.asarray(band, dtype=np.int64) + 2 * np.asarray(pending, dtype=np.int64)
 
-    def learned_costs(self, radio):
-        cfg = self.config
-        return {"rate": radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block),
-                "fail": radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block,
-                                   failures=True)}
 
     def plan(self, costs, w):
         from multiuav.optimum import plan_blind
@@ -364,6 +369,7 @@ class _OracleModel(_BandModel):
 
     policy = "optimal"
     n_actions = 6
+    second = "switch"  # the map's failure slot holds the oracle's switch indicator
 
     def measure(self, radio, step):
         from multiuav.sim.band_rules import oracle_band
@@ -377,11 +383,6 @@ class _OracleModel(_BandModel):
             cost, _ = f.step_cost(rates[np.arange(len(point)), chosen], chosen)
             radio.update(arrived_on, point, cost, chosen != b)
 
-    def learned_costs(self, radio):
-        cfg = self.config
-        return {"rate": radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block),
-                "switch": radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block,
-                                     failures=True)}
 
     def plan(self, costs, w):
         from multiuav.optimum import plan_oracle

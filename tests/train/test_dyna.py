@@ -122,13 +122,8 @@ def test_dyna_config_validation():
     assert DynaConfig.from_file("dyna/tiny_smart").train_config().scenario == "tiny"
 
 
-QUICK_DYNA = {"measurements": 1280, "n_flights": 64, "eval_every": 640, "replan_every": 640,
-              "updates_per_step": 1}
-
-
-def test_train_dyna_runs_and_is_deterministic(tmp_path):
-    config = DynaConfig.from_file("dyna/tiny_smart").replace(
-        **QUICK_DYNA, ddqn={"n_eval_episodes": 3, "batch_size": 32})
+def _two_runs(config, tmp_path) -> list[list[dict]]:
+    """Train ``config`` as runs "a" and "b"; their eval.csv rows without the timings."""
     rows = []
     for name in ("a", "b"):
         run = train_dyna(config.replace(name=name), runs_dir=tmp_path, progress=False)
@@ -136,6 +131,17 @@ def test_train_dyna_runs_and_is_deterministic(tmp_path):
             rows.append([{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")}
                          for r in csv.DictReader(fh)])
         assert (run / "model.zip").is_file() and (run / "radio_map_estimate.npz").is_file()
+    return rows
+
+
+QUICK_DYNA = {"measurements": 1280, "n_flights": 64, "eval_every": 640, "replan_every": 640,
+              "updates_per_step": 1}
+
+
+def test_train_dyna_runs_and_is_deterministic(tmp_path):
+    config = DynaConfig.from_file("dyna/tiny_smart").replace(
+        **QUICK_DYNA, ddqn={"n_eval_episodes": 3, "batch_size": 32})
+    rows = _two_runs(config, tmp_path)
     assert rows[0] == rows[1] and len(rows[0]) == 2
     counts = np.load(tmp_path / "a" / "radio_map_estimate.npz")["count"]
     assert counts.sum() == QUICK_DYNA["measurements"]  # the flown band only
@@ -428,12 +434,7 @@ def test_train_dyna_blind_and_optimal_run_deterministically(tmp_path, policy):
         **QUICK_DYNA, onpolicy_every=2, onpolicy_starts=16,
         ddqn={"n_eval_episodes": 3, "batch_size": 32, "net_arch": [32, 32],
               "band_policy": policy, "obs_features": features, "mask_blocked_moves": True})
-    rows = []
-    for name in ("a", "b"):
-        run = train_dyna(config.replace(name=name), runs_dir=tmp_path, progress=False)
-        with (run / "eval.csv").open() as fh:
-            rows.append([{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")}
-                         for r in csv.DictReader(fh)])
+    rows = _two_runs(config, tmp_path)
     assert rows[0] == rows[1] and float(rows[0][-1]["gradient_steps"]) == 11
     assert "plan_failure_pct" in rows[0][0]
     policy_obj = TrainedPolicy.load(tmp_path / "a")
