@@ -1,6 +1,6 @@
 """Training throughput: env slot-steps/s and gradient updates/s of parameter-shared DDQN.
 
-    python benchmarks/bench_train.py [--steps 30000] [--repeats 3] [--cases today batched]
+    python benchmarks/bench_train.py [--steps 30000] [--repeats 3] [--cases today batched dyna]
 
 ``today``: N = 1 (`paper`, 4 env copies = 4 slots) and N = 8 (`paper-multi`, 1 copy = 8 slots)
 through the SuperSuit bridge (``env_backend="supersuit"``). ``batched``: N = 1 through the
@@ -9,7 +9,13 @@ gradient step per 4 vector steps = per 16 slot-steps) and with 64 / 256 rows (on
 step per 256 / 1 024 slot-steps: a lower replay ratio, so more slot-steps per update). The
 default TrainConfig hyperparameters otherwise. Each run reports the share of its wall time in
 the env (``VecEnv.step_wait``) and in the learner (``DQN.train``: sampling + gradient steps);
-the rest is SB3's loop (action selection, replay writes, callbacks). Medians over repeats.
+the rest is SB3's loop (action selection, replay writes, callbacks). ``dyna``: the Dyna DDQN
+of ``train.dyna`` with the shipped ``dyna/paper_smart_T3`` settings (8 192 flights, 12 gradient
+steps per flight step, replanning every 2 M measurements) for ``--dyna-measurements`` slot-steps
+(default 6 M) without the evaluations and the polishing phase: its slot-steps/s (measurements
+per wall second), gradient updates/s and the shares of the flights and of the updates; the full
+30 M-measurement runs and their distance to the optimum are in README "Training". Medians over
+repeats; the ratio to today's N = 1 path is printed when both run.
 """
 
 from __future__ import annotations
@@ -74,18 +80,60 @@ CASES = {
 }
 
 
+def _measure_dyna(measurements: int) -> tuple[float, float, float, float]:
+    """(slot-steps/s, gradient updates/s, flight share, update share) of one Dyna run."""
+    import csv
+    import tempfile
+
+    from train.double_dqn import DoubleDQN
+    from train.dyna import DynaConfig, train_dyna
+    from train.radio_model import Flights
+
+    config = DynaConfig.from_file("dyna/paper_smart_T3").replace(
+        measurements=measurements, eval_every=measurements, eval_plan=False, polish_updates=0)
+    originals = Flights.step, DoubleDQN.fit_q_values
+    flight_clock, update_clock = [0.0], [0.0]
+    _timed(Flights, "step", flight_clock)
+    _timed(DoubleDQN, "fit_q_values", update_clock)
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            run = train_dyna(config, runs_dir=tmp, progress=False)
+            seconds = time.perf_counter() - t0
+            with (run / "eval.csv").open() as fh:
+                updates = float(list(csv.DictReader(fh))[-1]["gradient_steps"])
+    finally:
+        Flights.step, DoubleDQN.fit_q_values = originals
+    return (measurements / seconds, updates / seconds, flight_clock[0] / seconds,
+            update_clock[0] / seconds)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=30_000)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
+    parser.add_argument("--cases", nargs="+", default=list(CASES), choices=[*CASES, "dyna"])
+    parser.add_argument("--dyna-measurements", type=int, default=6_000_000,
+                        help="slot-steps of the dyna case (default 6 M)")
     args = parser.parse_args()
     print(f"{args.steps} slot-steps per run, median of {args.repeats}")
+    today = None
     for group in args.cases:
+        if group == "dyna":
+            runs = [_measure_dyna(args.dyna_measurements) for _ in range(args.repeats)]
+            rate, updates, flights, learn = (statistics.median(r[i] for r in runs)
+                                             for i in range(4))
+            ratio = f"  = {rate / today:.1f}x today's N=1" if today else ""
+            print(f"  {'N=1 Dyna DDQN, 8192 flights':26s} {rate:8,.0f} slot-steps/s "
+                  f"{updates:6,.0f} gradient updates/s ({args.dyna_measurements:,} "
+                  f"measurements)  flights {flights:4.0%}  updates {learn:4.0%}{ratio}")
+            continue
         for label, config in CASES[group].items():
             steps = max(args.steps, 20 * config.n_copies * config.n_uavs)
             runs = [_measure(config, steps) for _ in range(args.repeats)]
             rate, updates, env, learn = (statistics.median(r[i] for r in runs) for i in range(4))
+            if group == "today" and config.n_uavs == 1:
+                today = rate
             per_update = config.train_freq * config.n_copies * config.n_uavs
             print(f"  {label:26s} {rate:8,.0f} slot-steps/s {updates:6,.0f} gradient updates/s "
                   f"(1 per {per_update} slot-steps)  env {env:4.0%}  learner {learn:4.0%}")
