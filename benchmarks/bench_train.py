@@ -12,10 +12,12 @@ the env (``VecEnv.step_wait``) and in the learner (``DQN.train``: sampling + gra
 the rest is SB3's loop (action selection, replay writes, callbacks). ``dyna``: the Dyna DDQN
 of ``train.dyna`` with the shipped ``dyna/paper_smart_T3`` settings (8 192 flights, 12 gradient
 steps per flight step, replanning every 2 M measurements) for ``--dyna-measurements`` slot-steps
-(default 6 M) without the evaluations and the polishing phase: its slot-steps/s (measurements
-per wall second), gradient updates/s and the shares of the flights and of the updates; the full
-30 M-measurement runs and their distance to the optimum are in README "Training". Medians over
-repeats; the ratio to today's N = 1 path is printed when both run.
+(default 6 M) without the evaluations and the polishing phase, timed in its steady state (from
+the first gradient step, which follows the first plan at 2 M measurements, to the end):
+slot-steps/s (measurements per wall second), gradient updates/s and the shares of the flights
+and of the updates in that phase; the full 30 M-measurement runs (with their evaluations and
+polishing) and their distance to the optimum are in README "Training". Medians over repeats;
+the ratio to today's N = 1 path is printed when both run.
 """
 
 from __future__ import annotations
@@ -92,19 +94,40 @@ def _measure_dyna(measurements: int) -> tuple[float, float, float, float]:
     config = DynaConfig.from_file("dyna/paper_smart_T3").replace(
         measurements=measurements, eval_every=measurements, eval_plan=False, polish_updates=0)
     originals = Flights.step, DoubleDQN.fit_q_values
-    flight_clock, update_clock = [0.0], [0.0]
-    _timed(Flights, "step", flight_clock)
-    _timed(DoubleDQN, "fit_q_values", update_clock)
+    flight_clock, update_clock, flights_done = [0.0], [0.0], [0]
+    started, ended = [None], [0.0]
+    step, fit = originals
+
+    def timed_step(self, actions):  # flights: count and time them once learning runs
+        t0 = time.perf_counter()
+        try:
+            return step(self, actions)
+        finally:
+            if started[0] is not None:
+                flight_clock[0] += time.perf_counter() - t0
+                flights_done[0] += self.n
+
+    def timed_fit(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        if started[0] is None:
+            started[0] = t0
+        try:
+            return fit(self, *args, **kwargs)
+        finally:
+            ended[0] = time.perf_counter()
+            update_clock[0] += ended[0] - t0
+
+    Flights.step, DoubleDQN.fit_q_values = timed_step, timed_fit
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
             run = train_dyna(config, runs_dir=tmp, progress=False)
-            seconds = time.perf_counter() - t0
+            seconds = ended[0] - started[0]  # first to last gradient step: no evaluation
             with (run / "eval.csv").open() as fh:
-                updates = float(list(csv.DictReader(fh))[-1]["gradient_steps"])
+                row = list(csv.DictReader(fh))[-1]
     finally:
         Flights.step, DoubleDQN.fit_q_values = originals
-    return (measurements / seconds, updates / seconds, flight_clock[0] / seconds,
+    updates = float(row["gradient_steps"])
+    return (flights_done[0] / seconds, updates / seconds, flight_clock[0] / seconds,
             update_clock[0] / seconds)
 
 
