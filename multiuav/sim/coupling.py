@@ -118,7 +118,11 @@ def evaluate(
     rate = bandwidth * spectral
     if share is None:
         share = _full_share(n_uavs)
-    return LinkEvaluation(rate.T, 10.0 * np.log10(sinr).T, k_opt.T, share.T)
+    # SINR 0 is possible: env v2's float32 fading gives a gain of exactly 0 with probability
+    # 2^-24 per m = 1 draw (nakagami_gains_f32); its dB value is -inf, not a warning
+    with np.errstate(divide="ignore"):
+        sinr_db = 10.0 * np.log10(sinr)
+    return LinkEvaluation(rate.T, sinr_db.T, k_opt.T, share.T)
 
 
 #: From this many slots evaluate() uses :func:`fixed_beam_activity` (without steered beams);
