@@ -281,6 +281,15 @@ class _BandModel:
         sol = planner(f.next_point, f.dest_point, w.rate * costs["rate"], w.time, w.switch)
         return np.asarray(sol.value), np.asarray(sol.action, dtype=np.int64)
 
+    @staticmethod
+    def _step_rewards(exp, point, next_point, switched, rate_cost) -> np.ndarray:
+        """``exp.reward_of`` of the steps from ``point`` (n,) to ``next_point`` (n, k), with
+        ``switched`` and ``rate_cost`` broadcast to (n, k): an (n, k) array."""
+        shape = next_point.shape
+        return exp.reward_of(np.broadcast_to(point[:, None], shape).ravel(), next_point.ravel(),
+                             np.broadcast_to(switched, shape).ravel(),
+                             np.broadcast_to(rate_cost, shape).ravel()).reshape(shape)
+
     def targets(self, exp, point, s) -> np.ndarray:
         """(n, n_actions): each action's first step on the learned map (the env's reward with
         the learned costs), then the plan's return to the destination."""
@@ -288,10 +297,9 @@ class _BandModel:
         switched = np.broadcast_to(a >= 6, (len(point), 12))
         next_band = s[:, None] ^ switched
         next_point = self.flights.next_point[point[:, None], a % 6]
-        p0 = np.broadcast_to(point[:, None], next_point.shape)
-        reward = exp.reward_of(p0.ravel(), next_point.ravel(), switched.ravel(),
-                               exp.cost[next_band, next_point].ravel())
-        return reward.reshape(-1, 12) + exp.plan_return[next_band, next_point]
+        reward = self._step_rewards(exp, point, next_point, switched,
+                                    exp.cost[next_band, next_point])
+        return reward + exp.plan_return[next_band, next_point]
 
     def model_step(self, exp, point, s, action, rng):
         """The next model state of each (point, s) under ``action`` (moves and switches are
@@ -304,6 +312,16 @@ class _BandModel:
         from multiuav.optimum import Optimum
 
         return Optimum(scenario, cls.policy, "reward", value, action, int(dest_point))
+
+
+def _blind_states(array: np.ndarray) -> np.ndarray:
+    """A blind planner's (2, 2, P) [band, pending, p] array as (4, P) [band + 2 pending, p]."""
+    return np.asarray(array).transpose(1, 0, 2).reshape(4, -1)
+
+
+def _blind_planner_layout(array: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`_blind_states`: (4, P) -> (2, 2, P) [band, pending, p]."""
+    return np.asarray(array).reshape(2, 2, -1).transpose(1, 0, 2)
 
 
 class _BlindModel(_BandModel):
@@ -319,27 +337,21 @@ class _BlindModel(_BandModel):
     def state(self, band, pending):
         return np.asarray(band, dtype=np.int64) + 2 * np.asarray(pending, dtype=np.int64)
 
-
     def plan(self, costs, w):
         from multiuav.optimum import plan_blind
 
         f = self.flights
         sol = plan_blind(f.next_point, f.dest_point, w.rate * costs["rate"], costs["fail"],
                          w.time, w.switch)
-        n = f.n_points  # [band, pending, p] -> [band + 2 pending, p]
-        value = np.asarray(sol.value).transpose(1, 0, 2).reshape(4, n)
-        action = np.asarray(sol.action, dtype=np.int64).transpose(1, 0, 2).reshape(4, n)
-        return value, action
+        return _blind_states(sol.value), _blind_states(np.asarray(sol.action, dtype=np.int64))
 
     def targets(self, exp, point, s):
         band, pending = self.band_pending(s)
         flown = np.broadcast_to((band ^ pending)[:, None], (len(point), 6))
         next_point = self.flights.next_point[point[:, None], np.arange(6)]
-        p0 = np.broadcast_to(point[:, None], next_point.shape)
-        switched = np.broadcast_to(pending[:, None], next_point.shape)
         fail = exp.costs["fail"][flown, next_point]
-        reward = exp.reward_of(p0.ravel(), next_point.ravel(), switched.ravel(),
-                               exp.cost[flown, next_point].ravel()).reshape(-1, 6)
+        reward = self._step_rewards(exp, point, next_point, pending[:, None],
+                                    exp.cost[flown, next_point])
         ret = exp.plan_return
         return reward + (1 - fail) * ret[flown, next_point] + fail * ret[flown + 2, next_point]
 
@@ -354,10 +366,8 @@ class _BlindModel(_BandModel):
     def optimum(cls, scenario, value, action, dest_point):
         from multiuav.optimum import Optimum
 
-        n = value.shape[1]
-        return Optimum(scenario, "blind", "reward",
-                       value.reshape(2, 2, n).transpose(1, 0, 2),
-                       action.reshape(2, 2, n).transpose(1, 0, 2), int(dest_point))
+        return Optimum(scenario, "blind", "reward", _blind_planner_layout(value),
+                       _blind_planner_layout(action), int(dest_point))
 
 
 class _OracleModel(_BandModel):
@@ -383,7 +393,6 @@ class _OracleModel(_BandModel):
             cost, _ = f.step_cost(rates[np.arange(len(point)), chosen], chosen)
             radio.update(arrived_on, point, cost, chosen != b)
 
-
     def plan(self, costs, w):
         from multiuav.optimum import plan_oracle
 
@@ -395,10 +404,9 @@ class _OracleModel(_BandModel):
     def targets(self, exp, point, s):
         arrive = np.broadcast_to(s[:, None], (len(point), 6))
         next_point = self.flights.next_point[point[:, None], np.arange(6)]
-        p0 = np.broadcast_to(point[:, None], next_point.shape)
         switch = exp.costs["switch"][arrive, next_point]
-        reward = exp.reward_of(p0.ravel(), next_point.ravel(), switch.ravel(),
-                               exp.cost[arrive, next_point].ravel()).reshape(-1, 6)
+        reward = self._step_rewards(exp, point, next_point, switch,
+                                    exp.cost[arrive, next_point])
         ret = exp.plan_return
         return reward + (1 - switch) * ret[arrive, next_point] + switch * ret[1 - arrive,
                                                                               next_point]
@@ -441,7 +449,7 @@ class _ModelExperience:
         dest = flights.coords[flights.dest_point]
         self.distance = np.abs(flights.coords - dest).sum(axis=1)  # lattice Manhattan (F4)
         self.is_start = np.zeros(flights.n_points, dtype=bool)  # start points seen so far
-        self.onpolicy = None  # (point, band, sampling probability) of the greedy rollouts
+        self.onpolicy = None  # (point, model state, cumulative sampling probability)
         self.onpolicy_arrival = float("nan")
 
     def add_starts(self, points: np.ndarray) -> None:
@@ -786,12 +794,10 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
         atomic_write(run_dir / "model.zip", model.save)
 
     def save_map(tmp: str) -> None:
-        # optimal: per (band arrived on, point), the rate cost of the band the oracle picks
-        # and how often it switches
-        third = "switch_sum" if tc.band_policy == "optimal" else "fail_sum"
+        # the map's second statistic under its meaning (optimal: the oracle's switches)
         with open(tmp, "wb") as fh:
             np.savez(fh, count=radio.count, cost_sum=radio.cost_sum,
-                     **{third: radio.fail_sum})
+                     **{f"{band_model.second or 'fail'}_sum": radio.fail_sum})
 
     atomic_write(run_dir / "radio_map_estimate.npz", save_map)
     venv.close()

@@ -58,13 +58,13 @@ class OptimumPolicy:
         point = pos @ self._strides
         band = np.rint(obs[:, self._slices["band"]][:, 0]).astype(np.int64)
         action = self.optimum.action
-        if self.optimum.policy == "blind" and "pending" in self._slices:
-            pending = np.rint(obs[:, self._slices["pending"]][:, 0]).astype(np.int64)
-            return action[band, pending, point].astype(np.int64), state
         if self.optimum.policy == "blind":
-            failed = obs[:, self._slices["rate"]][:, 0] < np.float32(1.0 / RATE_RATIO_CAP)
-            first = obs[:, self._slices["time"]][:, 0] >= 1.0
-            pending = (failed & ~first).astype(np.int64)
+            if "pending" in self._slices:
+                pending = np.rint(obs[:, self._slices["pending"]][:, 0]).astype(np.int64)
+            else:
+                failed = obs[:, self._slices["rate"]][:, 0] < np.float32(1.0 / RATE_RATIO_CAP)
+                first = obs[:, self._slices["time"]][:, 0] >= 1.0
+                pending = (failed & ~first).astype(np.int64)
             return action[band, pending, point].astype(np.int64), state
         if self._timed:  # action[k − 1] with k = K − t moves left
             horizon = action.shape[0]
