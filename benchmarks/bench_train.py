@@ -1,6 +1,7 @@
 """Training throughput: env slot-steps/s and gradient updates/s of parameter-shared DDQN.
 
     python benchmarks/bench_train.py [--steps 30000] [--repeats 3] [--cases today batched dyna]
+    python benchmarks/bench_train.py --cases today dyna-run --repeats 1   # a whole shipped run
 
 ``today``: N = 1 (`paper`, 4 env copies = 4 slots) and N = 8 (`paper-multi`, 1 copy = 8 slots)
 through the SuperSuit bridge (``env_backend="supersuit"``). ``batched``: N = 1 through the
@@ -16,8 +17,13 @@ steps per flight step, replanning every 2 M measurements) for ``--dyna-measureme
 the first gradient step, which follows the first plan at 2 M measurements, to the end):
 slot-steps/s (measurements per wall second), gradient updates/s and the shares of the flights
 and of the updates in that phase; the full 30 M-measurement runs (with their evaluations and
-polishing) and their distance to the optimum are in README "Training". Medians over repeats;
-the ratio to today's N = 1 path is printed when both run.
+polishing) and their distance to the optimum are in README "Training". ``dyna-run``: one
+whole shipped run (``--dyna-config``, default ``dyna/paper_smart_T2``: all its measurements,
+evaluations, replans and polishing, as ``python -m train.dyna`` runs it, about 10 minutes)
+timed end to end: measurements per wall second of the whole run, and the greedy arrival and
+% failures of its last evaluation (100 seeds; README "Training" has the 200-seed numbers
+beside the optimum). Medians over repeats; the ratio to today's N = 1 path is printed when
+both run.
 """
 
 from __future__ import annotations
@@ -131,13 +137,34 @@ def _measure_dyna(measurements: int) -> tuple[float, float, float, float]:
             update_clock[0] / seconds)
 
 
+def _measure_dyna_run(config_name: str) -> tuple[float, float, float, float]:
+    """(slot-steps/s, wall s, last greedy arrival, last % failures) of one whole run."""
+    import csv
+    import tempfile
+
+    from train.dyna import DynaConfig, train_dyna
+
+    config = DynaConfig.from_file(config_name)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run = train_dyna(config, runs_dir=tmp, progress=False)
+        seconds = time.perf_counter() - t0
+        with (run / "eval.csv").open() as fh:
+            row = list(csv.DictReader(fh))[-1]
+    return (float(row["timesteps"]) / seconds, seconds, float(row["arrival_rate"]),
+            float(row["failure_pct"]))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=30_000)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--cases", nargs="+", default=list(CASES), choices=[*CASES, "dyna"])
+    parser.add_argument("--cases", nargs="+", default=list(CASES),
+                        choices=[*CASES, "dyna", "dyna-run"])
     parser.add_argument("--dyna-measurements", type=int, default=6_000_000,
                         help="slot-steps of the dyna case (default 6 M)")
+    parser.add_argument("--dyna-config", default="dyna/paper_smart_T2",
+                        help="the dyna-run case's config (default dyna/paper_smart_T2)")
     args = parser.parse_args()
     print(f"{args.steps} slot-steps per run, median of {args.repeats}")
     today = None
@@ -150,6 +177,16 @@ def main() -> None:
             print(f"  {'N=1 Dyna DDQN, 8192 flights':26s} {rate:8,.0f} slot-steps/s "
                   f"{updates:6,.0f} gradient updates/s ({args.dyna_measurements:,} "
                   f"measurements)  flights {flights:4.0%}  updates {learn:4.0%}{ratio}")
+            continue
+        if group == "dyna-run":
+            runs = [_measure_dyna_run(args.dyna_config) for _ in range(args.repeats)]
+            rate, seconds, arrival, fail = (statistics.median(r[i] for r in runs)
+                                            for i in range(4))
+            ratio = f"  = {rate / today:.1f}x today's N=1" if today else ""
+            print(f"  {'N=1 Dyna DDQN, whole run':26s} {rate:8,.0f} slot-steps/s over "
+                  f"{seconds:,.0f} s ({args.dyna_config}: evaluations, replans, polishing "
+                  f"included; last greedy arrival {arrival:.2f}, {fail:.2f} % failures)"
+                  f"{ratio}")
             continue
         for label, config in CASES[group].items():
             steps = max(args.steps, 20 * config.n_copies * config.n_uavs)

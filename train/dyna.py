@@ -58,6 +58,7 @@ import json
 import sys
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -122,6 +123,15 @@ class DynaConfig:
     """Gradient steps between two refreshes of those on-policy states."""
     onpolicy_starts: int = 4_096
     """Starts (drawn from the flights' observed starts) of each on-policy refresh."""
+    repair_every: int = 0
+    """Once the greedy network has arrived (model arrival ≥ 0.99 at a refresh): gradient
+    steps between two on-policy refreshes while the last refresh found loops (its model
+    arrival < 1), so a new cycle is seen and drawn soon; 0 = always ``onpolicy_every``.
+    Must divide ``onpolicy_every``."""
+    hard_fraction: float = 0.0
+    """Share of each minibatch drawn uniformly from every state a refresh found on a cycle
+    since the greedy network first arrived (a memory of the near-ties where it looped, kept
+    across replans: the same ones tend to loop again when the targets move); 0 = none."""
     loop_weight: float = 10.0
     """Sampling weight of the on-policy states of rollouts that did not arrive within K
     moves (loops), against 1 for the others."""
@@ -139,7 +149,12 @@ class DynaConfig:
     """Set the network's output scale (``ddqn.q_offset``, ``ddqn.q_scale``) from the first
     plan: mean and standard deviation of its return over the observed starts."""
     tau: float = 0.01
-    """Polyak coefficient of the target network per gradient step."""
+    """Polyak coefficient of the target network per gradient step (``targets = one``)."""
+    ema_tau: float = 0.0
+    """``targets = all``: the run's policy (evaluated, saved in ``model.zip``) is a Polyak
+    average of the trained network, updated by this coefficient after every gradient step
+    (kept in SB3's otherwise unused target network), which smooths the step-to-step jitter
+    of the greedy actions at near-ties; 0 = the trained network itself."""
     state_buffer: int = 200_000
     """Recently visited (point, band) states (and real transitions) kept for sampling."""
     eval_every: int = 250_000
@@ -165,22 +180,36 @@ class DynaConfig:
             raise ValueError(f"dyna config cycle_weight must be >= 1, got {self.cycle_weight!r}")
         if not self.loop_weight >= 1:
             raise ValueError(f"dyna config loop_weight must be >= 1, got {self.loop_weight!r}")
-        for name in ("flight_eps", "optimism", "real_fraction", "onpolicy_fraction"):
+        for name in ("flight_eps", "optimism", "real_fraction", "onpolicy_fraction",
+                     "hard_fraction"):
             value = getattr(self, name)
             if not 0 <= value <= 1:
                 raise ValueError(f"dyna config {name} must be in [0, 1], got {value!r}")
         if not 0 < self.tau <= 1:
             raise ValueError(f"dyna config tau must be in (0, 1], got {self.tau!r}")
-        for name in ("rollout_steps", "polish_updates"):
+
+        for name in ("rollout_steps", "polish_updates", "repair_every"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"dyna config {name} must be an integer >= 0, got {value!r}")
+        self._check_onpolicy()
         if self.rollout_steps == 0 and self.train_config().gamma != 1:
             raise ValueError("dyna config rollout_steps = 0 (to the destination) needs "
                              "ddqn.gamma = 1")
         if self.prior_weight < 0:
             raise ValueError(f"dyna config prior_weight must be >= 0, got {self.prior_weight!r}")
         self.train_config()  # validates the DDQN part
+
+    def _check_onpolicy(self) -> None:
+        if not 0 <= self.ema_tau <= 1 or (self.ema_tau and self.targets != "all"):
+            raise ValueError(f"dyna config ema_tau must be in [0, 1] (and 0 unless targets = "
+                             f"'all'), got {self.ema_tau!r}")
+        if self.onpolicy_fraction + self.hard_fraction > 1:
+            raise ValueError("dyna config onpolicy_fraction + hard_fraction must be <= 1, got "
+                             f"{self.onpolicy_fraction + self.hard_fraction!r}")
+        if self.repair_every and self.onpolicy_every % self.repair_every:
+            raise ValueError(f"dyna config repair_every must divide onpolicy_every "
+                             f"({self.onpolicy_every}), got {self.repair_every!r}")
 
     def train_config(self) -> TrainConfig:
         """The DDQN settings as a TrainConfig (its ``name`` is this run's)."""
@@ -451,6 +480,9 @@ class _ModelExperience:
         self.is_start = np.zeros(flights.n_points, dtype=bool)  # start points seen so far
         self.onpolicy = None  # (point, model state, cumulative sampling probability)
         self.onpolicy_arrival = float("nan")
+        self.hard = np.zeros(0, dtype=np.int64)  # keys point * S + state found on a cycle
+        self.arrived = False  # a refresh has seen model arrival >= 0.99
+        self.refreshes: list[tuple[int, float, int]] = []  # (cycle states, arrival, hard)
 
     def add_starts(self, points: np.ndarray) -> None:
         self.is_start[points] = True
@@ -500,14 +532,24 @@ class _ModelExperience:
         self.onpolicy = (unique // n_states, unique % n_states,
                          np.cumsum(weight) / weight.sum())
         self.onpolicy_arrival = 1.0 - float(looped.mean())
+        cycle_keys = np.unique(key[on_cycle])
+        self.arrived = self.arrived or self.onpolicy_arrival >= 0.99
+        if self.config.hard_fraction and self.arrived:
+            self.hard = np.union1d(self.hard, cycle_keys)
+        self.refreshes.append((len(cycle_keys), self.onpolicy_arrival, len(self.hard)))
 
     def sample_states(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """``n`` (point, model state) pairs: ``onpolicy_fraction`` of them from the on-policy
         rollouts, the rest from the flights' recent states."""
         stored = self.size if self.full else self.head
         n_on = round(self.config.onpolicy_fraction * n) if self.onpolicy is not None else 0
-        idx = self.rng.integers(stored, size=n - n_on)
+        n_hard = round(self.config.hard_fraction * n) if len(self.hard) else 0
+        idx = self.rng.integers(stored, size=n - n_on - n_hard)
         point, state = self.point[idx], self.state[idx]
+        if n_hard:
+            key = self.hard[self.rng.integers(len(self.hard), size=n_hard)]
+            point = np.concatenate([point, key // self.model.n_states])
+            state = np.concatenate([state, key % self.model.n_states])
         if n_on:
             op_point, op_state, cdf = self.onpolicy
             j = np.minimum(np.searchsorted(cdf, self.rng.random(n_on), side="right"),
@@ -695,17 +737,39 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
                           config.tau)
             return
         for k in range(n_updates):
-            if experience.onpolicy is None or model._n_updates % config.onpolicy_every == 0:
+            every = (config.repair_every if config.repair_every and experience.arrived
+                     and experience.onpolicy_arrival < 1 else config.onpolicy_every)
+            if experience.onpolicy is None or model._n_updates % every == 0:
                 experience.refresh_onpolicy(greedy)
+                refresh_log.append((model._n_updates, done_steps,
+                                    *experience.refreshes[-1]))
             point, band = experience.sample_states(tc.batch_size)
             obs = th.as_tensor(experience.encode(point, band))
             targets = th.as_tensor(experience.all_action_targets(point, band),
                                    dtype=th.float32)
             losses.append(model.fit_q_values(obs, targets, prepare=k == 0,
                                              advantage_weight=config.advantage_weight))
+            if config.ema_tau:
+                polyak_update(model.q_net.parameters(), model.q_net_target.parameters(),
+                              config.ema_tau)
+
+    @contextmanager
+    def run_policy():
+        # the network the run reports and saves: the Polyak average where ema_tau is set
+        if not config.ema_tau:
+            yield
+            return
+        online = {k: v.clone() for k, v in model.q_net.state_dict().items()}
+        model.q_net.load_state_dict(model.q_net_target.state_dict())
+        try:
+            yield
+        finally:
+            model.q_net.load_state_dict(online)
 
     def evaluate_row(done_steps: int) -> dict:
-        row = {"timesteps": done_steps, **evaluate_greedy(model, env_fn, seeds).as_dict()}
+        with run_policy():
+            result = evaluate_greedy(model, env_fn, seeds)
+        row = {"timesteps": done_steps, **result.as_dict()}
         row["polished"] = float(model._n_updates >= total_updates and config.polish_updates > 0)
         if config.eval_plan:
             policy = plan_policy(scenario, experience.value, experience.plan,
@@ -733,6 +797,15 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
         if all_targets:  # share of the gradient steps left (measurements, then polishing)
             return max(1.0 - model._n_updates / max(total_updates, 1), 0.0)
         return max(1.0 - done_steps / config.measurements, 0.0)
+
+    refresh_log: list[tuple] = []
+
+    def write_refreshes() -> None:
+        # every on-policy refresh of training: when, and what the greedy network did then
+        if all_targets:
+            lines = ["gradient_steps,timesteps,cycle_states,model_arrival,hard_states"]
+            lines += [f"{u},{t},{c},{a:.6f},{h}" for u, t, c, a, h in refresh_log]
+            atomic_write_text(run_dir / "onpolicy.csv", "\n".join(lines) + "\n")
 
     seeds = range(tc.eval_seed_base, tc.eval_seed_base + tc.n_eval_episodes)
     history: list[dict] = []
@@ -776,7 +849,9 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
             row = evaluate_row(done_steps)
             history.append(row)
             write_eval_csv(run_dir / "eval.csv", history)
-            atomic_write(run_dir / "model.zip", model.save)
+            write_refreshes()
+            with run_policy():
+                atomic_write(run_dir / "model.zip", model.save)
             if bar is not None:
                 bar.set_postfix(arrival=f"{row['arrival_rate']:.2f}",
                                 fail=f"{row['failure_pct']:.1f}%")
@@ -791,7 +866,9 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
             learn(min(config.updates_per_step, config.polish_updates - start))
         history.append(evaluate_row(done_steps))
         write_eval_csv(run_dir / "eval.csv", history)
-        atomic_write(run_dir / "model.zip", model.save)
+        write_refreshes()
+        with run_policy():
+            atomic_write(run_dir / "model.zip", model.save)
 
     def save_map(tmp: str) -> None:
         # the map's second statistic under its meaning (optimal: the oracle's switches)

@@ -80,8 +80,8 @@ def test_radio_map_estimate_means_and_prior():
         est.cost(optimism=2.0)
 
 
-def _experience(tiny, rollout_steps, seed=0):
-    config = DynaConfig(ddqn={"scenario": "tiny"}, rollout_steps=rollout_steps)
+def _experience(tiny, rollout_steps, seed=0, **changes):
+    config = DynaConfig(ddqn={"scenario": "tiny"}, rollout_steps=rollout_steps, **changes)
     env = multiuav.parallel_env(tiny, band_policy="smart", reward={"progress": 1.0,
                                                                    "arrival": 2.0})
     flights = Flights(env.scenario, n_flights=8, seed=seed)
@@ -119,6 +119,12 @@ def test_dyna_config_validation():
         DynaConfig(flight_eps=1.5)
     with pytest.raises(ValueError, match="unknown train config field"):
         DynaConfig(ddqn={"nope": 1})
+    with pytest.raises(ValueError, match="repair_every must divide onpolicy_every"):
+        DynaConfig(onpolicy_every=1000, repair_every=300)
+    with pytest.raises(ValueError, match="repair_every must be an integer >= 0"):
+        DynaConfig(repair_every=-1)
+    with pytest.raises(ValueError, match="onpolicy_fraction \\+ hard_fraction"):
+        DynaConfig(onpolicy_fraction=0.7, hard_fraction=0.4)
     assert DynaConfig.from_file("dyna/tiny_smart").train_config().scenario == "tiny"
 
 
@@ -266,6 +272,71 @@ def test_onpolicy_states_follow_the_greedy_policy_and_weight_loops(tiny):
     assert weight[~edge].max() < weight[edge].min()
     p2, b2 = exp.sample_states(100)
     assert len(p2) == len(b2) == 100
+
+
+def test_cycle_states_are_remembered_once_the_network_has_arrived(tiny):
+    exp = _experience(tiny, 0, hard_fraction=0.25)
+    f = exp.flights
+    exp.add_starts(f.point)
+    hover = lambda p, b: np.zeros(len(p), dtype=np.int64)  # noqa: E731 - +x forever: loops
+    exp.refresh_onpolicy(hover)  # loops before the network has ever arrived: not remembered
+    assert not exp.arrived and len(exp.hard) == 0
+    assert exp.refreshes[-1][0] > 0  # it did find cycle states
+    plan = exp.plan
+    exp.refresh_onpolicy(lambda p, b: plan[b, p])
+    assert exp.arrived and len(exp.hard) == 0
+    exp.refresh_onpolicy(hover)
+    hard = exp.hard
+    assert len(hard) == exp.refreshes[-1][0] == exp.refreshes[-1][2] > 0
+    point, state = hard // exp.model.n_states, hard % exp.model.n_states
+    assert (f.next_point[point, 0] == point).all()  # the +x hovers, the cycle of every rollout
+    exp.refresh_onpolicy(lambda p, b: plan[b, p])  # arrives again: the memory stays
+    np.testing.assert_array_equal(exp.hard, hard)
+    p2, s2 = exp.sample_states(100)
+    drawn = np.isin(p2 * exp.model.n_states + s2, hard)
+    assert drawn.sum() >= 25  # hard_fraction 0.25 of 100 (the others may hit them too)
+
+
+def test_polyak_averaged_policy_leaves_training_alone(tmp_path):
+    import torch as th
+
+    from train.policy import TrainedPolicy
+
+    config = DynaConfig.from_file("dyna/tiny_smart").replace(
+        **QUICK_DYNA, eval_plan=False, ddqn={"n_eval_episodes": 3, "batch_size": 32})
+    rows = {}
+    for name, tau in (("plain", 0.0), ("copy", 1.0), ("slow", 1e-9)):
+        run = train_dyna(config.replace(name=name, ema_tau=tau), runs_dir=tmp_path,
+                         progress=False)
+        with (run / "eval.csv").open() as fh:
+            rows[name] = [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")}
+                          for r in csv.DictReader(fh)]
+    assert rows["copy"] == rows["plain"]  # tau 1: the average is the trained network
+    # the average does not feed back into training: the same losses, other evaluations
+    assert [r["loss"] for r in rows["slow"]] == [r["loss"] for r in rows["plain"]]
+    assert [r["failure_pct"] for r in rows["slow"]] != [r["failure_pct"] for r in rows["plain"]]
+    saved = {n: TrainedPolicy.load(tmp_path / n).model.q_net for n in ("plain", "slow")}
+    differ = [not th.equal(a, b) for a, b in zip(saved["plain"].parameters(),
+                                                 saved["slow"].parameters())]
+    assert any(differ)  # model.zip holds the averaged network
+    with pytest.raises(ValueError, match="ema_tau"):
+        DynaConfig(ema_tau=0.1, targets="one")
+
+
+def test_train_dyna_logs_its_onpolicy_refreshes(tmp_path):
+    config = DynaConfig.from_file("dyna/tiny_smart").replace(
+        **QUICK_DYNA, onpolicy_every=4, repair_every=2, eval_plan=False,
+        ddqn={"n_eval_episodes": 2, "batch_size": 32})
+    run = train_dyna(config, runs_dir=tmp_path, progress=False)
+    with (run / "onpolicy.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows and set(rows[0]) == {"gradient_steps", "timesteps", "cycle_states",
+                                     "model_arrival", "hard_states"}
+    steps = [int(r["gradient_steps"]) for r in rows]
+    assert steps == sorted(steps) and all(s % 2 == 0 for s in steps)
+    for before, after in zip(rows, rows[1:]):  # every 4 updates, every 2 after loops once arrived
+        gap = int(after["gradient_steps"]) - int(before["gradient_steps"])
+        assert gap in (2, 4)
 
 
 def test_train_dyna_all_action_targets_set_the_output_scale(tmp_path):
