@@ -9,7 +9,10 @@
 * :mod:`multiuav.optimum.policy` — :class:`OptimumPolicy`, to fly a solution in the env;
 * :mod:`multiuav.optimum.exact_eval` — :func:`evaluate_table`, the exact expected metrics of
   any deterministic (position, band) smart policy over the whole start distribution, and
-  :func:`policy_table` to tabulate a policy with ``predict`` (e.g. a trained Q-network).
+  :func:`policy_table` to tabulate a policy with ``predict`` (e.g. a trained Q-network);
+* :mod:`multiuav.optimum.reference` — :func:`single_uav_reference`, the exact single-UAV
+  optimum of each UAV from its own start to its own destination (scenarios without a fixed
+  destination, e.g. ``paper-multi``).
 
 >>> import multiuav
 >>> from multiuav.optimum import OptimumPolicy, OPTIMUM_FEATURES, solve
@@ -34,9 +37,10 @@ from multiuav.optimum.planners import (
     plan_smart,
 )
 from multiuav.optimum.policy import OPTIMUM_FEATURES, OptimumPolicy
+from multiuav.optimum.reference import SingleUavReference, single_uav_reference
 from multiuav.optimum.solve import OBJECTIVES, OPTIMUM_POLICIES, Optimum, get_step_costs, solve
 
 __all__ = ["OBJECTIVES", "OPTIMUM_FEATURES", "OPTIMUM_POLICIES", "BlindSolution", "Optimum",
-           "OptimumPolicy", "OracleSolution", "SmartSolution", "StepCosts", "evaluate_table",
-           "get_step_costs", "plan_blind", "plan_oracle", "plan_smart", "policy_table", "solve",
-           "step_costs"]
+           "OptimumPolicy", "OracleSolution", "SingleUavReference", "SmartSolution", "StepCosts",
+           "evaluate_table", "get_step_costs", "plan_blind", "plan_oracle", "plan_smart",
+           "policy_table", "single_uav_reference", "solve", "step_costs"]

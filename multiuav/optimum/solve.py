@@ -49,7 +49,7 @@ from multiuav.sim.core import Simulator
 
 __all__ = ["FAILURE_SWITCH_COST", "FAILURE_TRAVEL_COST", "OBJECTIVES", "OPTIMUM_FORMAT_VERSION",
            "OPTIMUM_POLICIES", "Optimum", "OptimumCacheWarning", "clear_memory_cache",
-           "get_step_costs", "solve"]
+           "get_step_costs", "plan_capped", "solve"]
 
 OPTIMUM_FORMAT_VERSION = 1
 OPTIMUM_POLICIES = ("smart", "blind", "optimal")
@@ -239,22 +239,9 @@ def solve(scenario: Scenario, policy: str = "smart", objective: str = "reward",
     else:
         costs, costs_info = get_step_costs(scenario, nodes, cache_dir, use_disk, progress)
         started = time.perf_counter()
-        solution = _plan(policy, objective, scenario, costs, sim._next_point, dest)
-        value, action = solution.value, solution.action
-        longest = _max_planned_moves(sim, policy, action, dest)
-        info = {"iterations": solution.iterations, "nodes": nodes,
-                "costs_seconds": costs_info["seconds"], "costs_cached": costs_info["cached"],
-                "max_planned_moves": longest, "horizon": None}
-        if longest is not None and not 0 < longest <= sim.max_moves:
-            # Some planned path is longer than the episode cap K: solve the time-constrained
-            # problem (arrive within K moves) with a time-indexed policy instead.
-            solution = _plan(policy, objective, scenario, costs, sim._next_point, dest,
-                             horizon=sim.max_moves)
-            value, action = solution.value, solution.action
-            info.update(horizon=sim.max_moves, stationary_max_planned_moves=longest,
-                        stationary_iterations=info["iterations"],
-                        iterations=solution.iterations,
-                        max_planned_moves=_max_planned_moves(sim, policy, action, dest))
+        value, action, info = plan_capped(policy, objective, scenario, costs, sim, dest)
+        info.update(nodes=nodes, costs_seconds=costs_info["seconds"],
+                    costs_cached=costs_info["cached"])
         info.update(plan_seconds=time.perf_counter() - started, plan_cached=False)
         if use_disk:
             _save(path, key, {"value": value, "action": action},
@@ -265,13 +252,43 @@ def solve(scenario: Scenario, policy: str = "smart", objective: str = "reward",
     return optimum
 
 
-def _max_planned_moves(sim: Simulator, policy: str, action: NDArray, dest: int) -> int | None:
-    """Smart: the longest planned path (moves) from any start, either band (None otherwise,
-    as blind / optimal paths are random); −1 if some start never arrives (within K moves for
-    a time-indexed policy)."""
+def plan_capped(policy: str, objective: str, scenario: Scenario, costs: StepCosts,
+                sim: Simulator, dest: int, starts: NDArray | None = None
+                ) -> tuple[NDArray, NDArray, dict]:
+    """Plan ``policy`` for ``objective`` to the flat lattice point ``dest`` on ``costs``;
+    return ``(value, action, info)`` as :func:`solve` stores them (no cache). Where a smart
+    plan from some start of the start region of ``dest`` (MODEL §9), or of the extra flat
+    ``starts``, is longer than the cap K, smart is re-planned to arrive within K moves
+    (time-indexed, :func:`solve`). ``info``: ``iterations``, ``max_planned_moves``,
+    ``horizon`` (None or K) and, when re-planned, ``stationary_max_planned_moves`` and
+    ``stationary_iterations``."""
+    region = _start_points(sim, sim._coords[dest])
+    if starts is not None:
+        region = np.union1d(region, np.asarray(starts, dtype=region.dtype))
+    solution = _plan(policy, objective, scenario, costs, sim._next_point, dest)
+    value, action = solution.value, solution.action
+    longest = _max_planned_moves(sim, policy, action, dest, region)
+    info = {"iterations": solution.iterations, "max_planned_moves": longest, "horizon": None}
+    if longest is not None and not 0 < longest <= sim.max_moves:
+        # Some planned path is longer than the episode cap K: solve the time-constrained
+        # problem (arrive within K moves) with a time-indexed policy instead.
+        solution = _plan(policy, objective, scenario, costs, sim._next_point, dest,
+                         horizon=sim.max_moves)
+        value, action = solution.value, solution.action
+        info.update(horizon=sim.max_moves, stationary_max_planned_moves=longest,
+                    stationary_iterations=info["iterations"], iterations=solution.iterations,
+                    max_planned_moves=_max_planned_moves(sim, policy, action, dest, region))
+    return value, action, info
+
+
+def _max_planned_moves(sim: Simulator, policy: str, action: NDArray, dest: int,
+                       starts: NDArray) -> int | None:
+    """Smart: the longest planned path (moves) from any of the flat ``starts``, either band
+    (None otherwise, as blind / optimal paths are random); −1 if some start never arrives
+    (within K moves for a time-indexed policy)."""
     if policy != "smart":
         return None
-    point = np.tile(_start_points(sim), 2)
+    point = np.tile(starts, 2)
     band = np.repeat([0, 1], point.size // 2)
     timed = action.ndim == 3
     limit = action.shape[0] if timed else 4 * sim.max_moves
