@@ -30,7 +30,7 @@ from collections.abc import Sequence
 import numpy as np
 
 import multiuav
-from eval.metrics import bootstrap_ci
+from eval.optimum import parse_overrides, summarise_optimum
 from eval.tasks import EVAL_SEED_BASE
 from multiuav.fileio import atomic_write_text
 from multiuav.optimum import OBJECTIVES
@@ -75,13 +75,8 @@ def draw_episodes(scenario: str = "paper-multi", n_uavs: int = 1, seeds: Sequenc
 
 def reference_summary(reference, n_boot: int = 1000) -> dict:
     """The metrics of the module docstring, each with ``<key>_ci`` (bootstrap over UAVs)."""
-    records = reference.records()
-    out = {}
-    for key, metric in _METRICS.items():
-        est = bootstrap_ci(records, metric, n_boot=n_boot)
-        out[key] = est.value
-        out[f"{key}_ci"] = [est.low, est.high]
-    out["uavs"] = len(records)
+    out = summarise_optimum(reference.records(), n_boot, _METRICS)
+    out["uavs"] = out.pop("episodes")
     return out
 
 
@@ -124,12 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--episodes must be >= 1")
     if args.n_uavs < 1:
         parser.error("--n-uavs must be >= 1")
-    try:
-        overrides = json.loads(args.overrides)
-    except json.JSONDecodeError as exc:
-        parser.error(f"--overrides is not JSON: {exc}")
-    if not isinstance(overrides, dict):
-        parser.error("--overrides must be a JSON object")
+    overrides = parse_overrides(parser, args.overrides)
     seeds = range(args.seed_base, args.seed_base + args.episodes)
     result = {"scenario": args.scenario, "threshold": args.threshold, "n_uavs": args.n_uavs,
               "episodes": args.episodes, "seed_base": args.seed_base,

@@ -32,7 +32,7 @@ from multiuav.evaluation import rollout
 from multiuav.optimum import OBJECTIVES, OPTIMUM_FEATURES, OPTIMUM_POLICIES, OptimumPolicy, solve
 from multiuav.optimum.costs import DEFAULT_NODES
 
-__all__ = ["evaluate_optimum", "main", "method_name"]
+__all__ = ["evaluate_optimum", "main", "method_name", "parse_overrides", "summarise_optimum"]
 
 EVAL_SEED_BASE = 2_000_000
 _KEYS = {"failure_pct": "failure_pct", "switches": "switches", "arrival": "arrival_rate",
@@ -83,15 +83,27 @@ def evaluate_optimum(scenario: str = "paper", policy: str = "smart", threshold: 
     return episodes, steps, info
 
 
-def summarise_optimum(episodes, n_boot: int = 1000) -> dict:
-    """The metrics of the module docstring with 95 % bootstrap intervals."""
+def summarise_optimum(episodes, n_boot: int = 1000, metrics: dict | None = None) -> dict:
+    """The metrics of the module docstring (or ``metrics``: key → metric of
+    :func:`eval.metrics.bootstrap_ci`) with 95 % bootstrap intervals over the records."""
     out = {}
-    for key, metric in _KEYS.items():
+    for key, metric in (metrics or _KEYS).items():
         est = bootstrap_ci(episodes, metric, n_boot=n_boot)
         out[key] = est.value
         out[f"{key}_ci"] = [est.low, est.high]
     out["episodes"] = len(episodes)
     return out
+
+
+def parse_overrides(parser: argparse.ArgumentParser, text: str) -> dict:
+    """The ``--overrides`` JSON object (nested scenario overrides); a parser error if not."""
+    try:
+        overrides = json.loads(text)
+    except json.JSONDecodeError as exc:
+        parser.error(f"--overrides is not JSON: {exc}")
+    if not isinstance(overrides, dict):
+        parser.error("--overrides must be a JSON object")
+    return overrides
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -127,12 +139,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
-    try:
-        overrides = json.loads(args.overrides)
-    except json.JSONDecodeError as exc:
-        parser.error(f"--overrides is not JSON: {exc}")
-    if not isinstance(overrides, dict):
-        parser.error("--overrides must be a JSON object")
+    overrides = parse_overrides(parser, args.overrides)
     seeds = range(args.seed_base, args.seed_base + args.episodes)
     episodes, _, info = evaluate_optimum(args.scenario, args.policy, args.threshold,
                                          args.objective, seeds, overrides, args.nodes,
