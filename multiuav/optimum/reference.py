@@ -117,8 +117,8 @@ def single_uav_reference(scenario: Scenario | str, starts: ArrayLike, destinatio
         progress: a tqdm bar over the plans (stderr).
 
     Every episode starts on the scenario's initial band and is truncated after K =
-    ``episode.max_moves`` moves, as in the env. One plan per distinct destination (≈ 5 s
-    smart, ≈ 6–9 s optimal on the paper lattice, one core).
+    ``episode.max_moves`` moves, as in the env. One plan per distinct destination (≈ 4 s
+    each on the paper lattice, smart or optimal, one core of a loaded machine).
     """
     import multiuav
 
