@@ -288,7 +288,7 @@ def test_cycle_states_are_remembered_once_the_network_has_arrived(tiny):
     exp.refresh_onpolicy(hover)
     hard = exp.hard
     assert len(hard) == exp.refreshes[-1][0] == exp.refreshes[-1][2] > 0
-    point, state = hard // exp.model.n_states, hard % exp.model.n_states
+    point = hard // exp.model.n_states
     assert (f.next_point[point, 0] == point).all()  # the +x hovers, the cycle of every rollout
     exp.refresh_onpolicy(lambda p, b: plan[b, p])  # arrives again: the memory stays
     np.testing.assert_array_equal(exp.hard, hard)
@@ -317,7 +317,7 @@ def test_polyak_averaged_policy_leaves_training_alone(tmp_path):
     assert [r["failure_pct"] for r in rows["slow"]] != [r["failure_pct"] for r in rows["plain"]]
     saved = {n: TrainedPolicy.load(tmp_path / n).model.q_net for n in ("plain", "slow")}
     differ = [not th.equal(a, b) for a, b in zip(saved["plain"].parameters(),
-                                                 saved["slow"].parameters())]
+                                                 saved["slow"].parameters(), strict=True)]
     assert any(differ)  # model.zip holds the averaged network
     with pytest.raises(ValueError, match="ema_tau"):
         DynaConfig(ema_tau=0.1, targets="one")
@@ -334,9 +334,8 @@ def test_train_dyna_logs_its_onpolicy_refreshes(tmp_path):
                                      "model_arrival", "hard_states"}
     steps = [int(r["gradient_steps"]) for r in rows]
     assert steps == sorted(steps) and all(s % 2 == 0 for s in steps)
-    for before, after in zip(rows, rows[1:]):  # every 4 updates, every 2 after loops once arrived
-        gap = int(after["gradient_steps"]) - int(before["gradient_steps"])
-        assert gap in (2, 4)
+    # every 4 updates, every 2 while the network loops once it has arrived
+    assert set(np.diff(steps)) <= {2, 4}
 
 
 def test_train_dyna_all_action_targets_set_the_output_scale(tmp_path):
