@@ -31,16 +31,19 @@ reproduce: $(STAMP)
 	$(PY) -m eval.reproduce --full
 
 # The Dyna DDQN learners of the nine one-UAV tasks (smart / blind / optimal x T1 / T2 / T3),
-# one training seed each, against their exact optima, and the paper's claims judged on them
+# one training seed each (DYNA_SEED, default 0; seed k > 0 writes results/dyna-seed<k>:
+# make reproduce-dyna DYNA_SEED=1), against their exact optima, and the paper's claims judged on them
 # (README "Training"; about 8-9 min per run on one core, 9 runs in a row). A finished run (its
 # radio_map_estimate.npz is written last) is kept; an unfinished one is started again.
-DYNA_RUNS ?= results/dyna
+DYNA_SEED ?= 0
+DYNA_RUNS ?= results/dyna$(if $(filter-out 0,$(DYNA_SEED)),-seed$(DYNA_SEED))
 reproduce-dyna: $(STAMP)
 	@for m in smart blind optimal; do for t in T1 T2 T3; do \
 	  run=$(DYNA_RUNS)/dyna_paper_$${m}_$$t; \
 	  if [ -f $$run/radio_map_estimate.npz ]; then echo "$$run: done"; continue; fi; \
 	  rm -rf $$run; \
-	  $(PY) -m train.dyna --config dyna/paper_$${m}_$$t --runs-dir $(DYNA_RUNS) || exit 1; \
+	  $(PY) -m train.dyna --config dyna/paper_$${m}_$$t --runs-dir $(DYNA_RUNS) \
+	    --set ddqn.seed=$(DYNA_SEED) || exit 1; \
 	done; done
 	$(PY) -m eval.against_optimum $(DYNA_RUNS)/dyna_paper_* --episodes 200 \
 	  | tee $(DYNA_RUNS)/against_optimum.txt

@@ -499,13 +499,12 @@ class _ModelExperience:
         destination (:meth:`_BandModel.targets`)."""
         return self.model.targets(self, point, state)
 
-    def refresh_onpolicy(self, greedy: Callable) -> None:
-        """Fly ``greedy(point, state) -> actions`` from ``onpolicy_starts`` observed starts
-        (the initial band, nothing pending) in the learned model for up to K moves; keep the
-        visited states, those of rollouts that do not arrive weighted by ``loop_weight``,
-        those on their cycles by ``cycle_weight``."""
-        f, cfg, n_states = self.flights, self.config, self.model.n_states
-        point = self.rng.choice(self.starts, size=cfg.onpolicy_starts)
+    def _rollouts(self, greedy: Callable, rng: np.random.Generator):
+        """Fly ``greedy`` from ``onpolicy_starts`` observed starts (drawn with ``rng``) in the
+        learned model for up to K moves: the visited points, model states and rollout index
+        per step, and which rollouts did not arrive."""
+        f = self.flights
+        point = rng.choice(self.starts, size=self.config.onpolicy_starts)
         state = np.full(len(point), self.model.start_state, dtype=np.int64)
         live = np.arange(len(point))
         seen_p, seen_s, seen_r = [], [], []
@@ -513,12 +512,26 @@ class _ModelExperience:
             seen_p.append(point[live]), seen_s.append(state[live]), seen_r.append(live)
             action = greedy(point[live], state[live])
             point[live], state[live] = self.model.model_step(self, point[live], state[live],
-                                                             action, self.rng)
+                                                             action, rng)
             live = live[point[live] != f.dest_point]
             if live.size == 0:
                 break
         looped = np.zeros(len(point), dtype=bool)
         looped[live] = True
+        return seen_p, seen_s, seen_r, looped
+
+    def model_arrival(self, greedy: Callable, rng: np.random.Generator) -> float:
+        """Share of ``onpolicy_starts`` rollouts of ``greedy`` in the learned model that
+        arrive within K moves (a diagnostic: draws from ``rng``, changes nothing)."""
+        return 1.0 - float(self._rollouts(greedy, rng)[3].mean())
+
+    def refresh_onpolicy(self, greedy: Callable) -> None:
+        """Fly ``greedy(point, state) -> actions`` from ``onpolicy_starts`` observed starts
+        (the initial band, nothing pending) in the learned model for up to K moves; keep the
+        visited states, those of rollouts that do not arrive weighted by ``loop_weight``,
+        those on their cycles by ``cycle_weight``."""
+        f, cfg, n_states = self.flights, self.config, self.model.n_states
+        seen_p, seen_s, seen_r, looped = self._rollouts(greedy, self.rng)
         key = np.concatenate(seen_p) * n_states + np.concatenate(seen_s)
         rollout = np.concatenate(seen_r)
         # a state a rollout visits twice lies on its cycle
@@ -714,13 +727,23 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
         experience.plan_return = (-value + w.progress * experience.distance
                                   + w.arrival * arrive)
 
-    def greedy(point, band):
+    def greedy(point, band, net=None):
+        net = model.q_net if net is None else net
         out = np.empty(len(point), dtype=np.int64)
         with th.no_grad():
             for i in range(0, len(point), 65_536):
                 obs = th.as_tensor(experience.encode(point[i:i + 65_536], band[i:i + 65_536]))
-                out[i:i + 65_536] = model.q_net._predict(obs).numpy()  # masked if so
+                out[i:i + 65_536] = net._predict(obs).numpy()  # masked if so
         return out
+
+    diagnostic_rng = np.random.default_rng([tc.seed, 3])
+
+    def policy_model_arrival() -> float:
+        # the run's policy (the Polyak average) flown in the model; nan without one
+        if not config.ema_tau:
+            return float("nan")
+        return experience.model_arrival(
+            lambda p, b: greedy(p, b, model.q_net_target), diagnostic_rng)
 
     def set_output_scale():
         # the first plan on measured data: Q-values are of the order of its returns
@@ -742,7 +765,7 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
             if experience.onpolicy is None or model._n_updates % every == 0:
                 experience.refresh_onpolicy(greedy)
                 refresh_log.append((model._n_updates, done_steps,
-                                    *experience.refreshes[-1]))
+                                    *experience.refreshes[-1], policy_model_arrival()))
             point, band = experience.sample_states(tc.batch_size)
             obs = th.as_tensor(experience.encode(point, band))
             targets = th.as_tensor(experience.all_action_targets(point, band),
@@ -782,6 +805,8 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
         if all_targets and learning:  # the greedy network flown in the model, now
             experience.refresh_onpolicy(greedy)
         row["model_arrival"] = experience.onpolicy_arrival
+        if config.ema_tau:
+            row["policy_model_arrival"] = policy_model_arrival()
         row["loss"] = float(np.mean(losses)) if losses else float("nan")
         losses.clear()
         row["wall_s"] = time.perf_counter() - started
@@ -803,8 +828,9 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
     def write_refreshes() -> None:
         # every on-policy refresh of training: when, and what the greedy network did then
         if all_targets:
-            lines = ["gradient_steps,timesteps,cycle_states,model_arrival,hard_states"]
-            lines += [f"{u},{t},{c},{a:.6f},{h}" for u, t, c, a, h in refresh_log]
+            lines = ["gradient_steps,timesteps,cycle_states,model_arrival,hard_states,"
+                     "policy_model_arrival"]
+            lines += [f"{u},{t},{c},{a:.6f},{h},{pa:.6f}" for u, t, c, a, h, pa in refresh_log]
             atomic_write_text(run_dir / "onpolicy.csv", "\n".join(lines) + "\n")
 
     seeds = range(tc.eval_seed_base, tc.eval_seed_base + tc.n_eval_episodes)
