@@ -153,8 +153,10 @@ class DynaConfig:
     ema_tau: float = 0.0
     """``targets = all``: the run's policy (evaluated, saved in ``model.zip``) is a Polyak
     average of the trained network, updated by this coefficient after every gradient step
-    (kept in SB3's otherwise unused target network), which smooths the step-to-step jitter
-    of the greedy actions at near-ties; 0 = the trained network itself."""
+    (kept in SB3's otherwise unused target network; the plain mean of all updates so far
+    until there are 1 / ema_tau of them, so the random initial weights do not linger), which
+    smooths the update-to-update jitter of the greedy actions at near-ties; 0 = the trained
+    network itself."""
     state_buffer: int = 200_000
     """Recently visited (point, band) states (and real transitions) kept for sampling."""
     eval_every: int = 250_000
@@ -483,6 +485,7 @@ class _ModelExperience:
         self.hard = np.zeros(0, dtype=np.int64)  # keys point * S + state found on a cycle
         self.arrived = False  # a refresh has seen model arrival >= 0.99
         self.refreshes: list[tuple[int, float, int]] = []  # (cycle states, arrival, hard)
+        self.cycle_distance = float("nan")  # median lattice distance of those to the goal
 
     def add_starts(self, points: np.ndarray) -> None:
         self.is_start[points] = True
@@ -550,6 +553,8 @@ class _ModelExperience:
         if self.config.hard_fraction and self.arrived:
             self.hard = np.union1d(self.hard, cycle_keys)
         self.refreshes.append((len(cycle_keys), self.onpolicy_arrival, len(self.hard)))
+        self.cycle_distance = (float(np.median(self.distance[cycle_keys // n_states]))
+                               if len(cycle_keys) else float("nan"))
 
     def sample_states(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """``n`` (point, model state) pairs: ``onpolicy_fraction`` of them from the on-policy
@@ -765,16 +770,17 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
             if experience.onpolicy is None or model._n_updates % every == 0:
                 experience.refresh_onpolicy(greedy)
                 refresh_log.append((model._n_updates, done_steps,
-                                    *experience.refreshes[-1], policy_model_arrival()))
+                                    *experience.refreshes[-1], policy_model_arrival(),
+                                    experience.cycle_distance))
             point, band = experience.sample_states(tc.batch_size)
             obs = th.as_tensor(experience.encode(point, band))
             targets = th.as_tensor(experience.all_action_targets(point, band),
                                    dtype=th.float32)
             losses.append(model.fit_q_values(obs, targets, prepare=k == 0,
                                              advantage_weight=config.advantage_weight))
-            if config.ema_tau:
+            if config.ema_tau:  # a running mean until 1 / ema_tau updates, then the EMA
                 polyak_update(model.q_net.parameters(), model.q_net_target.parameters(),
-                              config.ema_tau)
+                              max(config.ema_tau, 1.0 / model._n_updates))
 
     @contextmanager
     def run_policy():
@@ -829,8 +835,9 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
         # every on-policy refresh of training: when, and what the greedy network did then
         if all_targets:
             lines = ["gradient_steps,timesteps,cycle_states,model_arrival,hard_states,"
-                     "policy_model_arrival"]
-            lines += [f"{u},{t},{c},{a:.6f},{h},{pa:.6f}" for u, t, c, a, h, pa in refresh_log]
+                     "policy_model_arrival,cycle_distance"]
+            lines += [f"{u},{t},{c},{a:.6f},{h},{pa:.6f},{d}"
+                      for u, t, c, a, h, pa, d in refresh_log]
             atomic_write_text(run_dir / "onpolicy.csv", "\n".join(lines) + "\n")
 
     seeds = range(tc.eval_seed_base, tc.eval_seed_base + tc.n_eval_episodes)
