@@ -132,6 +132,11 @@ class DynaConfig:
     """Share of each minibatch drawn uniformly from every state a refresh found on a cycle
     since the greedy network first arrived (a memory of the near-ties where it looped, kept
     across replans: the same ones tend to loop again when the targets move); 0 = none."""
+    visit_power: float = 0.0
+    """The on-policy states' sampling weights are also multiplied by (rollouts through the
+    state) ** visit_power: 1 = the greedy policy's own state distribution (the states where
+    many starts' paths meet, near the destination, count as often as they are flown), 0 =
+    each visited state alike."""
     loop_weight: float = 10.0
     """Sampling weight of the on-policy states of rollouts that did not arrive within K
     moves (loops), against 1 for the others."""
@@ -183,7 +188,7 @@ class DynaConfig:
         if not self.loop_weight >= 1:
             raise ValueError(f"dyna config loop_weight must be >= 1, got {self.loop_weight!r}")
         for name in ("flight_eps", "optimism", "real_fraction", "onpolicy_fraction",
-                     "hard_fraction"):
+                     "hard_fraction", "visit_power"):
             value = getattr(self, name)
             if not 0 <= value <= 1:
                 raise ValueError(f"dyna config {name} must be in [0, 1], got {value!r}")
@@ -541,10 +546,12 @@ class _ModelExperience:
         _, pair_inverse, pair_count = np.unique(rollout * (n_states * f.n_points) + key,
                                                 return_inverse=True, return_counts=True)
         on_cycle = pair_count[pair_inverse] >= 2
-        unique, inverse = np.unique(key, return_inverse=True)
+        unique, inverse, visits = np.unique(key, return_inverse=True, return_counts=True)
         weight = np.ones(len(unique))
         np.maximum.at(weight, inverse, np.where(on_cycle, cfg.cycle_weight, np.where(
             looped[rollout], cfg.loop_weight, 1.0)))
+        if cfg.visit_power:
+            weight *= visits.astype(float) ** cfg.visit_power
         self.onpolicy = (unique // n_states, unique % n_states,
                          np.cumsum(weight) / weight.sum())
         self.onpolicy_arrival = 1.0 - float(looped.mean())
