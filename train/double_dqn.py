@@ -108,7 +108,8 @@ class DoubleDQN(DQN):
         self.logger.record("train/loss", np.mean(losses))
 
     def fit_q_values(self, observations: th.Tensor, targets: th.Tensor,
-                     prepare: bool = True, advantage_weight: float = 1.0) -> float:
+                     prepare: bool = True, advantage_weight: float = 1.0,
+                     margin_weight: float = 0.0, margin: float = 0.5) -> float:
         """One gradient step regressing the online network's Q-values of *every* action on
         ``targets`` (batch, n_actions) — for model-based learners (:mod:`train.dyna`) that know
         the return of each action. Same optimizer, learning-rate schedule, gradient clipping
@@ -119,6 +120,12 @@ class DoubleDQN(DQN):
         actions and the error of the centred values (the action gaps, which alone decide the
         greedy action); ``advantage_weight`` weighs the second part (1: plain mean squared
         error).
+        ``margin_weight`` adds a large-margin ranking term (DQfD's supervised margin loss,
+        Hester et al. 2018, with a margin proportional to the target's own gap): for every
+        action a with target gap g = max(targets) − targets[a] > 0, the squared hinge
+        relu(Q[a] − Q[a*] + ``margin`` · g)² (a* the best target action, in output-scale
+        units), so the network's ranking keeps at least ``margin`` of every true gap and only
+        true ties can swap: ordering errors at a near-tie are what make a greedy policy loop.
         ``prepare=False`` skips setting the training mode and the scheduled learning rate
         (for the second and later of consecutive calls). Returns the loss."""
         if getattr(self, "_logger", None) is None:  # set by learn() or set_logger()
@@ -137,6 +144,13 @@ class DoubleDQN(DQN):
         error = (q_values - targets) if scale is None else (q_values - targets) / scale
         mean = error.mean(dim=1, keepdim=True)
         loss = mean.square().mean() + advantage_weight * (error - mean).square().mean()
+        if margin_weight:
+            best = targets.argmax(dim=1, keepdim=True)
+            gap = targets.gather(1, best) - targets
+            q_gap = q_values - q_values.gather(1, best)
+            if scale is not None:
+                gap, q_gap = gap / scale, q_gap / scale
+            loss = loss + margin_weight * th.relu(q_gap + margin * gap).square().mean()
         self.policy.optimizer.zero_grad()
         loss.backward()
         th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)

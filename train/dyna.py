@@ -147,6 +147,12 @@ class DynaConfig:
     advantage_weight: float = 1.0
     """Weight of the action-gap part of the squared error (``DoubleDQN.fit_q_values``;
     1 = plain mean squared error over the 12 actions)."""
+    margin_weight: float = 0.0
+    """Weight of the large-margin ranking term of ``DoubleDQN.fit_q_values`` (each action's
+    Q-value kept below the best target action's by at least ``margin`` × its target gap);
+    0 = none."""
+    margin: float = 0.5
+    """Share of each target gap the ranking term keeps (in (0, 1])."""
     cycle_weight: float = 100.0
     """Sampling weight of the states on the cycle itself of such a rollout (the states it
     visits twice): where the greedy action points back."""
@@ -208,6 +214,9 @@ class DynaConfig:
         self.train_config()  # validates the DDQN part
 
     def _check_onpolicy(self) -> None:
+        if not self.margin_weight >= 0 or not 0 < self.margin <= 1:
+            raise ValueError(f"dyna config margin_weight must be >= 0 and margin in (0, 1], "
+                             f"got {self.margin_weight!r}, {self.margin!r}")
         if not 0 <= self.ema_tau <= 1 or (self.ema_tau and self.targets != "all"):
             raise ValueError(f"dyna config ema_tau must be in [0, 1] (and 0 unless targets = "
                              f"'all'), got {self.ema_tau!r}")
@@ -784,7 +793,9 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
             targets = th.as_tensor(experience.all_action_targets(point, band),
                                    dtype=th.float32)
             losses.append(model.fit_q_values(obs, targets, prepare=k == 0,
-                                             advantage_weight=config.advantage_weight))
+                                             advantage_weight=config.advantage_weight,
+                                             margin_weight=config.margin_weight,
+                                             margin=config.margin))
             if config.ema_tau:  # a running mean until 1 / ema_tau updates, then the EMA
                 polyak_update(model.q_net.parameters(), model.q_net_target.parameters(),
                               max(config.ema_tau, 1.0 / model._n_updates))

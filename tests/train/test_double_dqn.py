@@ -266,3 +266,32 @@ def test_blocked_moves_are_never_greedy_with_the_mask():
 
     with pytest.raises(ValueError, match="needs the position"):
         _policy_kwargs(config.replace(obs_features=["band", "rate"]))
+
+
+def test_fit_q_values_margin_term_is_the_gap_scaled_hinge():
+    import torch as th
+
+    from train.bridge import make_vec_env
+    from train.config import TrainConfig
+    from train.run import _build_model, make_env_fn
+
+    config = TrainConfig.from_dict({"name": "x", "scenario": "tiny", "dueling": True,
+                                    "q_offset": -5.0, "q_scale": 2.0, "net_arch": [16, 16]})
+    venv = make_vec_env(make_env_fn(config), n_copies=1, seed=0)
+    plain, ranked = _build_model(config, venv), _build_model(config, venv)
+    obs = th.rand(8, venv.observation_space.shape[0])
+    with th.no_grad():
+        q = plain.q_net(obs).numpy()
+        th.testing.assert_close(ranked.q_net(obs), plain.q_net(obs))
+    target = q + np.random.default_rng(0).normal(0.0, 3.0, size=q.shape).astype(np.float32)
+    best = target.argmax(axis=1)[:, None]
+    gap = (np.take_along_axis(target, best, 1) - target) / 2.0  # in q_scale units
+    q_gap = (q - np.take_along_axis(q, best, 1)) / 2.0
+    hinge = np.maximum(q_gap + 0.3 * gap, 0.0) ** 2
+    assert hinge.sum() > 0  # some rankings are violated
+    base = plain.fit_q_values(obs, th.as_tensor(target))
+    with_margin = ranked.fit_q_values(obs, th.as_tensor(target), margin_weight=4.0, margin=0.3)
+    np.testing.assert_allclose(with_margin - base, 4.0 * hinge.mean(), rtol=1e-4)
+    # satisfied rankings (Q equal to the targets) add nothing
+    exact = plain.q_net(obs).detach()
+    assert plain.fit_q_values(obs, exact, margin_weight=4.0) < 1e-10

@@ -119,6 +119,10 @@ def test_dyna_config_validation():
         DynaConfig(flight_eps=1.5)
     with pytest.raises(ValueError, match="unknown train config field"):
         DynaConfig(ddqn={"nope": 1})
+    with pytest.raises(ValueError, match="margin_weight must be >= 0 and margin in"):
+        DynaConfig(margin=0.0)
+    with pytest.raises(ValueError, match="visit_power"):
+        DynaConfig(visit_power=2.0)
     with pytest.raises(ValueError, match="repair_every must divide onpolicy_every"):
         DynaConfig(onpolicy_every=1000, repair_every=300)
     with pytest.raises(ValueError, match="repair_every must be an integer >= 0"):
