@@ -43,8 +43,16 @@ The learner alternates three things, all seeded from ``seed`` (same seed, same r
    by Polyak averaging (``tau`` per update).
 
 What is evaluated is the Q-network's greedy policy in the env (``eval.csv``: greedy arrival,
-% failures, return on the evaluation seeds), as for every other run; the plan's own greedy
-policy is evaluated beside it (``plan_*`` columns) as a diagnostic.
+% failures, return on the evaluation seeds), as for every other run — with ``ema_tau`` the
+Polyak average of the trained network, which is also what ``model.zip`` holds; the plan's own
+greedy policy is evaluated beside it (``plan_*`` columns) as a diagnostic. Further knobs
+against the greedy network's loops at near-ties: ``visit_power`` (on-policy states weighted
+by how many rollouts pass them), ``margin_weight`` (a ranking term in the fit),
+``repair_every`` and ``hard_fraction`` (more refreshes while it loops, a memory of its cycle
+states). ``onpolicy.csv`` logs every on-policy refresh: the trained network's model arrival,
+its cycle states and their median distance to the goal, and (``ema_tau``) the run policy's
+own model arrival (``policy_model_arrival``, 4 096 starts), so loops between two evaluations
+are seen too.
 
 The planner is ``multiuav.optimum.plan_smart`` (or any callable with its signature and a
 result with ``value`` and ``action`` (2, P)). Runs do not resume: an interrupted run is
