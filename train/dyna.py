@@ -51,8 +51,8 @@ by how many rollouts pass them), ``margin_weight`` (a ranking term in the fit),
 ``repair_every`` and ``hard_fraction`` (more refreshes while it loops, a memory of its cycle
 states). ``onpolicy.csv`` logs every on-policy refresh: the trained network's model arrival,
 its cycle states and their median distance to the goal, and (``ema_tau``) the run policy's
-own model arrival (``policy_model_arrival``, 4 096 starts), so loops between two evaluations
-are seen too.
+own model arrival (``policy_model_arrival``, ``watch_starts`` starts), so loops between two
+evaluations are seen too.
 
 The planner is ``multiuav.optimum.plan_smart`` (or any callable with its signature and a
 result with ``value`` and ``action`` (2, P)). Runs do not resume: an interrupted run is
@@ -131,6 +131,10 @@ class DynaConfig:
     """Gradient steps between two refreshes of those on-policy states."""
     onpolicy_starts: int = 4_096
     """Starts (drawn from the flights' observed starts) of each on-policy refresh."""
+    watch_starts: int = 1_024
+    """With ``ema_tau``: starts of the diagnostic rollout of the run's policy at every
+    on-policy refresh (``policy_model_arrival``); 0 = none. Its time grows with the starts:
+    4 096 cost as much as the refresh itself (a few seconds each)."""
     repair_every: int = 0
     """Once the greedy network has arrived (model arrival ≥ 0.99 at a refresh): gradient
     steps between two on-policy refreshes while the last refresh found loops (its model
@@ -209,7 +213,7 @@ class DynaConfig:
         if not 0 < self.tau <= 1:
             raise ValueError(f"dyna config tau must be in (0, 1], got {self.tau!r}")
 
-        for name in ("rollout_steps", "polish_updates", "repair_every"):
+        for name in ("rollout_steps", "polish_updates", "repair_every", "watch_starts"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"dyna config {name} must be an integer >= 0, got {value!r}")
@@ -524,12 +528,12 @@ class _ModelExperience:
         destination (:meth:`_BandModel.targets`)."""
         return self.model.targets(self, point, state)
 
-    def _rollouts(self, greedy: Callable, rng: np.random.Generator):
-        """Fly ``greedy`` from ``onpolicy_starts`` observed starts (drawn with ``rng``) in the
-        learned model for up to K moves: the visited points, model states and rollout index
-        per step, and which rollouts did not arrive."""
+    def _rollouts(self, greedy: Callable, rng: np.random.Generator, n: int | None = None):
+        """Fly ``greedy`` from ``n`` (default ``onpolicy_starts``) observed starts (drawn
+        with ``rng``) in the learned model for up to K moves: the visited points, model
+        states and rollout index per step, and which rollouts did not arrive."""
         f = self.flights
-        point = rng.choice(self.starts, size=self.config.onpolicy_starts)
+        point = rng.choice(self.starts, size=n or self.config.onpolicy_starts)
         state = np.full(len(point), self.model.start_state, dtype=np.int64)
         live = np.arange(len(point))
         seen_p, seen_s, seen_r = [], [], []
@@ -545,10 +549,10 @@ class _ModelExperience:
         looped[live] = True
         return seen_p, seen_s, seen_r, looped
 
-    def model_arrival(self, greedy: Callable, rng: np.random.Generator) -> float:
-        """Share of ``onpolicy_starts`` rollouts of ``greedy`` in the learned model that
-        arrive within K moves (a diagnostic: draws from ``rng``, changes nothing)."""
-        return 1.0 - float(self._rollouts(greedy, rng)[3].mean())
+    def model_arrival(self, greedy: Callable, rng: np.random.Generator, n: int) -> float:
+        """Share of ``n`` rollouts of ``greedy`` in the learned model that arrive within K
+        moves (a diagnostic: draws from ``rng``, changes nothing)."""
+        return 1.0 - float(self._rollouts(greedy, rng, n)[3].mean())
 
     def refresh_onpolicy(self, greedy: Callable) -> None:
         """Fly ``greedy(point, state) -> actions`` from ``onpolicy_starts`` observed starts
@@ -769,10 +773,10 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
 
     def policy_model_arrival() -> float:
         # the run's policy (the Polyak average) flown in the model; nan without one
-        if not config.ema_tau:
+        if not config.ema_tau or not config.watch_starts:
             return float("nan")
         return experience.model_arrival(
-            lambda p, b: greedy(p, b, model.q_net_target), diagnostic_rng)
+            lambda p, b: greedy(p, b, model.q_net_target), diagnostic_rng, config.watch_starts)
 
     def set_output_scale():
         # the first plan on measured data: Q-values are of the order of its returns
