@@ -32,6 +32,7 @@ import argparse
 import statistics
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # train/ lives beside the package
@@ -155,6 +156,12 @@ def _measure_dyna_run(config_name: str) -> tuple[float, float, float, float]:
             float(row["failure_pct"]))
 
 
+def _medians(measure, repeats: int) -> list[float]:
+    """Per returned quantity, the median over ``repeats`` calls of ``measure()``."""
+    runs = [measure() for _ in range(repeats)]
+    return [statistics.median(r[i] for r in runs) for i in range(len(runs[0]))]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=30_000)
@@ -170,18 +177,16 @@ def main() -> None:
     today = None
     for group in args.cases:
         if group == "dyna":
-            runs = [_measure_dyna(args.dyna_measurements) for _ in range(args.repeats)]
-            rate, updates, flights, learn = (statistics.median(r[i] for r in runs)
-                                             for i in range(4))
+            rate, updates, flights, learn = _medians(
+                partial(_measure_dyna, args.dyna_measurements), args.repeats)
             ratio = f"  = {rate / today:.1f}x today's N=1" if today else ""
             print(f"  {'N=1 Dyna DDQN, 8192 flights':26s} {rate:8,.0f} slot-steps/s "
                   f"{updates:6,.0f} gradient updates/s ({args.dyna_measurements:,} "
                   f"measurements)  flights {flights:4.0%}  updates {learn:4.0%}{ratio}")
             continue
         if group == "dyna-run":
-            runs = [_measure_dyna_run(args.dyna_config) for _ in range(args.repeats)]
-            rate, seconds, arrival, fail = (statistics.median(r[i] for r in runs)
-                                            for i in range(4))
+            rate, seconds, arrival, fail = _medians(partial(_measure_dyna_run, args.dyna_config),
+                                                    args.repeats)
             ratio = f"  = {rate / today:.1f}x today's N=1" if today else ""
             print(f"  {'N=1 Dyna DDQN, whole run':26s} {rate:8,.0f} slot-steps/s over "
                   f"{seconds:,.0f} s ({args.dyna_config}: evaluations, replans, polishing "
@@ -190,8 +195,7 @@ def main() -> None:
             continue
         for label, config in CASES[group].items():
             steps = max(args.steps, 20 * config.n_copies * config.n_uavs)
-            runs = [_measure(config, steps) for _ in range(args.repeats)]
-            rate, updates, env, learn = (statistics.median(r[i] for r in runs) for i in range(4))
+            rate, updates, env, learn = _medians(partial(_measure, config, steps), args.repeats)
             if group == "today" and config.n_uavs == 1:
                 today = rate
             per_update = config.train_freq * config.n_copies * config.n_uavs
