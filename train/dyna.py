@@ -217,7 +217,7 @@ class DynaConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise ValueError(f"dyna config {name} must be an integer >= 0, got {value!r}")
-        self._check_onpolicy()
+        self._check_learning()
         if self.rollout_steps == 0 and self.train_config().gamma != 1:
             raise ValueError("dyna config rollout_steps = 0 (to the destination) needs "
                              "ddqn.gamma = 1")
@@ -225,7 +225,7 @@ class DynaConfig:
             raise ValueError(f"dyna config prior_weight must be >= 0, got {self.prior_weight!r}")
         self.train_config()  # validates the DDQN part
 
-    def _check_onpolicy(self) -> None:
+    def _check_learning(self) -> None:
         if not self.margin_weight >= 0 or not 0 < self.margin <= 1:
             raise ValueError(f"dyna config margin_weight must be >= 0 and margin in (0, 1], "
                              f"got {self.margin_weight!r}, {self.margin!r}")
@@ -510,8 +510,7 @@ class _ModelExperience:
         self.onpolicy_arrival = float("nan")
         self.hard = np.zeros(0, dtype=np.int64)  # keys point * S + state found on a cycle
         self.arrived = False  # a refresh has seen model arrival >= 0.99
-        self.refreshes: list[tuple[int, float, int]] = []  # (cycle states, arrival, hard)
-        self.cycle_distance = float("nan")  # median lattice distance of those to the goal
+        self.last_refresh: dict = {}  # what the last refresh found (onpolicy.csv columns)
 
     def add_starts(self, points: np.ndarray) -> None:
         self.is_start[points] = True
@@ -580,9 +579,12 @@ class _ModelExperience:
         self.arrived = self.arrived or self.onpolicy_arrival >= 0.99
         if self.config.hard_fraction and self.arrived:
             self.hard = np.union1d(self.hard, cycle_keys)
-        self.refreshes.append((len(cycle_keys), self.onpolicy_arrival, len(self.hard)))
-        self.cycle_distance = (float(np.median(self.distance[cycle_keys // n_states]))
-                               if len(cycle_keys) else float("nan"))
+        self.last_refresh = {
+            "cycle_states": len(cycle_keys), "model_arrival": self.onpolicy_arrival,
+            "hard_states": len(self.hard),
+            # median lattice distance of the cycle states to the goal
+            "cycle_distance": (float(np.median(self.distance[cycle_keys // n_states]))
+                               if len(cycle_keys) else float("nan"))}
 
     def sample_states(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """``n`` (point, model state) pairs: ``onpolicy_fraction`` of them from the on-policy
@@ -797,9 +799,9 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
                      and experience.onpolicy_arrival < 1 else config.onpolicy_every)
             if experience.onpolicy is None or model._n_updates % every == 0:
                 experience.refresh_onpolicy(greedy)
-                refresh_log.append((model._n_updates, done_steps,
-                                    *experience.refreshes[-1], policy_model_arrival(),
-                                    experience.cycle_distance))
+                refresh_log.append({"gradient_steps": model._n_updates,
+                                    "timesteps": done_steps, **experience.last_refresh,
+                                    "policy_model_arrival": policy_model_arrival()})
             point, band = experience.sample_states(tc.batch_size)
             obs = th.as_tensor(experience.encode(point, band))
             targets = th.as_tensor(experience.all_action_targets(point, band),
@@ -859,16 +861,17 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
             return max(1.0 - model._n_updates / max(total_updates, 1), 0.0)
         return max(1.0 - done_steps / config.measurements, 0.0)
 
-    refresh_log: list[tuple] = []
+    refresh_log: list[dict] = []  # every on-policy refresh of training: when, what it found
 
-    def write_refreshes() -> None:
-        # every on-policy refresh of training: when, and what the greedy network did then
+    def save_progress() -> None:
+        # eval.csv, onpolicy.csv and model.zip (the run's policy) after an evaluation
+        write_eval_csv(run_dir / "eval.csv", history)
         if all_targets:
-            lines = ["gradient_steps,timesteps,cycle_states,model_arrival,hard_states,"
-                     "policy_model_arrival,cycle_distance"]
-            lines += [f"{u},{t},{c},{a:.6f},{h},{pa:.6f},{d}"
-                      for u, t, c, a, h, pa, d in refresh_log]
-            atomic_write_text(run_dir / "onpolicy.csv", "\n".join(lines) + "\n")
+            write_eval_csv(run_dir / "onpolicy.csv", refresh_log, (
+                "gradient_steps", "timesteps", "cycle_states", "model_arrival", "hard_states",
+                "policy_model_arrival", "cycle_distance"))
+        with run_policy():
+            atomic_write(run_dir / "model.zip", model.save)
 
     seeds = range(tc.eval_seed_base, tc.eval_seed_base + tc.n_eval_episodes)
     history: list[dict] = []
@@ -911,10 +914,7 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
             next_eval += config.eval_every
             row = evaluate_row(done_steps)
             history.append(row)
-            write_eval_csv(run_dir / "eval.csv", history)
-            write_refreshes()
-            with run_policy():
-                atomic_write(run_dir / "model.zip", model.save)
+            save_progress()
             if bar is not None:
                 bar.set_postfix(arrival=f"{row['arrival_rate']:.2f}",
                                 fail=f"{row['failure_pct']:.1f}%")
@@ -928,10 +928,7 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
             model._current_progress_remaining = progress_left(done_steps)
             learn(min(config.updates_per_step, config.polish_updates - start))
         history.append(evaluate_row(done_steps))
-        write_eval_csv(run_dir / "eval.csv", history)
-        write_refreshes()
-        with run_policy():
-            atomic_write(run_dir / "model.zip", model.save)
+        save_progress()
 
     def save_map(tmp: str) -> None:
         # the map's second statistic under its meaning (optimal: the oracle's switches)

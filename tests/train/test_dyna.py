@@ -285,13 +285,13 @@ def test_cycle_states_are_remembered_once_the_network_has_arrived(tiny):
     hover = lambda p, b: np.zeros(len(p), dtype=np.int64)  # noqa: E731 - +x forever: loops
     exp.refresh_onpolicy(hover)  # loops before the network has ever arrived: not remembered
     assert not exp.arrived and len(exp.hard) == 0
-    assert exp.refreshes[-1][0] > 0  # it did find cycle states
+    assert exp.last_refresh["cycle_states"] > 0  # it did find cycle states
     plan = exp.plan
     exp.refresh_onpolicy(lambda p, b: plan[b, p])
     assert exp.arrived and len(exp.hard) == 0
     exp.refresh_onpolicy(hover)
     hard = exp.hard
-    assert len(hard) == exp.refreshes[-1][0] == exp.refreshes[-1][2] > 0
+    assert len(hard) == exp.last_refresh["cycle_states"] == exp.last_refresh["hard_states"] > 0
     point = hard // exp.model.n_states
     assert (f.next_point[point, 0] == point).all()  # the +x hovers, the cycle of every rollout
     exp.refresh_onpolicy(lambda p, b: plan[b, p])  # arrives again: the memory stays
