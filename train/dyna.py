@@ -536,9 +536,16 @@ class _ModelExperience:
         state = np.full(len(point), self.model.start_state, dtype=np.int64)
         live = np.arange(len(point))
         seen_p, seen_s, seen_r = [], [], []
+        # greedy is a function of (point, state): ask it once per distinct pair, since the
+        # rollouts' paths merge (the same actions as asking at every visit, for less)
+        memo = np.full(self.model.n_states * f.n_points, -1, dtype=np.int64)
         for _ in range(f.max_moves):
             seen_p.append(point[live]), seen_s.append(state[live]), seen_r.append(live)
-            action = greedy(point[live], state[live])
+            key = state[live] * f.n_points + point[live]
+            new = np.unique(key[memo[key] < 0])
+            if new.size:
+                memo[new] = greedy(new % f.n_points, new // f.n_points)
+            action = memo[key]
             point[live], state[live] = self.model.model_step(self, point[live], state[live],
                                                              action, rng)
             live = live[point[live] != f.dest_point]
@@ -702,7 +709,7 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
 
     from multiuav.envs.codec import default_features
     from train.bridge import make_vec_env
-    from train.run import _build_model, evaluate_greedy, make_env_fn
+    from train.run import _build_model, env_kwargs, evaluate_greedy_batched, make_env_fn
 
     tc = config.train_config()
     if tc.band_policy not in BAND_MODELS or tc.n_uavs != 1:
@@ -722,6 +729,7 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
     atomic_write_text(run_dir / "dyna.json", json.dumps(config.to_dict(), indent=1))
     atomic_write_text(run_dir / "config.json", json.dumps(tc.to_dict(), indent=1))
     env_fn = make_env_fn(tc)
+    eval_kwargs = env_kwargs(tc)  # the evaluations' env, batched (train.run)
     env = env_fn()
     scenario = env.scenario
     features = features or default_features(scenario, tc.band_policy)
@@ -829,13 +837,13 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
 
     def evaluate_row(done_steps: int) -> dict:
         with run_policy():
-            result = evaluate_greedy(model, env_fn, seeds)
+            result = evaluate_greedy_batched(model, eval_kwargs, seeds)
         row = {"timesteps": done_steps, **result.as_dict()}
         row["polished"] = float(model._n_updates >= total_updates and config.polish_updates > 0)
         if config.eval_plan:
             policy = plan_policy(scenario, experience.value, experience.plan,
                                  flights.dest_point, tc.band_policy, features)
-            plan_result = evaluate_greedy(policy, env_fn, seeds)
+            plan_result = evaluate_greedy_batched(policy, eval_kwargs, seeds)
             row.update({f"plan_{k}": v for k, v in plan_result.as_dict().items()
                         if k in ("arrival_rate", "failure_pct", "episode_return")})
         row["seen_fraction"] = float((radio.count > 0).mean())

@@ -37,8 +37,8 @@ from multiuav.fileio import atomic_write_text
 from train.checkpoint import read_eval_csv, write_eval_csv
 from train.config import TrainConfig
 
-__all__ = ["EvalResult", "TrainingInterrupted", "env_kwargs", "evaluate_greedy", "make_env_fn",
-           "run_directory", "summary", "train"]
+__all__ = ["EvalResult", "TrainingInterrupted", "env_kwargs", "evaluate_greedy",
+           "evaluate_greedy_batched", "make_env_fn", "run_directory", "summary", "train"]
 
 
 def env_kwargs(config: TrainConfig) -> dict:
@@ -96,6 +96,41 @@ def evaluate_greedy(policy, env_fn, seeds) -> EvalResult:
         episode_return=float(np.mean([r.episode_return for r in records])),
         n_agent_episodes=n,
     )
+
+
+def evaluate_greedy_batched(policy, kwargs: dict, seeds) -> EvalResult:
+    """:func:`evaluate_greedy`'s numbers for the env ``multiuav.parallel_env(**kwargs)``
+    (:func:`env_kwargs`), with every seed's episode in one row of a ``multiuav.vector_env``
+    batch: row b replays the ParallelEnv episode of seed b bit for bit, so the result is the
+    same, for one ``predict`` per step of the batch instead of one per step of each episode."""
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("evaluate_greedy_batched: no seeds")
+    env = multiuav.vector_env(num_envs=len(seeds), **kwargs)
+    obs, _ = env.reset(seed=seeds)
+    b, n = len(seeds), env.n_uavs
+    running = np.ones(b, dtype=bool)  # rows still in their first episode
+    ret = np.zeros((b, n))
+    steps = np.zeros((b, n), dtype=np.int64)
+    failures, switches = np.zeros((b, n)), np.zeros((b, n))
+    arrived = np.zeros((b, n), dtype=bool)
+    while running.any():
+        actions, _ = policy.predict(obs.reshape(b * n, -1), deterministic=True)
+        obs, rewards, _, _, infos = env.step(np.asarray(actions, dtype=np.int64).reshape(b, n))
+        live = running[:, None] & infos["active"]
+        ret += np.where(live, rewards, 0.0)
+        steps += live
+        ended = running & infos["_final_obs"]
+        failures[ended] = infos["n_failures"][ended]
+        switches[ended] = infos["n_switches"][ended]
+        arrived[ended] = infos["arrived"][ended]
+        running &= ~ended
+    env.close()
+    return EvalResult(
+        arrival_rate=float(arrived.mean()),
+        failure_pct=100.0 * float(failures.sum()) / max(int(steps.sum()), 1),
+        switches=float(switches.mean()), mean_steps=float(steps.mean()),
+        episode_return=float(ret.mean()), n_agent_episodes=b * n)
 
 
 # --------------------------------------------------------------------------- files
@@ -408,7 +443,7 @@ class _Loop:
             self.logger.record("rollout/failure_pct",
                                100.0 * sum(e["failures"] for e in eps) / max(n, 1))
             self.logger.record("rollout/switches", float(np.mean([e["switches"] for e in eps])))
-        result = evaluate_greedy(model, self.env_fn, self.seeds)
+        result = evaluate_greedy_batched(model, env_kwargs(self.config), self.seeds)
         row = {"timesteps": steps, **result.as_dict(), "wall_s": self.wall(),
                "exploration_rate": model.exploration_rate}
         self.history.append(row)

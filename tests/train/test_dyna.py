@@ -483,6 +483,46 @@ def test_model_rollouts_of_the_plan_arrive_and_the_plan_flies_in_the_env(tiny, p
     assert result.arrival_rate == 1.0
 
 
+@pytest.mark.parametrize("policy", ["smart", "blind"])
+def test_model_rollouts_ask_the_policy_once_per_distinct_state(tiny, policy):
+    # the rollouts memoise greedy(point, state): the same flights as asking it at every
+    # visit (a reference loop below, on the same random numbers), with one question per
+    # distinct (point, state) pair
+    exp = _experience(tiny, 0) if policy == "smart" else _policy_experience(tiny, policy)[0]
+    f, model = exp.flights, exp.model
+    exp.add_starts(f.point)
+    rng = np.random.default_rng(3)
+    table = np.where(rng.random(f.n_points) < 0.05,  # a random action at 5 % of the points,
+                     rng.integers(model.n_actions, size=(model.n_states, f.n_points)),
+                     exp.plan)  # the plan elsewhere: some rollouts arrive, some loop
+    asked = []
+
+    def greedy(point, state):
+        asked.append(len(point))
+        return table[state, point]
+
+    seen_p, seen_s, _, looped = exp._rollouts(greedy, np.random.default_rng(9), 256)
+    rng = np.random.default_rng(9)  # the reference: greedy asked at every visit
+    point = rng.choice(exp.starts, size=256)
+    state = np.full(256, model.start_state, dtype=np.int64)
+    live = np.arange(256)
+    ref_p, ref_s = [], []
+    for _ in range(f.max_moves):
+        ref_p.append(point[live].copy()), ref_s.append(state[live].copy())
+        point[live], state[live] = model.model_step(exp, point[live], state[live],
+                                                    table[state[live], point[live]], rng)
+        live = live[point[live] != f.dest_point]
+        if live.size == 0:
+            break
+    assert len(seen_p) == len(ref_p)
+    for a, b in zip(seen_p + seen_s, ref_p + ref_s, strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(looped, np.isin(np.arange(256), live))
+    assert 0 < looped.sum() < 256
+    distinct = np.unique(np.concatenate(seen_s) * f.n_points + np.concatenate(seen_p))
+    assert sum(asked) == len(distinct) < sum(len(p) for p in seen_p)
+
+
 def test_oracle_map_averages_to_the_exact_oracle_costs(tiny):
     from train.dyna import BAND_MODELS
 

@@ -8,10 +8,11 @@ import json
 import numpy as np
 import pytest
 
+from multiuav.policies.scripted import ShortestPathPolicy
 from train.__main__ import main
 from train.config import TrainConfig
 from train.policy import RandomPolicy, TrainedPolicy
-from train.run import evaluate_greedy, make_env_fn, train
+from train.run import env_kwargs, evaluate_greedy, evaluate_greedy_batched, make_env_fn, train
 
 QUICK = {"scenario": "tiny", "total_timesteps": 3_000, "learning_starts": 500,
          "eval_every": 1_000, "n_eval_episodes": 3, "n_copies": 2, "buffer_size": 5_000}
@@ -122,6 +123,34 @@ def test_evaluate_greedy_counts_every_agent_episode():
     result = evaluate_greedy(RandomPolicy(12, seed=0), env_fn, range(3))
     assert result.n_agent_episodes == 6
     assert 0 <= result.arrival_rate <= 1 and 0 <= result.failure_pct <= 100
+
+
+class _ObsHashPolicy:
+    """A deterministic function of the observation that wanders (never arrives)."""
+
+    def __init__(self, n_actions: int) -> None:
+        self.n = n_actions
+
+    def predict(self, obs, deterministic=True):
+        return (np.abs(obs).sum(axis=1) * 997).astype(np.int64) % self.n, None
+
+
+@pytest.mark.parametrize("n_uavs,band_policy", [(1, "smart"), (2, "blind"), (3, "optimal")])
+def test_batched_greedy_evaluation_equals_the_episode_by_episode_one(n_uavs, band_policy):
+    config = quick(n_uavs=n_uavs, band_policy=band_policy)
+    env = make_env_fn(config)()
+    seeds = range(100, 112)
+    policies = [_ObsHashPolicy(env.action_space(env.possible_agents[0]).n),
+                ShortestPathPolicy(env.scenario, env.obs_codec.features)]
+    for policy in policies:  # episodes of one length (truncated) and of many (arrived)
+        one = evaluate_greedy(policy, make_env_fn(config), seeds)
+        batched = evaluate_greedy_batched(policy, env_kwargs(config), seeds)
+        assert batched.n_agent_episodes == one.n_agent_episodes == 12 * n_uavs
+        for key, value in one.as_dict().items():
+            assert batched.as_dict()[key] == pytest.approx(value, rel=1e-12), key
+    assert evaluate_greedy(policies[1], make_env_fn(config), seeds).arrival_rate > 0.5
+    with pytest.raises(ValueError, match="no seeds"):
+        evaluate_greedy_batched(policies[1], env_kwargs(config), [])
 
 
 def test_learning_curve_plot(tmp_path):
