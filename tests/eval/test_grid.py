@@ -179,7 +179,7 @@ def test_a_retried_training_cell_resumes_from_its_checkpoint(tmp_path, monkeypat
                          eval_every=400, n_eval_episodes=2, seed=1, net_arch=[16])
     cell = Cell("eval.tasks:train_eval", {"train": config.to_dict(), "method": "blind",
                                           "evals": [{"seeds": [2_000_000, 2]}]}, "resumable")
-    real = train.run.evaluate_greedy
+    real = train.run.evaluate_greedy_batched  # what the training loop evaluates with
     calls = []
 
     def flaky(*args, **kwargs):  # the first attempt dies after its first checkpoint
@@ -188,7 +188,7 @@ def test_a_retried_training_cell_resumes_from_its_checkpoint(tmp_path, monkeypat
             raise RuntimeError("killed")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(train.run, "evaluate_greedy", flaky)
+    monkeypatch.setattr(train.run, "evaluate_greedy_batched", flaky)
     (r,) = run_grid([cell], tmp_path, backend="serial", progress=False)
     assert r.status == "done" and r.attempts == 2
     rows = (r.directory / "eval.csv").read_text().splitlines()
