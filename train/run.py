@@ -295,7 +295,7 @@ def train(config: TrainConfig, runs_dir: str | os.PathLike = "runs", resume: boo
     run = RunDir(run_dir)
     run.lock()
     try:
-        return _train_locked(config, run, env_fn, scenario_json, resume, progress, force,
+        return _train_locked(config, run, scenario_json, resume, progress, force,
                              handle_sigint)
     finally:
         run.release()
@@ -306,7 +306,7 @@ def _say(progress: bool, text: str) -> None:
         print(text, file=sys.stderr)
 
 
-def _train_locked(config, run, env_fn, scenario_json, resume, progress, force, handle_sigint):
+def _train_locked(config, run, scenario_json, resume, progress, force, handle_sigint):
     import torch
 
     from train.double_dqn import DoubleDQN
@@ -364,7 +364,7 @@ def _train_locked(config, run, env_fn, scenario_json, resume, progress, force, h
         venv = make_train_vec_env(config)  # config.env_backend: supersuit bridge or batched
         model = _build_model(config, venv)
         history = []
-    loop = _Loop(config, run, model, env_fn, history, state, checkpoint)
+    loop = _Loop(config, run, model, history, state, checkpoint)
     previous = signal.getsignal(signal.SIGINT) if handle_sigint else None
     if handle_sigint:
         signal.signal(signal.SIGINT, loop.on_sigint)
@@ -397,8 +397,9 @@ class _Loop:
     as the uninterrupted run (writing a checkpoint draws no random numbers).
     """
 
-    def __init__(self, config, run, model, env_fn, history, state, checkpoint) -> None:
-        self.config, self.run, self.model, self.env_fn = config, run, model, env_fn
+    def __init__(self, config, run, model, history, state, checkpoint) -> None:
+        self.config, self.run, self.model = config, run, model
+        self.eval_kwargs = env_kwargs(config)  # the greedy evaluations' env (batched)
         self.history = history
         self.seeds = range(config.eval_seed_base, config.eval_seed_base + config.n_eval_episodes)
         self.episodes = deque(state.get("episodes", ()), maxlen=200)
@@ -443,7 +444,7 @@ class _Loop:
             self.logger.record("rollout/failure_pct",
                                100.0 * sum(e["failures"] for e in eps) / max(n, 1))
             self.logger.record("rollout/switches", float(np.mean([e["switches"] for e in eps])))
-        result = evaluate_greedy_batched(model, env_kwargs(self.config), self.seeds)
+        result = evaluate_greedy_batched(model, self.eval_kwargs, self.seeds)
         row = {"timesteps": steps, **result.as_dict(), "wall_s": self.wall(),
                "exploration_rate": model.exploration_rate}
         self.history.append(row)
