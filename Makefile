@@ -33,7 +33,7 @@ reproduce: $(STAMP)
 # The Dyna DDQN learners of the nine one-UAV tasks (smart / blind / optimal x T1 / T2 / T3),
 # one training seed each (DYNA_SEED, default 0; seed k > 0 writes results/dyna-seed<k>:
 # make reproduce-dyna DYNA_SEED=1), against their exact optima, and the paper's claims judged on them
-# (README "Training"; about 7-10 min per run on one core, 9 runs in a row). A finished run (its
+# (README "Training"; about 7-8 min per run on one core, 9 runs in a row). A finished run (its
 # radio_map_estimate.npz is written last) is kept; an unfinished one is started again.
 DYNA_SEED ?= 0
 DYNA_RUNS ?= results/dyna$(if $(filter-out 0,$(DYNA_SEED)),-seed$(DYNA_SEED))
