@@ -79,12 +79,10 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
     into ``out`` when given)."""
     from train.dyna import plan_policy
     from train.radio_model import Flights
-    from train.run import evaluate_greedy
+    from train.run import evaluate_greedy_batched
 
-    def env_fn():
-        return multiuav.parallel_env(scenario, band_policy="smart", threshold=threshold)
-
-    env = env_fn()
+    kwargs = {"scenario": scenario, "band_policy": "smart", "threshold": threshold}
+    env = multiuav.parallel_env(**kwargs)
     flights = Flights(env.scenario, n_flights, seed=seed, radio_map=env.sim.radio_map)
     learner = TabularDoubleQ(flights.n_points, gamma, alpha_power, q_init, seed=seed + 1)
     rng = np.random.default_rng([seed, 2])
@@ -105,7 +103,7 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
             next_eval += eval_every
             table = learner.policy_table()
             policy = plan_policy(env.scenario, np.zeros(table.shape), table, flights.dest_point)
-            result = evaluate_greedy(policy, env_fn, seeds)
+            result = evaluate_greedy_batched(policy, kwargs, seeds)
             rows.append({"timesteps": done_steps, **result.as_dict(),
                          "seen_fraction": float((learner.n.sum(axis=(0, 3)) > 0).mean()),
                          "wall_s": time.perf_counter() - started,
