@@ -86,7 +86,7 @@ class Flights:
         if k == 0:
             return
         dest = np.repeat(self.dest[None], k, axis=0)
-        pos = self.sim._draw_starts(self.rng, dest)
+        pos = self.sim.draw_starts(self.rng, dest)
         self.point[which] = pos @ self.sim._lattice_strides
         self.band[which] = self.initial_band
         self.pending[which] = False

@@ -29,8 +29,8 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from multiuav.config import Scenario
+from multiuav.sim import problem
 from multiuav.sim.band_rules import band_rule
-from multiuav.sim.core import MOVES
 
 __all__ = ["FEATURES", "ActionCodec", "ObservationCodec", "default_features"]
 
@@ -50,21 +50,13 @@ def default_features(scenario: Scenario, band_policy: str) -> tuple[str, ...]:
     return tuple(features)
 
 
-class ActionCodec:
-    """Discrete action <-> (move, switch): ``len(MOVES)`` moves × the rule's switch actions."""
+class ActionCodec(problem.ActionCodec):
+    """The action layout of a band rule (:class:`multiuav.sim.problem.ActionCodec`) with its
+    Gymnasium space, ``Discrete(n)``."""
 
     def __init__(self, band_policy: str) -> None:
-        self.n_moves = len(MOVES)
-        self.with_switch = band_rule(band_policy).switch_actions == 2
-        self.n = self.n_moves * band_rule(band_policy).switch_actions
+        super().__init__(band_rule(band_policy).switch_actions)
         self.space = spaces.Discrete(self.n)
-
-    def decode(self, actions: NDArray) -> tuple[NDArray, NDArray]:
-        """(N,) ints -> moves (N,), switch requests (N,) bool."""
-        return actions % self.n_moves, actions >= self.n_moves
-
-    def encode(self, move: int, switch: bool = False) -> int:
-        return int(move) + (self.n_moves if (switch and self.with_switch) else 0)
 
 
 class ObservationCodec:

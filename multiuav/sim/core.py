@@ -39,15 +39,12 @@ from multiuav.physics.scene import scene_of
 from multiuav.seeding import named_pcg64_states, named_rng
 from multiuav.sim.band_rules import BAND_RULES, BandRule, band_rule, oracle_band, switch_band
 from multiuav.sim.coupling import LinkEvaluation, evaluate
+from multiuav.sim.problem import MOVES, DecisionProblem, Lattice, LinkTables
 from multiuav.sim.reward import REWARD_TERMS, reward_terms, reward_weights
 
 __all__ = ["BAND_POLICIES", "MOVES", "BatchState", "SimState", "Simulator", "StepResult",
            "oracle_band"]
 
-#: Lattice steps of the six moves (MODEL §9): 0 +x, 1 −x, 2 +y, 3 −y, 4 up, 5 down.
-MOVES = np.array(
-    [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.int64
-)
 #: The registered band policies (:data:`multiuav.sim.band_rules.BAND_RULES`) at import.
 BAND_POLICIES: tuple[str, ...] = tuple(BAND_RULES)
 
@@ -170,32 +167,6 @@ def _false(n: int) -> NDArray:
     return out
 
 
-_MOVE_TABLES: dict[tuple[int, int, int], tuple[NDArray, NDArray]] = {}
-
-
-def _move_table(shape: tuple[int, int, int]) -> tuple[NDArray, NDArray]:
-    """Lattice coordinates (P, 3) of every flat index and the flat index after each of the six
-    moves (P, 6), equal to the start where the move would leave the lattice (MODEL §9)."""
-    shape = tuple(int(n) for n in shape)
-    if shape not in _MOVE_TABLES:
-        _MOVE_TABLES[shape] = _build_move_table(shape)
-    return _MOVE_TABLES[shape]
-
-
-def _build_move_table(shape: tuple[int, int, int]) -> tuple[NDArray, NDArray]:
-    coords = np.stack(np.meshgrid(*(np.arange(n) for n in shape), indexing="ij"), axis=-1)
-    coords = coords.reshape(-1, 3)
-    strides = np.array([shape[1] * shape[2], shape[2], 1])
-    target = coords[:, None, :] + MOVES[None, :, :]  # (P, 6, 3)
-    inside = np.all((target >= 0) & (target < np.array(shape)), axis=-1)
-    flat = target @ strides
-    own = np.arange(len(coords))[:, None]
-    table = np.where(inside, flat, own).astype(np.intp)
-    coords.setflags(write=False)
-    table.setflags(write=False)
-    return coords, table
-
-
 class Simulator:
     """N UAVs over one scenario with one band policy (MODEL §7–§10).
 
@@ -257,8 +228,11 @@ class Simulator:
         # Flat views of the radio map: one gather per quantity and step.
         rm = self.radio_map
         n_points = int(np.prod(rm.shape))
-        _nx, ny, nh = rm.shape
-        self._lattice_strides = np.array([ny * nh, nh, 1])
+        self.lattice = Lattice.of(scenario)
+        if self.lattice.shape != tuple(rm.shape):
+            raise ValueError(f"radio map shape {rm.shape} does not match the scenario's "
+                             f"lattice {self.lattice.shape}")
+        self._lattice_strides = self.lattice.strides
         self._serving_flat = rm.serving_cell.reshape(N_BANDS, n_points).astype(np.intp)
         self._interferer_flat, self._signal_flat = rm.point_powers(self.mask)  # views of:
         self._point_record = rm.point_record(self.mask)  # (P, 2, C + 1)
@@ -267,7 +241,7 @@ class Simulator:
         self._serving_los_flat = np.take_along_axis(
             self._los_flat[None], self._serving_flat[..., None] // self.n_sectors, -1)[..., 0]
         self._any_steered = any(b.beam == "steered" for b in scenario.bands)
-        self._coords, self._next_point = _move_table(rm.shape)
+        self._coords, self._next_point = self.lattice.coords, self.lattice.next_point
         self._next_point_flat = self._next_point.reshape(-1)
         self._n_points = n_points
         self._no_steering = (None, None)
@@ -276,6 +250,14 @@ class Simulator:
         self.step_m = scenario.area.step_m
         dest = scenario.episode.destination_m
         self.fixed_dest = None if dest is None else self.to_lattice(np.array(dest)[None])[0]
+        self.problem = DecisionProblem(scenario, band_policy, self.fixed_dest)
+        self.links = LinkTables(
+            serving_cell=self._serving_flat, signal=self._signal_flat,
+            interferer=self._interferer_flat, los=self._los_flat,
+            serving_los=self._serving_los_flat, noise_mw=self.noise_mw,
+            bandwidth_hz=self.bandwidth_hz, threshold_bps=self.threshold_bps, m_los=self.m_los,
+            m_nlos=self.m_nlos, n_sectors=self.n_sectors,
+            rate_cost_cap=float(scenario.reward.rate_cost_cap))
         self._reused_rngs: tuple[np.random.Generator, np.random.Generator] | None = None
 
     def __reduce__(self):
@@ -338,7 +320,7 @@ class Simulator:
             dest = rng.integers(0, self._shape_column, size=(3, n)).T
         for u, d in (destinations or {}).items():
             dest[u] = d
-        pos = self._draw_starts(rng, dest)
+        pos = self.draw_starts(rng, dest)
         for u, p in (starts or {}).items():
             pos[u] = p
         same = (pos == dest).all(axis=1)
@@ -480,7 +462,7 @@ class Simulator:
             fading.bit_generator.state = f
             yield starts, fading
 
-    def _draw_starts(self, rng: np.random.Generator, dest: NDArray) -> NDArray:
+    def draw_starts(self, rng: np.random.Generator, dest: NDArray) -> NDArray:
         """Uniform over lattice points at Manhattan distance [min, max] of the destination
         (horizontal), at a uniform height level (MODEL §9). Rejection sampling."""
         ep = self.scenario.episode

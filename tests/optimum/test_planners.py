@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from multiuav.optimum import plan_blind, plan_oracle, plan_smart
-from multiuav.sim.core import _build_move_table
+from multiuav.sim.problem import _move_table
 
 SHAPE = (3, 2, 1)  # 6 points; moves in z are always blocked (they stay and cost a step)
-COORDS, NEXT = _build_move_table(SHAPE)
+COORDS, NEXT = _move_table(SHAPE)
 P = len(COORDS)
 DEST = 5  # (2, 1, 0)
 
@@ -166,7 +166,7 @@ def test_bad_input_is_named():
 def test_the_lattice_fast_path_equals_the_gather(shape):
     from multiuav.optimum.planners import _best_move, _lattice_shape
 
-    _, nxt = _build_move_table(shape)
+    _, nxt = _move_table(shape)
     assert _lattice_shape(nxt) == shape
     arrive = np.random.default_rng(1).uniform(size=(2, len(nxt)))
     np.testing.assert_array_equal(_best_move(arrive, nxt, shape), _best_move(arrive, nxt))
@@ -178,7 +178,7 @@ def test_the_lattice_fast_path_equals_the_gather(shape):
 def test_argmin_fast_path_equals_the_gather():
     from multiuav.optimum.planners import _best_move_arg
 
-    _, nxt = _build_move_table((4, 3, 2))
+    _, nxt = _move_table((4, 3, 2))
     arrive = np.random.default_rng(2).integers(0, 3, size=(2, len(nxt))).astype(float)
     fast, slow = _best_move_arg(arrive, nxt, (4, 3, 2)), _best_move_arg(arrive, nxt, None)
     np.testing.assert_array_equal(fast[0], slow[0])
