@@ -65,8 +65,9 @@ bench: $(STAMP)
 API_MODULES := multiuav multiuav.config multiuav.scenarios multiuav.envs.parallel \
 	multiuav.envs.single multiuav.envs.codec multiuav.policies multiuav.sim.core \
 	multiuav.sim.reward multiuav.sim.coupling multiuav.physics.channel multiuav.physics.antenna \
-	multiuav.physics.city multiuav.physics.linkbudget multiuav.physics.radiomap \
-	multiuav.physics.scene multiuav.maps multiuav.seeding multiuav.fileio multiuav.extras
+	multiuav.physics.city multiuav.physics.los multiuav.physics.p1410 \
+	multiuav.physics.linkbudget multiuav.physics.radiomap multiuav.physics.scene multiuav.maps \
+	multiuav.seeding multiuav.fileio multiuav.extras
 docs: $(STAMP)
 	mkdir -p docs/api
 	cd docs/api && $(abspath $(PY)) -m pydoc -w $(API_MODULES)

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from multiuav.physics.city import P1410_PARAMETER_SETS, generate_p1410_city
+from multiuav.physics.p1410 import P1410_PARAMETER_SETS, generate_p1410_city
 
 AREA_M = 2000.0
 DU_XY_M = np.array(

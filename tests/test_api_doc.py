@@ -12,7 +12,8 @@ MODULES = ["multiuav", "multiuav.config", "multiuav.scenarios", "multiuav.envs",
            "multiuav.envs.parallel", "multiuav.envs.codec", "multiuav.envs.render",
            "multiuav.policies", "multiuav.sim", "multiuav.sim.reward", "multiuav.sim.coupling",
            "multiuav.physics.channel", "multiuav.physics.antenna", "multiuav.physics.city",
-           "multiuav.physics.linkbudget", "multiuav.physics.radiomap", "multiuav.physics.scene",
+           "multiuav.physics.los", "multiuav.physics.p1410", "multiuav.physics.linkbudget",
+           "multiuav.physics.radiomap", "multiuav.physics.scene",
            "multiuav.maps", "multiuav.seeding", "multiuav.fileio", "multiuav.extras",
            "multiuav.optimum", "multiuav.envs.vector", "multiuav.sim.core"]
 

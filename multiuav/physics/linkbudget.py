@@ -32,7 +32,6 @@ __all__ = [
     "LinkBudget",
     "band_mean_rsrp_dbm",
     "db_to_linear",
-    "interference_mask",
     "linear_to_db",
     "link_budget",
     "scenario_los",
@@ -87,16 +86,6 @@ def band_mean_rsrp_dbm(
     gain = array_gain_dbi(theta[..., None], phi, band.n_rows, band.n_cols, tilt, scan)
     rsrp = band.tx_power_dbm + gain - pl[..., None]
     return rsrp.reshape(*rsrp.shape[:-2], -1)
-
-
-def interference_mask(scenario: Scenario) -> NDArray:
-    """(C, C) bool: entry [k, j] is True when cell j interferes with a UAV served by cell k."""
-    net = scenario.network
-    du_of_cell = np.repeat(np.arange(net.n_dus), net.n_sectors)
-    mask = ~np.eye(net.n_cells, dtype=bool)
-    if net.interference_scope == "other_dus":
-        mask &= du_of_cell[:, None] != du_of_cell[None, :]
-    return mask
 
 
 def sinr_from_powers(

@@ -161,7 +161,7 @@ class RadioMap:
 
     def point_powers(self, mask: NDArray) -> tuple[NDArray, NDArray]:
         """Per lattice point and band, for the interference scope ``mask`` (C, C) bool
-        (``linkbudget.interference_mask``): every cell's mean RSRP masked to the interferers of
+        (``scene.interference_mask``): every cell's mean RSRP masked to the interferers of
         the point's serving cell (N_BANDS, P, C) mW, and the serving cell's RSRP (N_BANDS, P)
         mW; P = flat lattice points. Read-only, computed once per map and mask and kept on the
         map (so they live and die with it: every simulator of the map shares them)."""
@@ -236,6 +236,7 @@ def build_radio_map(scenario: Scenario, progress: bool = False) -> RadioMap:
 
     levels = range(n_h)
     if progress:
+        # Lazy: only a progress bar needs tqdm, and tqdm.auto probes for a notebook on import.
         from tqdm.auto import tqdm
 
         levels = tqdm(levels, desc="radio map", unit="height")

@@ -1,4 +1,5 @@
-"""From a :class:`~multiuav.config.Scenario` to the physical scene: DUs, sectors, lattice, city.
+"""From a :class:`~multiuav.config.Scenario` to the physical scene: DUs, sectors, interference
+scope, lattice, city.
 
 The only place that turns configuration into geometry, so every other physics module works on
 plain arrays.
@@ -16,7 +17,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.config import CityConfig, Scenario
-from multiuav.physics.city import City, generate_p1410_city
+from multiuav.physics.city import City
+from multiuav.physics.p1410 import generate_p1410_city
 from multiuav.seeding import named_rng
 
 __all__ = [
@@ -24,6 +26,7 @@ __all__ = [
     "build_city",
     "city_source_digest",
     "du_positions_m",
+    "interference_mask",
     "lattice_axes_m",
     "lattice_points_m",
     "scene_of",
@@ -58,6 +61,17 @@ def lattice_points_m(scenario: Scenario) -> NDArray:
     xs, ys, hs = lattice_axes_m(scenario)
     grid = np.meshgrid(xs, ys, hs, indexing="ij")
     return np.stack(grid, axis=-1)
+
+
+def interference_mask(scenario: Scenario) -> NDArray:
+    """(C, C) bool: entry [k, j] is True when cell j interferes with a UAV served by cell k
+    (MODEL §7; the scope of A9: all other cells, or the cells of other DUs only)."""
+    net = scenario.network
+    du_of_cell = np.repeat(np.arange(net.n_dus), net.n_sectors)
+    mask = ~np.eye(net.n_cells, dtype=bool)
+    if net.interference_scope == "other_dus":
+        mask &= du_of_cell[:, None] != du_of_cell[None, :]
+    return mask
 
 
 def build_city(scenario: Scenario) -> City:
@@ -138,8 +152,6 @@ class Scene:
     @cached_property
     def interference_mask(self) -> NDArray:
         """(C, C) bool: cell j interferes with a UAV served by cell k (MODEL §7, A9)."""
-        from multiuav.physics.linkbudget import interference_mask
-
         return _frozen(interference_mask(self.scenario))
 
     @cached_property

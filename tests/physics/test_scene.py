@@ -7,8 +7,13 @@ import pytest
 
 import multiuav
 from multiuav.physics import scene as scene_mod
-from multiuav.physics.linkbudget import interference_mask
-from multiuav.physics.scene import build_city, du_positions_m, scene_of, sector_azimuths_deg
+from multiuav.physics.scene import (
+    build_city,
+    du_positions_m,
+    interference_mask,
+    scene_of,
+    sector_azimuths_deg,
+)
 
 
 def test_one_scene_per_scenario_with_the_same_geometry():

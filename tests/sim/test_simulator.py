@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import multiuav
-from multiuav.physics.linkbudget import interference_mask
+from multiuav.physics.scene import interference_mask
 from multiuav.sim import MOVES, Simulator
 from multiuav.sim.band_rules import oracle_band
 
