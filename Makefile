@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv test run reproduce reproduce-dyna study maps lint bench docs clean-cache
+.PHONY: venv test run reproduce reproduce-dyna study maps lint imports bench docs clean-cache
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -17,10 +17,16 @@ venv: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check $(wildcard multiuav train eval tests benchmarks examples)
+	$(VENV)/bin/lint-imports --no-logo
 	$(PY) -m pytest -n 2 tests
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check $(wildcard multiuav train eval tests benchmarks examples)
+	$(VENV)/bin/lint-imports --no-logo
+
+# The import layers of pyproject.toml [tool.importlinter] (which package may import which).
+imports: $(STAMP)
+	$(VENV)/bin/lint-imports --no-logo
 
 # The quick reproduction (reduced budgets, a few minutes on 2 cores): every figure and table.
 run: $(STAMP)
