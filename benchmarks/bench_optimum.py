@@ -21,6 +21,7 @@ import time
 import numpy as np
 
 import multiuav
+from multiuav.evaluation import failure_pct
 from multiuav.optimum import get_step_costs, solve
 from multiuav.optimum.costs import DEFAULT_NODES
 from multiuav.optimum.solve import _plan, clear_memory_cache
@@ -46,8 +47,8 @@ def main() -> None:
     args = parser.parse_args()
     scenario = multiuav.get_scenario(args.scenario, {"threshold": args.threshold})
     sim = Simulator(scenario, 1, "smart")
-    dest = int(sim.fixed_dest @ sim._lattice_strides)
-    print(f"scenario {args.scenario} {args.threshold}: {sim._next_point.shape[0]:,} lattice "
+    dest = int(sim.fixed_dest @ sim.lattice.strides)
+    print(f"scenario {args.scenario} {args.threshold}: {sim.lattice.next_point.shape[0]:,} lattice "
           f"points x {sim.radio_map.n_cells} cells, {DEFAULT_NODES} quadrature nodes; "
           f"median of {args.repeats}")
     with tempfile.TemporaryDirectory() as cache:
@@ -58,7 +59,7 @@ def main() -> None:
         print(f"  step costs: cold build {cold:.1f} s, warm load {warm:.2f} s")
         for policy in ("smart", "blind", "optimal"):
             seconds = _median(lambda p=policy: _plan(p, "reward", scenario, costs,
-                                                     sim._next_point, dest), args.repeats)
+                                                     sim.lattice.next_point, dest), args.repeats)
             print(f"  planner {policy:<8} {seconds:.1f} s")
         for policy in ("smart", "blind", "optimal"):
             def whole(p=policy, d=None):
@@ -87,14 +88,17 @@ def _check_nodes(args, cache) -> None:
         scenario = multiuav.get_scenario(args.scenario, {"threshold": args.threshold})
         costs[nodes] = get_step_costs(scenario, nodes, cache_dir=cache)[0]
     a, b = runs[DEFAULT_NODES], runs[2 * DEFAULT_NODES]
+
+    def pct(records) -> float:
+        return failure_pct(sum(r.failures for r in records), sum(r.steps for r in records))
+
     change = bootstrap_diff(b, a, "failure_pct", n_boot=500)
     worst = max(float(np.abs(getattr(costs[DEFAULT_NODES], k)
                              - getattr(costs[2 * DEFAULT_NODES], k)).max())
                 for k in ("p_fail", "c_rate", "oracle_keep", "oracle_rate_cost"))
     verdict = "ok" if abs(change.value) < 0.3 else "TOO LARGE"
     print(f"  quadrature check ({args.episodes} episodes): smart optimum % failures "
-          f"{DEFAULT_NODES} nodes {sum(r.failures for r in a) / sum(r.steps for r in a):.2%}, "
-          f"{2 * DEFAULT_NODES} nodes {sum(r.failures for r in b) / sum(r.steps for r in b):.2%}"
+          f"{DEFAULT_NODES} nodes {pct(a):.2f}%, {2 * DEFAULT_NODES} nodes {pct(b):.2f}%"
           f"; change {change} points ({verdict}); max cost change {worst:.2e}")
 
 

@@ -32,6 +32,7 @@ import numpy as np
 import multiuav
 from eval.optimum import parse_overrides, summarise_optimum
 from eval.tasks import EVAL_SEED_BASE
+from multiuav.evaluation import failure_pct
 from multiuav.fileio import atomic_write_text
 from multiuav.optimum import OBJECTIVES
 from multiuav.optimum.costs import DEFAULT_NODES
@@ -47,7 +48,7 @@ def _mission(r: dict[str, np.ndarray]) -> float:
 
 #: summary key -> metric of the per-UAV records (each UAV's exact expectations)
 _METRICS = {
-    "failure_pct": lambda r: float(100.0 * r["failures"].sum() / r["steps"].sum()),
+    "failure_pct": lambda r: failure_pct(r["failures"], r["steps"]),
     "mission_steps": _mission,
     "arrival": lambda r: float(r["arrival"].mean()),
     "switches": lambda r: float(r["switches"].mean()),
@@ -101,7 +102,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed-base", type=int, default=EVAL_SEED_BASE,
                         help="first evaluation seed (default 2000000)")
     parser.add_argument("--policy", nargs="+", choices=REFERENCE_POLICIES,
-                        default=list(REFERENCE_POLICIES), help="band policies (default both)")
+                        default=list(REFERENCE_POLICIES), help="band policies (default all)")
     parser.add_argument("--objective", choices=OBJECTIVES, default="reward",
                         help="what the optimum minimises (default reward, the paper's)")
     parser.add_argument("--overrides", default="{}",

@@ -27,7 +27,6 @@ import numpy as np
 
 import multiuav
 from eval.metrics import bootstrap_ci
-from multiuav.config import BAND_NAMES
 from multiuav.evaluation import rollout
 from multiuav.optimum import OBJECTIVES, OPTIMUM_FEATURES, OPTIMUM_POLICIES, OptimumPolicy, solve
 from multiuav.optimum.costs import DEFAULT_NODES
@@ -67,8 +66,8 @@ def evaluate_optimum(scenario: str = "paper", policy: str = "smart", threshold: 
     for seed in seeds:  # the start each episode draws (the env's own reset)
         state = env.sim.reset(seed)
         starts.append(int(state.point[0]))
-    band0 = BAND_NAMES.index(env.scenario.episode.initial_band)  # nothing pending at t = 0
-    value = optimum.value[band0, 0] if policy == "blind" else optimum.value[band0]
+    problem = env.sim.problem  # the start's model state: the initial band, nothing pending
+    value = optimum.value[int(problem.rule.model_state(problem.initial_band, False))]
     iterable = seeds
     if progress:
         from tqdm.auto import tqdm

@@ -29,7 +29,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from multiuav.config import Scenario
-from multiuav.sim import problem
+from multiuav.sim import lattice
 from multiuav.sim.band_rules import band_rule
 
 __all__ = ["FEATURES", "ActionCodec", "ObservationCodec", "default_features"]
@@ -50,8 +50,8 @@ def default_features(scenario: Scenario, band_policy: str) -> tuple[str, ...]:
     return tuple(features)
 
 
-class ActionCodec(problem.ActionCodec):
-    """The action layout of a band rule (:class:`multiuav.sim.problem.ActionCodec`) with its
+class ActionCodec(lattice.ActionCodec):
+    """The action layout of a band rule (:class:`multiuav.sim.lattice.ActionCodec`) with its
     Gymnasium space, ``Discrete(n)``."""
 
     def __init__(self, band_policy: str) -> None:

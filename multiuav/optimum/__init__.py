@@ -2,8 +2,9 @@
 
 * :mod:`multiuav.optimum.costs` — expected step costs per (band, lattice point) from the radio
   map and the fading (closed form + quadrature, error stated there);
-* :mod:`multiuav.optimum.planners` — generic planners on given cost arrays
-  (``plan_smart``, ``plan_blind``, ``plan_oracle``; stable API, see there);
+* the planners on given cost arrays (``plan_smart``, ``plan_blind``, ``plan_oracle``) live in
+  :mod:`multiuav.sim.planners`, called by each band rule's planning view
+  (:mod:`multiuav.sim.band_rules`);
 * :mod:`multiuav.optimum.solve` — :func:`solve` a scenario for a band policy and objective,
   cached on disk;
 * :mod:`multiuav.optimum.policy` — :class:`OptimumPolicy`, to fly a solution in the env;
@@ -28,7 +29,10 @@
 
 from multiuav.optimum.costs import StepCosts, step_costs
 from multiuav.optimum.exact_eval import evaluate_table, policy_table
-from multiuav.optimum.planners import (
+from multiuav.optimum.policy import OPTIMUM_FEATURES, OptimumPolicy
+from multiuav.optimum.reference import SingleUavReference, single_uav_reference
+from multiuav.optimum.solve import OBJECTIVES, OPTIMUM_POLICIES, Optimum, get_step_costs, solve
+from multiuav.sim.planners import (
     BlindSolution,
     OracleSolution,
     SmartSolution,
@@ -36,9 +40,6 @@ from multiuav.optimum.planners import (
     plan_oracle,
     plan_smart,
 )
-from multiuav.optimum.policy import OPTIMUM_FEATURES, OptimumPolicy
-from multiuav.optimum.reference import SingleUavReference, single_uav_reference
-from multiuav.optimum.solve import OBJECTIVES, OPTIMUM_POLICIES, Optimum, get_step_costs, solve
 
 __all__ = ["OBJECTIVES", "OPTIMUM_FEATURES", "OPTIMUM_POLICIES", "BlindSolution", "Optimum",
            "OptimumPolicy", "OracleSolution", "SingleUavReference", "SmartSolution", "StepCosts",

@@ -203,7 +203,8 @@ def step_costs(scenario, radio_map=None, nodes: int = DEFAULT_NODES, progress: b
     _check_supported(scenario)
     sim = Simulator(scenario, 1, "smart", radio_map=radio_map, cache_dir=cache_dir)
     cap = float(scenario.reward.rate_cost_cap)
-    signal, interferer = sim._signal_flat, sim._interferer_flat  # (2, P), (2, P, C)
+    tables = sim.links
+    signal, interferer = tables.signal, tables.interferer  # (2, P), (2, P, C)
     n_points = signal.shape[1]
     # X = R / R_TH = u  <=>  SINR = 2^{u R_TH / B} − 1; and back: u(γ) = log2(1 + γ) B / R_TH
     ratio = sim.threshold_bps / sim.bandwidth_hz  # (2,)
@@ -232,10 +233,10 @@ def step_costs(scenario, radio_map=None, nodes: int = DEFAULT_NODES, progress: b
     for lo in starts:
         hi = min(lo + chunk, n_points)
         n = hi - lo
-        los_cell = sim._los_flat[lo:hi][:, du_of_cell]  # (n, C)
+        los_cell = tables.los[lo:hi][:, du_of_cell]  # (n, C)
         links = []
         for b in range(2):
-            m_sig = np.where(sim._serving_los_flat[b, lo:hi], sim.m_los[b],
+            m_sig = np.where(tables.serving_los[b, lo:hi], sim.m_los[b],
                              sim.m_nlos[b]).astype(int)
             m_int = float(sim.m_los[b]) if uniform[b] else np.where(
                 los_cell, sim.m_los[b], sim.m_nlos[b]).astype(float)
@@ -318,3 +319,103 @@ def quadrature_error(scenario, radio_map=None, nodes: int = DEFAULT_NODES,
     fine = step_costs(scenario, radio_map, 2 * nodes, cache_dir=cache_dir)
     return {k: float(np.abs(getattr(base, k) - getattr(fine, k)).max())
             for k in ("p_fail", "c_rate", "pass_cost", "oracle_keep", "oracle_rate_cost")}
+
+
+def link_costs(links, ratio, cap: float, nodes: int = DEFAULT_NODES,
+               oracle: bool = False) -> dict[str, NDArray]:
+    """Exact expected step costs of arbitrary links with Nakagami-m fading (module docstring),
+    for the coupled model of N UAVs (MODEL §8): interferer powers already scaled by the cells'
+    band activities a_j^b and the threshold by the time share (n sharers: ``ratio`` =
+    n · R_TH / B), so that R = τ B log2(1 + SINR) < R_TH ⟺ B log2(1 + SINR) < n R_TH.
+
+    Args:
+        links: one or two per-band tuples ``(signal (n,) mW, interferer (n, C) mW, noise (n,)
+            or scalar mW, m_signal (n,) int, m_interferer (n, C) or scalar)`` of the same n
+            links (two: the link on each band at the same positions, for the oracle).
+        ratio: (B, n) n_share · R_TH / B_b of each link and band (B = ``len(links)``).
+        cap: c_max (``reward.rate_cost_cap`` ≥ 1).
+        nodes: Gauss–Legendre nodes per integral (error as for :func:`step_costs`).
+        oracle: also the failure-aware oracle's terms of MODEL §10 (needs two bands):
+            ``oracle_keep`` and ``oracle_rate_cost`` (2, n), arriving on band b, the two bands'
+            rates independent.
+
+    Returns a dict of (B, n) arrays ``p_fail`` = P(R < R_TH), ``c_rate`` =
+    E[min(R_TH / R, c_max)], ``pass_cost`` (the passing steps' part of c_rate) and, with
+    ``oracle``, ``oracle_keep`` and ``oracle_rate_cost``. With one band, ratio 1 · R_TH / B and
+    unscaled interferers this is :func:`step_costs` of those points (the same quadrature).
+    """
+    ratio = np.atleast_2d(np.asarray(ratio, dtype=float))
+    n_bands, n = ratio.shape
+    if len(links) != n_bands or (oracle and n_bands != 2):
+        raise ValueError(f"link_costs: {len(links)} bands of links for ratio of shape "
+                         f"{ratio.shape} (the oracle needs two)")
+    out = {k: np.empty((n_bands, n)) for k in ("p_fail", "c_rate", "pass_cost")}
+    if oracle:
+        out["oracle_keep"], out["oracle_rate_cost"] = np.empty((2, n)), np.empty((2, n))
+    if n == 0:
+        return out
+    n_cells = np.shape(links[0][1])[-1]
+    chunk = max(256, _CHUNK_ELEMENTS // (nodes * max(n_cells, 1)))
+    for lo in range(0, n, chunk):
+        hi = min(lo + chunk, n)
+        part = [tuple(np.asarray(x)[lo:hi] if np.ndim(x) else x for x in link)
+                for link in links]
+        got = _link_terms(part, ratio[:, lo:hi], cap, nodes, oracle)
+        for k, v in got.items():
+            out[k][:, lo:hi] = v
+    return out
+
+
+def _link_terms(links, ratio: NDArray, cap: float, nodes: int, oracle: bool) -> dict:
+    """:func:`link_costs` on one chunk: the quadrature of :func:`step_costs` with a threshold
+    ratio per link (the same formulas, the same brackets)."""
+    n_bands, n = ratio.shape
+    ln2 = np.log(2.0)
+    ln_g1 = np.log(np.expm1(ln2 * ratio))  # ln γ at u = 1, (B, n)
+    ln_ga = np.log(np.expm1(ln2 * ratio / cap))  # at u = 1 / c_max
+
+    def u_of(ln_gamma, b):
+        return np.log1p(np.exp(ln_gamma)) / ln2 / ratio[b]
+
+    def ln_gamma_of(u, b):
+        return np.log(np.expm1(ln2 * ratio[b] * u))
+
+    def cdf(b, ln_gamma):
+        return _cdf_pdf(np.exp(np.atleast_2d(ln_gamma)), *links[b], pdf=False)
+
+    def pdf(b, ln_gamma):
+        return _cdf_pdf(np.exp(ln_gamma), *links[b], pdf=True)
+
+    g1, ga, pass_cost, fail_b, win_b, win_cost_b, win_a = ([None] * n_bands for _ in range(7))
+    for b in range(n_bands):
+        q_lo, q_hi = _quantiles(lambda v, b=b: cdf(b, v), n)
+        g1[b] = cdf(b, ln_g1[b][None])[0]
+        ga[b] = cdf(b, ln_ga[b][None])[0]
+        v, w = _gauss_legendre(np.maximum(q_lo, ln_g1[b]), np.maximum(q_hi, ln_g1[b]), nodes)
+        pass_cost[b] = (w * pdf(b, v) / u_of(v, b)).sum(axis=0)
+        v, w = _gauss_legendre(np.clip(q_lo, ln_ga[b], ln_g1[b]),
+                               np.clip(q_hi, ln_ga[b], ln_g1[b]), nodes)
+        dens = w * pdf(b, v)
+        u = u_of(v, b)
+        fail_b[b] = (dens / u).sum(axis=0)
+        if oracle:
+            o = 1 - b
+            other_below = cdf(o, ln_gamma_of(u, o))
+            win_b[b] = (dens * other_below).sum(axis=0)
+            win_cost_b[b] = (dens * other_below / u).sum(axis=0)
+            if b == 0:
+                v, w = _gauss_legendre(np.minimum(q_lo, ln_ga[b]), np.minimum(q_hi, ln_ga[b]),
+                                       nodes)
+                win_a[b] = (w * pdf(b, v) * cdf(o, ln_gamma_of(u_of(v, b), o))).sum(axis=0)
+    out = {"p_fail": np.stack(g1), "pass_cost": np.stack(pass_cost),
+           "c_rate": np.stack([pass_cost[b] + cap * ga[b] + fail_b[b] for b in range(n_bands)])}
+    if oracle:
+        win_a[1] = ga[0] * ga[1] - win_a[0]
+        keep, chosen = [], []
+        for b in range(2):
+            o = 1 - b
+            keep.append(np.clip((1.0 - g1[b]) + win_a[b] + win_b[b], 0.0, 1.0))
+            chosen.append(pass_cost[b] + g1[b] * pass_cost[o] + cap * win_a[b] + win_cost_b[b]
+                          + cap * win_a[o] + win_cost_b[o])
+        out["oracle_keep"], out["oracle_rate_cost"] = np.stack(keep), np.stack(chosen)
+    return out

@@ -19,20 +19,13 @@ from numpy.typing import NDArray
 
 from multiuav.config import Scenario
 from multiuav.envs.codec import ObservationCodec
-from multiuav.sim.core import Simulator
+from multiuav.metrics import failure_pct
+from multiuav.optimum.costs import StepCosts
+from multiuav.optimum.solve import get_step_costs
+from multiuav.sim.band_rules import ExpectedCosts, band_rule, plan_objective
+from multiuav.sim.problem import DecisionProblem
 
-__all__ = ["evaluate_table", "expected_episodes", "policy_table", "start_points"]
-
-
-def start_points(sim: Simulator, dest: NDArray | None = None) -> NDArray:
-    """Flat indices of every lattice point a start can be drawn at (MODEL §9) for the
-    destination ``dest`` ((3,) lattice indices; default the scenario's fixed one)."""
-    ep = sim.scenario.episode
-    dest = sim.fixed_dest if dest is None else np.asarray(dest)
-    manhattan = np.abs(sim._coords[:, :2] - dest[:2]).sum(axis=1) * sim.step_m
-    ok = (manhattan >= ep.start_min_manhattan_m - 1e-9) & (
-        manhattan <= ep.start_max_manhattan_m + 1e-9)
-    return np.flatnonzero(ok)
+__all__ = ["evaluate_table", "expected_episodes", "policy_table"]
 
 
 def policy_table(policy, scenario: Scenario, obs_features: tuple[str, ...] | None = None,
@@ -45,9 +38,8 @@ def policy_table(policy, scenario: Scenario, obs_features: tuple[str, ...] | Non
     if set(features) - {"position", "band"}:
         raise ValueError(f"a policy table needs observations of position and band only, got "
                          f"{features}")
-    sim = Simulator(scenario, 1, "smart")
+    coords = DecisionProblem(scenario, "smart").lattice.coords
     codec = ObservationCodec(scenario, features, n_neighbours=0)
-    coords = sim._coords
     n = coords.shape[0]
     table = np.zeros((2, n), dtype=np.int64)
     for band in (0, 1):
@@ -62,93 +54,83 @@ def policy_table(policy, scenario: Scenario, obs_features: tuple[str, ...] | Non
 
 def expected_episodes(costs, next_point: NDArray, action: NDArray, dest: int,
                       starts: NDArray, initial_band: int, max_moves: int,
-                      policy: str = "smart", weights=None) -> dict[str, NDArray]:
+                      policy: str = "smart", reward=None) -> dict[str, NDArray]:
     """Exact expectations of one episode of a one-UAV policy from each start, no Monte Carlo.
 
-    ``action``: the policy's table, indexed [band, point] (``smart``: 0..11, a = move + 6 ·
-    switch; ``optimal``: moves 0..5, the failure-aware oracle of MODEL §10 picks the band after
-    each move) or, for a time-indexed smart table (K-capped, :func:`~multiuav.optimum.solve`),
-    [k − 1, band, point] with k = K − t moves left. ``dest``: the destination's flat index;
-    ``starts``: (S,) flat indices; every episode starts on ``initial_band`` (0 sub-6) and is
-    truncated after ``max_moves`` (K) moves; ``costs``: the scenario's
-    :class:`~multiuav.optimum.StepCosts`; ``weights``: the reward's ``(time, rate, switch)``
-    weights λ1..λ3 for ``return`` (default: no ``return``).
+    ``action``: the policy's table in the band rule's model-state layout [state, point]
+    (:meth:`~multiuav.sim.band_rules.BandRule.model_state`: the band, or band + 2 · pending for
+    ``blind``; smart actions 0..11, the others' moves 0..5) or, for a time-indexed smart table
+    (K-capped, :func:`~multiuav.optimum.solve`), [k − 1, band, point] with k = K − t moves
+    left. ``dest``: the destination's flat index; ``starts``: (S,) flat indices; every episode
+    starts on ``initial_band`` with nothing pending and is truncated after ``max_moves`` (K)
+    moves; ``costs``: the scenario's :class:`~multiuav.optimum.StepCosts` (or the rule's
+    :class:`~multiuav.sim.band_rules.ExpectedCosts`); ``reward``: a ``RewardConfig`` for
+    ``return`` (default: no ``return``).
 
-    A step that arrives at p' on band b' fails with probability ``p_fail[b', p']`` (smart, the
-    band after its own switch) or ``both_fail[p']`` (the oracle fails exactly when both bands
-    do), as the env counts a step's failure at its new position. Smart's path is deterministic;
-    the oracle's band is random (it keeps b with probability ``oracle_keep[b, p']``), so its
-    distribution over (point, band) is carried forward exactly, step by step.
+    Each step follows the rule's exact step outcomes
+    (:meth:`~multiuav.sim.band_rules.BandRule.outcomes`): the step's failure probability at
+    its new position (smart: the band after its own switch; the oracle fails exactly when both
+    bands do; blind: the band flown), its expected switches and rate cost, and the
+    distribution of the next model state (random for blind's pending flag and the oracle's
+    band), carried forward exactly, step by step, merging equal states.
 
     Returns (S,) float arrays: ``steps`` (expected moves), ``failures`` (expected failure
     steps), ``switches`` (expected), ``arrival`` (probability of arriving within K),
-    ``arrived_steps`` (E[moves · 1{arrived}]) and, with ``weights``, ``return`` (expected sum
+    ``arrived_steps`` (E[moves · 1{arrived}]) and, with ``reward``, ``return`` (expected sum
     of the paper reward's time, rate and switch terms: −(λ1 + λ2 rate cost + λ3 switch) per
-    step; the oracle's rate cost is that of the band it picks, ``oracle_rate_cost``).
+    step).
     """
-    if policy not in ("smart", "optimal"):
-        raise ValueError(f"policy must be 'smart' or 'optimal', got {policy!r}")
+    rule = band_rule(policy)
+    expected = costs if isinstance(costs, ExpectedCosts) else rule.expected_costs(costs)
+    paper = plan_objective(reward, "reward") if reward is not None else None
     nxt = np.asarray(next_point)
     n_points = nxt.shape[0]
+    n_states = rule.n_model_states
     starts = np.asarray(starts, dtype=np.intp).reshape(-1)
     n = starts.size
     timed = action.ndim == 3
-    if policy == "optimal" and timed:
-        raise ValueError("a time-indexed table is a smart policy's")
-    oracle = policy == "optimal"
-    p_fail, keep = np.asarray(costs.p_fail), np.asarray(costs.oracle_keep)
-    both = np.asarray(costs.both_fail)
-    rate_cost = np.asarray(costs.oracle_rate_cost if oracle else costs.c_rate)
     out = {k: np.zeros(n) for k in ("steps", "failures", "switches", "arrival",
                                     "arrived_steps")}
     ret = np.zeros(n)
-    # the distribution over (start, point, band): one state per start for smart, at most two
-    # per (start, point) for the oracle
+    # the distribution over (start, point, model state)
     owner, point = np.arange(n), starts.copy()
-    band, mass = np.full(n, int(initial_band), dtype=np.intp), np.ones(n)
+    state = np.full(n, int(rule.model_state(initial_band, False)), dtype=np.intp)
+    mass = np.ones(n)
     for t in range(max_moves):
         if point.size == 0:
             break
-        a = (action[action.shape[0] - 1 - t, band, point] if timed
-             else action[band, point]).astype(np.intp)
-        if oracle:
-            point2 = nxt[point, a]
-            fail, stay = both[point2], keep[band, point2]
-            switch = 1.0 - stay
-            step_cost = rate_cost[band, point2]
-        else:
-            switched = a >= 6
-            band = band ^ switched
-            point2 = nxt[point, a % 6]
-            fail, switch = p_fail[band, point2], switched.astype(float)
-            step_cost = rate_cost[band, point2]
-        for key, per_state in (("steps", 1.0), ("failures", fail), ("switches", switch)):
+        a = (action[action.shape[0] - 1 - t, state, point] if timed
+             else action[state, point]).astype(np.intp)
+        step = rule.outcomes(nxt, point, state, a, expected)
+        for key, per_state in (("steps", 1.0), ("failures", step.fail),
+                               ("switches", step.switch)):
             out[key] += np.bincount(owner, mass * per_state, minlength=n)
-        if weights is not None:
-            w_time, w_rate, w_switch = weights
-            ret -= np.bincount(owner, mass * (w_time + w_rate * step_cost + w_switch * switch),
-                               minlength=n)
-        if oracle:  # split on the oracle's choice, then merge equal states
-            owner, point2 = np.tile(owner, 2), np.tile(point2, 2)
-            band = np.concatenate([band, 1 - band])
-            mass = np.concatenate([mass * stay, mass * switch])
+        if paper is not None:
+            ret -= np.bincount(owner, mass * step.step_cost(paper), minlength=n)
+        k = step.next_state.shape[1]
+        point2 = np.tile(step.next_point, k)
+        owner = np.tile(owner, k)
+        state = step.next_state.T.reshape(-1)
+        mass = (mass[None, :] * step.prob.T).reshape(-1)
         arrived = point2 == dest
         got = np.bincount(owner[arrived], mass[arrived], minlength=n)
         out["arrival"] += got
         out["arrived_steps"] += (t + 1) * got
         live = ~arrived & (mass > 0)
-        owner, point, band, mass = owner[live], point2[live], band[live], mass[live]
-        if oracle and point.size:
-            key = (owner * n_points + point) * 2 + band
+        owner, point, state, mass = owner[live], point2[live], state[live], mass[live]
+        if k > 1 and point.size:  # merge equal (start, point, state)
+            key = (owner * n_points + point) * n_states + state
             unique, inverse = np.unique(key, return_inverse=True)
             mass = np.bincount(inverse, mass)
-            owner, point, band = unique // (2 * n_points), unique // 2 % n_points, unique % 2
-    if weights is not None:
+            owner = unique // (n_states * n_points)
+            point, state = unique // n_states % n_points, unique % n_states
+    if paper is not None:
         out["return"] = ret
     return out
 
 
-def evaluate_table(scenario: Scenario, table: NDArray, costs=None) -> dict[str, float]:
+def evaluate_table(scenario: Scenario, table: NDArray, costs: StepCosts | None = None
+                   ) -> dict[str, float]:
     """Exact expected metrics of the smart policy ``table`` (2, P) (action per (band, point))
     from every start point with the initial band, each start equally likely (MODEL §9).
 
@@ -158,30 +140,25 @@ def evaluate_table(scenario: Scenario, table: NDArray, costs=None) -> dict[str, 
     the paper reward's time, rate and switch terms), ``mission_steps`` (mean moves of the
     arriving paths), ``n_starts``. ``costs``: the :class:`~multiuav.optimum.StepCosts` of
     ``scenario`` (default: :func:`~multiuav.optimum.get_step_costs`, cached)."""
-    from multiuav.optimum.solve import get_step_costs
-
-    sim = Simulator(scenario, 1, "smart")
-    if sim.fixed_dest is None:
+    problem = DecisionProblem(scenario, "smart")
+    if problem.dest_point is None:
         raise ValueError(f"scenario {scenario.name!r} draws a destination per episode; exact "
                          "evaluation needs a fixed destination")
-    nxt = sim._next_point
+    nxt = problem.lattice.next_point
     table = np.asarray(table)
     if table.shape != (2, nxt.shape[0]) or not np.issubdtype(table.dtype, np.integer):
         raise ValueError(f"table must be an integer array of shape (2, {nxt.shape[0]}), got "
                          f"{table.dtype} {table.shape}")
-    if table.min() < 0 or table.max() > 11:
-        raise ValueError("table actions must be smart actions 0..11")
+    if table.min() < 0 or table.max() >= problem.actions.n:
+        raise ValueError(f"table actions must be smart actions 0..{problem.actions.n - 1}")
     if costs is None:
         costs, _ = get_step_costs(scenario)
-    w = scenario.reward
-    dest = int(sim.fixed_dest @ sim._lattice_strides)
-    point = start_points(sim)
-    band0 = 0 if scenario.episode.initial_band == "sub6" else 1
-    e = expected_episodes(costs, nxt, table, dest, point, band0, sim.max_moves, "smart",
-                          (w.time, w.rate, w.switch))
+    point = problem.start_points()
+    e = expected_episodes(costs, nxt, table, problem.dest_point, point, problem.initial_band,
+                          problem.max_moves, "smart", scenario.reward)
     arrived = e["arrival"] > 0  # 0 or 1: a deterministic path
     return {"arrival": float(e["arrival"].mean()),
-            "failure_pct": float(100.0 * e["failures"].sum() / e["steps"].sum()),
+            "failure_pct": failure_pct(e["failures"].sum(), e["steps"].sum()),
             "switches": float(e["switches"].mean()), "return": float(e["return"].mean()),
             "mission_steps": float(e["steps"][arrived].mean()) if arrived.any() else float("nan"),
             "n_starts": int(point.size)}

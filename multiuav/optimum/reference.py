@@ -30,17 +30,18 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from multiuav.config import BAND_NAMES, Scenario
+from multiuav.config import Scenario
 from multiuav.optimum.costs import DEFAULT_NODES
 from multiuav.optimum.exact_eval import expected_episodes
-from multiuav.optimum.solve import OBJECTIVES, get_step_costs, plan_capped
-from multiuav.sim.core import Simulator
+from multiuav.optimum.solve import OBJECTIVES, OPTIMUM_POLICIES, get_step_costs, plan_capped
+from multiuav.scenarios import get_scenario
+from multiuav.sim.problem import DecisionProblem
 
 __all__ = ["REFERENCE_POLICIES", "SingleUavReference", "single_uav_reference"]
 
-#: Band policies whose optimum :func:`single_uav_reference` evaluates exactly (blind's optimum
-#: depends on a random pending flag: not implemented here).
-REFERENCE_POLICIES = ("smart", "optimal")
+#: Band policies whose optimum :func:`single_uav_reference` evaluates exactly: every rule with
+#: a planning view.
+REFERENCE_POLICIES = OPTIMUM_POLICIES
 
 
 @dataclass(frozen=True)
@@ -81,17 +82,17 @@ class SingleUavReference:
                 for row in zip(*(getattr(self, k) for k in names), strict=True)]
 
 
-def _points(sim: Simulator, values: ArrayLike, name: str) -> NDArray:
+def _points(problem: DecisionProblem, values: ArrayLike, name: str) -> NDArray:
     """(U, 3) positions in metres → (U,) flat lattice indices; ValueError naming ``name``."""
     arr = np.asarray(values, dtype=float)
     if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] < 1:
         raise ValueError(f"{name} must be a (U, 3) array of (x, y, h) positions in metres with "
                          f"U >= 1, got shape {arr.shape}")
     try:
-        lattice = sim.to_lattice(arr)
+        lattice = np.stack([problem.index_of_metres(row) for row in arr])
     except ValueError as exc:
         raise ValueError(f"{name}: {exc}") from None
-    return lattice @ sim._lattice_strides
+    return problem.lattice.flat(lattice)
 
 
 def single_uav_reference(scenario: Scenario | str, starts: ArrayLike, destinations: ArrayLike,
@@ -106,9 +107,10 @@ def single_uav_reference(scenario: Scenario | str, starts: ArrayLike, destinatio
             destination, if any, is not used: each UAV has its own).
         starts, destinations: (U, 3) lattice positions (x, y, h) in metres, one row per UAV
             (e.g. ``env.sim.to_metres(env.state.pos)`` after an env reset).
-        policy: ``smart`` (the agent switches; the planned path is deterministic) or
-            ``optimal`` (the failure-aware oracle of MODEL §10 picks the band, the plan the
-            moves; the band is random, evaluated exactly).
+        policy: a band rule with a planning view: ``smart`` (the agent switches; the planned
+            path is deterministic), ``blind`` (the switch after a failure; random, evaluated
+            exactly) or ``optimal`` (the failure-aware oracle of MODEL §10 picks the band, the
+            plan the moves; the band is random, evaluated exactly).
         objective: ``reward`` (the paper's) or ``failures``, as in
             :func:`~multiuav.optimum.solve`.
         threshold: threshold set name (e.g. ``T3``; default the scenario's).
@@ -120,19 +122,17 @@ def single_uav_reference(scenario: Scenario | str, starts: ArrayLike, destinatio
     ``episode.max_moves`` moves, as in the env. One plan per distinct destination (≈ 4 s
     each on the paper lattice, smart or optimal, one core of a loaded machine).
     """
-    import multiuav
-
     if policy not in REFERENCE_POLICIES:
         raise ValueError(f"policy must be one of {REFERENCE_POLICIES}, got {policy!r}")
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     if isinstance(scenario, str):
-        scenario = multiuav.get_scenario(scenario)
+        scenario = get_scenario(scenario)
     if threshold is not None:
         scenario = scenario.with_overrides({"threshold": threshold})
-    sim = Simulator(scenario, 1, policy, cache_dir=cache_dir)
-    start = _points(sim, starts, "starts")
-    dest = _points(sim, destinations, "destinations")
+    problem = DecisionProblem(scenario, policy)
+    start = _points(problem, starts, "starts")
+    dest = _points(problem, destinations, "destinations")
     if start.shape != dest.shape:
         raise ValueError(f"starts and destinations must have the same number of UAVs, got "
                          f"{start.size} and {dest.size}")
@@ -140,8 +140,6 @@ def single_uav_reference(scenario: Scenario | str, starts: ArrayLike, destinatio
     if same.size:
         raise ValueError(f"UAV {int(same[0])}: start equals destination")
     costs, costs_info = get_step_costs(scenario, nodes, cache_dir, use_disk)
-    band0 = BAND_NAMES.index(scenario.episode.initial_band)
-    w = scenario.reward
     keys = ("failures", "steps", "switches", "arrival", "arrived_steps", "return")
     out = {k: np.zeros(start.size) for k in keys}
     distinct = np.unique(dest)
@@ -155,12 +153,12 @@ def single_uav_reference(scenario: Scenario | str, starts: ArrayLike, destinatio
     for d in distinct.tolist():
         uavs = np.flatnonzero(dest == d)
         started = time.perf_counter()
-        _, action, plan_info = plan_capped(policy, objective, scenario, costs, sim, d,
+        _, action, plan_info = plan_capped(policy, objective, scenario, costs, problem, d,
                                            start[uavs])
         plan_seconds += time.perf_counter() - started
         capped += plan_info["horizon"] is not None
-        e = expected_episodes(costs, sim._next_point, action, d, start[uavs], band0,
-                              sim.max_moves, policy, (w.time, w.rate, w.switch))
+        e = expected_episodes(costs, problem.lattice.next_point, action, d, start[uavs],
+                              problem.initial_band, problem.max_moves, policy, scenario.reward)
         for k in keys:
             out[k][uavs] = e[k]
         if bar is not None:

@@ -42,21 +42,27 @@ from multiuav.config import Scenario
 from multiuav.fileio import atomic_write
 from multiuav.optimum import costs as costs_mod
 from multiuav.optimum.costs import DEFAULT_NODES, StepCosts, step_costs
-from multiuav.optimum.exact_eval import start_points as _start_points
-from multiuav.optimum.planners import plan_blind, plan_oracle, plan_smart
 from multiuav.physics.radiomap import default_cache_dir, get_radio_map, radio_map_key
-from multiuav.sim.core import Simulator
+from multiuav.sim.band_rules import (
+    FAILURE_SWITCH_COST,
+    FAILURE_TRAVEL_COST,
+    OBJECTIVES,
+    BandRule,
+    band_rule,
+    plan_objective,
+    plannable_rules,
+)
+from multiuav.sim.problem import DecisionProblem
 
 __all__ = ["FAILURE_SWITCH_COST", "FAILURE_TRAVEL_COST", "OBJECTIVES", "OPTIMUM_FORMAT_VERSION",
            "OPTIMUM_POLICIES", "Optimum", "OptimumCacheWarning", "clear_memory_cache",
            "get_step_costs", "plan_capped", "solve"]
 
 OPTIMUM_FORMAT_VERSION = 1
-OPTIMUM_POLICIES = ("smart", "blind", "optimal")
-OBJECTIVES = ("reward", "failures")
-FAILURE_TRAVEL_COST = 1e-3
-FAILURE_SWITCH_COST = 1e-3
-_PLANNER_VERSION = 2  # bump when the planners' results change (e.g. the K-capped fallback)
+#: The band policies with a planning view (:func:`multiuav.sim.band_rules.plannable_rules`).
+OPTIMUM_POLICIES = plannable_rules()
+# bump when the planners' results change (the K-capped fallback; the model-state layout)
+_PLANNER_VERSION = 3
 _COST_FIELDS = ("p_fail", "c_rate", "pass_cost", "oracle_keep", "oracle_rate_cost")
 
 
@@ -66,9 +72,11 @@ class OptimumCacheWarning(UserWarning):
 
 @dataclass(frozen=True)
 class Optimum:
-    """An exact optimum: ``value`` and ``action`` as the planner returns them (smart, optimal:
-    (2, P) [band, point]; blind: (2, 2, P) [band, pending, point]); costs are minimised, so
-    the expected return from a start is −value (see the module docstring)."""
+    """An exact optimum: ``value`` and ``action`` in the band rule's model-state layout (S, P)
+    [state, point] — the state is the band (smart, optimal) or band + 2 · pending (blind),
+    :meth:`~multiuav.sim.band_rules.BandRule.model_state` —, a time-indexed smart action
+    (K, 2, P); costs are minimised, so the expected return from a start is −value (see the
+    module docstring)."""
 
     scenario: Scenario
     policy: str
@@ -168,27 +176,6 @@ def get_step_costs(scenario: Scenario, nodes: int = DEFAULT_NODES, cache_dir=Non
     return costs, {"seconds": seconds, "cached": False, "build_seconds": seconds}
 
 
-def _plan(policy: str, objective: str, scenario: Scenario, costs: StepCosts, next_point,
-          dest: int, horizon: int | None = None):
-    r = scenario.reward
-    if objective == "reward":
-        time_cost, switch_cost = r.time, r.switch
-        rate = r.rate * costs.c_rate
-    else:
-        time_cost, switch_cost = FAILURE_TRAVEL_COST, FAILURE_SWITCH_COST
-        rate = costs.p_fail
-    if policy == "smart":
-        return plan_smart(next_point, dest, rate, time_cost, switch_cost, horizon=horizon)
-    if policy == "blind":
-        return plan_blind(next_point, dest, rate, costs.p_fail, time_cost, switch_cost)
-    switch = costs.oracle_switch()
-    if objective == "reward":
-        step = r.rate * costs.oracle_rate_cost + switch_cost * switch
-    else:
-        step = np.broadcast_to(costs.both_fail, (2, costs.both_fail.size)) + switch_cost * switch
-    return plan_oracle(next_point, dest, step, costs.oracle_keep, time_cost)
-
-
 _MEMORY: dict[str, Optimum] = {}
 
 
@@ -223,10 +210,9 @@ def solve(scenario: Scenario, policy: str = "smart", objective: str = "reward",
     key = _sha(_solution_key_fields(scenario, nodes, policy, objective))
     if key in _MEMORY:
         return _MEMORY[key]
-    sim = Simulator(scenario, 1, policy, cache_dir=cache_dir)
-    dest = int(sim.fixed_dest @ sim._lattice_strides)
-    n_points = sim._next_point.shape[0]
-    shape = (2, 2, n_points) if policy == "blind" else (2, n_points)
+    problem = DecisionProblem(scenario, policy)
+    dest = problem.dest_point
+    shape = (problem.rule.n_model_states, problem.lattice.n_points)
     costs_info: dict = {"seconds": 0.0, "cached": True}
     path = _path(cache_dir, key, f"{policy}-{objective}")
     started = time.perf_counter()
@@ -239,7 +225,7 @@ def solve(scenario: Scenario, policy: str = "smart", objective: str = "reward",
     else:
         costs, costs_info = get_step_costs(scenario, nodes, cache_dir, use_disk, progress)
         started = time.perf_counter()
-        value, action, info = plan_capped(policy, objective, scenario, costs, sim, dest)
+        value, action, info = plan_capped(policy, objective, scenario, costs, problem, dest)
         info.update(nodes=nodes, costs_seconds=costs_info["seconds"],
                     costs_cached=costs_info["cached"])
         info.update(plan_seconds=time.perf_counter() - started, plan_cached=False)
@@ -253,51 +239,55 @@ def solve(scenario: Scenario, policy: str = "smart", objective: str = "reward",
 
 
 def plan_capped(policy: str, objective: str, scenario: Scenario, costs: StepCosts,
-                sim: Simulator, dest: int, starts: NDArray | None = None
+                problem: DecisionProblem, dest: int, starts: NDArray | None = None
                 ) -> tuple[NDArray, NDArray, dict]:
-    """Plan ``policy`` for ``objective`` to the flat lattice point ``dest`` on ``costs``;
-    return ``(value, action, info)`` as :func:`solve` stores them (no cache). Where a smart
-    plan from some start of the start region of ``dest`` (MODEL §9), or of the extra flat
-    ``starts``, is longer than the cap K, smart is re-planned to arrive within K moves
-    (time-indexed, :func:`solve`). ``info``: ``iterations``, ``max_planned_moves``,
-    ``horizon`` (None or K) and, when re-planned, ``stationary_max_planned_moves`` and
-    ``stationary_iterations``."""
-    region = _start_points(sim, sim._coords[dest])
+    """Plan ``policy`` for ``objective`` to the flat lattice point ``dest`` on ``costs`` (the
+    band rule's planner on its expected-cost form); return ``(value, action, info)`` as
+    :func:`solve` stores them (no cache). Where a deterministic plan (smart) from some start of
+    the start region of ``dest`` (MODEL §9), or of the extra flat ``starts``, is longer than
+    the cap K, it is re-planned to arrive within K moves (time-indexed, :func:`solve`).
+    ``info``: ``iterations``, ``max_planned_moves``, ``horizon`` (None or K) and, when
+    re-planned, ``stationary_max_planned_moves`` and ``stationary_iterations``."""
+    rule = band_rule(policy)
+    region = problem.start_points(dest)
     if starts is not None:
         region = np.union1d(region, np.asarray(starts, dtype=region.dtype))
-    solution = _plan(policy, objective, scenario, costs, sim._next_point, dest)
+    expected = rule.expected_costs(costs)
+    target = plan_objective(scenario.reward, objective)
+    nxt = problem.lattice.next_point
+    solution = rule.plan(nxt, dest, expected, target)
     value, action = solution.value, solution.action
-    longest = _max_planned_moves(sim, policy, action, dest, region)
+    longest = _max_planned_moves(rule, nxt, expected, action, dest, region, problem.max_moves)
     info = {"iterations": solution.iterations, "max_planned_moves": longest, "horizon": None}
-    if longest is not None and not 0 < longest <= sim.max_moves:
+    if longest is not None and not 0 < longest <= problem.max_moves:
         # Some planned path is longer than the episode cap K: solve the time-constrained
         # problem (arrive within K moves) with a time-indexed policy instead.
-        solution = _plan(policy, objective, scenario, costs, sim._next_point, dest,
-                         horizon=sim.max_moves)
+        solution = rule.plan(nxt, dest, expected, target, horizon=problem.max_moves)
         value, action = solution.value, solution.action
-        info.update(horizon=sim.max_moves, stationary_max_planned_moves=longest,
+        info.update(horizon=problem.max_moves, stationary_max_planned_moves=longest,
                     stationary_iterations=info["iterations"], iterations=solution.iterations,
-                    max_planned_moves=_max_planned_moves(sim, policy, action, dest, region))
+                    max_planned_moves=_max_planned_moves(rule, nxt, expected, action, dest,
+                                                         region, problem.max_moves))
     return value, action, info
 
 
-def _max_planned_moves(sim: Simulator, policy: str, action: NDArray, dest: int,
-                       starts: NDArray) -> int | None:
-    """Smart: the longest planned path (moves) from any of the flat ``starts``, either band
-    (None otherwise, as blind / optimal paths are random); −1 if some start never arrives
-    (within K moves for a time-indexed policy)."""
-    if policy != "smart":
-        return None
+def _max_planned_moves(rule: BandRule, next_point: NDArray, expected, action: NDArray,
+                       dest: int, starts: NDArray, max_moves: int) -> int | None:
+    """For a rule whose planned path is deterministic (smart): the longest planned path
+    (moves) from any of the flat ``starts``, from every band (None for rules with random
+    paths); −1 if some start never arrives (within K moves for a time-indexed policy)."""
     point = np.tile(starts, 2)
-    band = np.repeat([0, 1], point.size // 2)
+    state = rule.model_state(np.repeat([0, 1], point.size // 2))
     timed = action.ndim == 3
-    limit = action.shape[0] if timed else 4 * sim.max_moves
+    limit = action.shape[0] if timed else 4 * max_moves
     for moves in range(1, limit + 1):
-        a = action[limit - moves, band, point] if timed else action[band, point]
-        band = band ^ (a >= 6)
-        point = sim._next_point[point, a % 6]
+        a = action[limit - moves, state, point] if timed else action[state, point]
+        out = rule.outcomes(next_point, point, state, a.astype(np.intp), expected)
+        if out.next_state.shape[1] != 1:
+            return None
+        point, state = out.next_point, out.next_state[:, 0]
         live = point != dest
         if not live.any():
             return moves
-        point, band = point[live], band[live]
+        point, state = point[live], state[live]
     return -1

@@ -2,7 +2,8 @@
 
 from multiuav.sim.band_rules import BAND_RULES, BandRule, band_rule, register
 from multiuav.sim.core import BAND_POLICIES, SimState, Simulator, StepResult
-from multiuav.sim.problem import MOVES, ActionCodec, DecisionProblem, Lattice, LinkTables
+from multiuav.sim.lattice import MOVES, ActionCodec, Lattice, LinkTables
+from multiuav.sim.problem import DecisionProblem
 
 __all__ = ["BAND_POLICIES", "BAND_RULES", "MOVES", "ActionCodec", "BandRule", "DecisionProblem",
            "Lattice", "LinkTables", "SimState", "Simulator", "StepResult", "band_rule",

@@ -39,7 +39,8 @@ from multiuav.physics.scene import scene_of
 from multiuav.seeding import named_pcg64_states, named_rng
 from multiuav.sim.band_rules import BAND_RULES, BandRule, band_rule, oracle_band, switch_band
 from multiuav.sim.coupling import LinkEvaluation, evaluate
-from multiuav.sim.problem import MOVES, DecisionProblem, Lattice, LinkTables
+from multiuav.sim.lattice import MOVES, Lattice, LinkTables
+from multiuav.sim.problem import DecisionProblem
 from multiuav.sim.reward import REWARD_TERMS, reward_terms, reward_weights
 
 __all__ = ["BAND_POLICIES", "MOVES", "BatchState", "SimState", "Simulator", "StepResult",

@@ -28,7 +28,8 @@ from numpy.typing import NDArray
 
 from multiuav.config import RewardConfig
 
-__all__ = ["PAPER_TERMS", "REWARD_TERMS", "paper_weights", "reward_terms", "reward_weights"]
+__all__ = ["PAPER_TERMS", "REWARD_TERMS", "paper_weights", "rate_cost", "reward_terms",
+           "reward_weights"]
 
 #: The reward terms by name, in the order of the terms' axis (``StepResult.terms``, the info
 #: keys ``reward_<term>``); each is also the name of its weight's field of RewardConfig.
@@ -36,6 +37,14 @@ REWARD_TERMS: tuple[str, ...] = ("time", "rate", "switch", "progress", "arrival"
 _COLUMN = {term: j for j, term in enumerate(REWARD_TERMS)}  # name -> column of the terms
 #: The terms of the paper's objective (MODEL §10); ``progress`` and ``arrival`` are training aids.
 PAPER_TERMS: tuple[str, ...] = ("time", "rate", "switch")
+
+
+def rate_cost(rate_bps: NDArray, threshold_bps: NDArray, cap: float, out: NDArray | None = None
+              ) -> NDArray:
+    """The normalised-rate cost min(R_TH / R, c_max) ≥ 0 of a step (F2 = −this; c_max =
+    ``rate_cost_cap``); R = 0 (or tiny) costs c_max without a division by zero."""
+    return np.divide(np.minimum(threshold_bps, cap * rate_bps), np.maximum(rate_bps, 1e-300),
+                     out=out)
 
 
 def reward_weights(cfg: RewardConfig) -> NDArray:
@@ -70,9 +79,8 @@ def reward_terms(
     col = _COLUMN
     terms = np.empty((len(acted), len(REWARD_TERMS)))
     terms[:, col["time"]] = -1.0
-    # −R_TH / R capped at −c_max; R = 0 (or tiny) gives the cap without a division by zero.
-    np.divide(np.minimum(threshold_bps, cfg.rate_cost_cap * rate_bps),
-              -np.maximum(rate_bps, 1e-300), out=terms[:, col["rate"]])
+    rate = rate_cost(rate_bps, threshold_bps, cfg.rate_cost_cap, out=terms[:, col["rate"]])
+    np.negative(rate, out=rate)
     np.multiply(switched, -1.0, out=terms[:, col["switch"]])
     terms[:, col["progress"]] = progress_steps
     terms[:, col["arrival"]] = arrived

@@ -17,7 +17,7 @@ def _simulated(scenario, point_m, n):
     sim = Simulator(scenario, 1, "optimal")
     start = sim.to_lattice(np.array([point_m]))[0]
     rates = np.array([sim.reset(seed, starts={0: start}).link.rate_bps[0] for seed in range(n)])
-    return sim, int(start @ sim._lattice_strides), rates
+    return sim, int(start @ sim.lattice.strides), rates
 
 
 @pytest.mark.parametrize("overrides", [{}, {"bands": {"mmwave": {"nakagami_m_nlos": 2.0}},

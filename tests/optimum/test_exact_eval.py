@@ -7,7 +7,6 @@ import pytest
 
 import multiuav
 from multiuav.optimum import OptimumPolicy, evaluate_table, get_step_costs, policy_table, solve
-from multiuav.optimum.exact_eval import start_points
 from multiuav.sim.core import Simulator
 
 
@@ -23,7 +22,7 @@ def test_the_optimum_table_is_exact_and_its_return_is_minus_its_value(tiny):
     np.testing.assert_array_equal(table, optimum.action)
     result = evaluate_table(tiny, table)
     sim = Simulator(tiny, 1, "smart")
-    starts = start_points(sim)
+    starts = sim.problem.start_points()
     assert result["n_starts"] == starts.size and result["arrival"] == 1.0
     assert result["return"] == pytest.approx(-optimum.value[0, starts].mean(), rel=1e-9)
     # the same policy flown in the env: the seeded estimate agrees within its noise
@@ -39,7 +38,7 @@ def test_the_optimum_table_is_exact_and_its_return_is_minus_its_value(tiny):
 
 
 def test_loops_lower_the_arrival_and_bad_tables_are_refused(tiny):
-    n = Simulator(tiny, 1, "smart")._next_point.shape[0]
+    n = Simulator(tiny, 1, "smart").lattice.n_points
     costs, _ = get_step_costs(tiny, use_disk=False)
     still = evaluate_table(tiny, np.full((2, n), 4), costs)  # always up: never arrives
     assert still["arrival"] == 0.0 and np.isnan(still["mission_steps"])
@@ -49,3 +48,22 @@ def test_loops_lower_the_arrival_and_bad_tables_are_refused(tiny):
         evaluate_table(tiny, np.full((2, n), 12), costs)
     with pytest.raises(ValueError, match="position and band only"):
         policy_table(None, tiny, ("position", "band", "time"))
+
+
+@pytest.mark.parametrize("policy", ["blind", "optimal"])
+def test_the_exact_evaluation_of_a_random_rule_is_its_planned_value(tiny, policy):
+    """Blind's pending flag and the oracle's band are random: the exact evaluation carries
+    their distribution through the rule's step outcomes; the expected return from each start
+    is minus the plan's value (the plans arrive surely well within K on tiny)."""
+    from multiuav.optimum.exact_eval import expected_episodes
+
+    optimum = solve(tiny, policy, use_disk=False)
+    problem = Simulator(tiny, 1, policy).problem
+    starts = problem.start_points()
+    costs, _ = get_step_costs(tiny, use_disk=False)
+    e = expected_episodes(costs, problem.lattice.next_point, optimum.action,
+                          problem.dest_point, starts, problem.initial_band, problem.max_moves,
+                          policy, tiny.reward)
+    s0 = int(problem.rule.model_state(problem.initial_band, False))
+    assert e["arrival"] == pytest.approx(np.ones(starts.size), abs=1e-6)
+    np.testing.assert_allclose(e["return"], -optimum.value[s0, starts], rtol=1e-6)

@@ -19,7 +19,6 @@ from multiuav.optimum import (
     single_uav_reference,
     solve,
 )
-from multiuav.optimum.exact_eval import start_points
 from multiuav.sim.core import Simulator
 
 TINY_DEST = (320.0, 320.0, 70.0)  # the tiny scenario's fixed destination
@@ -34,7 +33,7 @@ def tiny():
 def region(tiny):
     """Every start of tiny's start region, in metres, and the matching destinations."""
     sim = Simulator(tiny, 1, "smart")
-    starts = sim.to_metres(sim._coords[start_points(sim)])
+    starts = sim.to_metres(sim.lattice.coords[sim.problem.start_points()])
     return starts, np.repeat([TINY_DEST], len(starts), axis=0)
 
 
@@ -56,7 +55,7 @@ def test_oracle_reference_matches_the_planner_value(tiny, region, objective):
     ref = single_uav_reference(tiny, *region, "optimal", objective, use_disk=False,
                                progress=False)
     value = solve(tiny, "optimal", objective, use_disk=False).value[
-        0, start_points(Simulator(tiny, 1, "smart"))]
+        0, Simulator(tiny, 1, "smart").problem.start_points()]
     if objective == "reward":
         assert ref.arrival.min() > 1 - 1e-12
         np.testing.assert_allclose(-ref.expected_return, value, rtol=0, atol=1e-9)
@@ -92,13 +91,13 @@ def test_smart_failures_are_the_sum_of_p_fail_along_the_followed_path(tiny):
     # plan by hand on a copy of tiny whose fixed destination is ``dest``
     moved = multiuav.get_scenario("tiny", {"episode": {"destination_m": dest}})
     action = solve(moved, "smart", use_disk=False).action
-    point = int(sim.to_lattice(np.array([start]))[0] @ sim._lattice_strides)
-    goal = int(sim.to_lattice(np.array([dest]))[0] @ sim._lattice_strides)
+    point = int(sim.to_lattice(np.array([start]))[0] @ sim.lattice.strides)
+    goal = int(sim.to_lattice(np.array([dest]))[0] @ sim.lattice.strides)
     band, fails, steps = 0, 0.0, 0
     while point != goal and steps < sim.max_moves:
         a = int(action[band, point])
         band ^= a >= 6
-        point = int(sim._next_point[point, a % 6])
+        point = int(sim.lattice.next_point[point, a % 6])
         fails += costs.p_fail[band, point]
         steps += 1
     assert point == goal and fails > 0
@@ -118,7 +117,7 @@ def test_bad_input_is_refused_naming_it(tiny):
     with pytest.raises(ValueError, match="starts: positions are not lattice points"):
         single_uav_reference(tiny, [(5.0, 0.0, 60.0)], [TINY_DEST], **kw)
     with pytest.raises(ValueError, match="policy must be one of"):
-        single_uav_reference(tiny, [(0.0, 0.0, 60.0)], [TINY_DEST], "blind", **kw)
+        single_uav_reference(tiny, [(0.0, 0.0, 60.0)], [TINY_DEST], "max_rate", **kw)
     with pytest.raises(ValueError, match="objective must be one of"):
         single_uav_reference(tiny, [(0.0, 0.0, 60.0)], [TINY_DEST], objective="x", **kw)
     with pytest.raises(ValueError, match="UAV 0: start equals destination"):
@@ -138,7 +137,8 @@ def test_the_command_draws_the_study_episodes_and_writes_its_json(tmp_path, caps
     written = json.loads(out.read_text())
     assert {k: v for k, v in written.items() if k != "per_uav"} == printed
     assert printed["n_uavs"] == 2 and printed["threshold"] == "T3"
-    for policy in ("smart", "optimal"):
+    assert set(printed["policies"]) == {"smart", "blind", "optimal"}
+    for policy in ("smart", "blind", "optimal"):
         s = printed["policies"][policy]
         for key in ("failure_pct", "mission_steps", "arrival", "switches", "return"):
             low, high = s[f"{key}_ci"]
@@ -154,4 +154,5 @@ def test_the_command_draws_the_study_episodes_and_writes_its_json(tmp_path, caps
     assert rows[3]["agent"] == "uav_1" and rows[3]["episode_seed"] == 2_000_001
     assert rows[3]["start_m"] == env.sim.to_metres(state.pos[1]).tolist()
     assert rows[3]["destination_m"] == env.sim.to_metres(state.dest[1]).tolist()
-    assert [{k: r[k] for k in rows[0]} for r in written["per_uav"][6:]] == rows
+    optimal = [r for r in written["per_uav"] if r["policy"] == "optimal"]
+    assert [{k: r[k] for k in rows[0]} for r in optimal] == rows

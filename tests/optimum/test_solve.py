@@ -31,7 +31,7 @@ def _micro(**extra):
 def _brute_force(sim, costs, weights, start, band, max_len):
     """Least cost over every action sequence of ≤ max_len moves from (start, band) to the
     destination (depth-first, bounded by the best found)."""
-    dest = int(sim.fixed_dest @ sim._lattice_strides)
+    dest = int(sim.fixed_dest @ sim.lattice.strides)
     time_w, rate_w, switch_w = weights
     best = [np.inf]
 
@@ -45,7 +45,7 @@ def _brute_force(sim, costs, weights, start, band, max_len):
             return
         for a in range(12):
             b2 = b ^ (a >= 6)
-            q = int(sim._next_point[p, a % 6])
+            q = int(sim.lattice.next_point[p, a % 6])
             visit(q, b2, total + time_w + rate_w * costs.c_rate[b2, q] + switch_w * (a >= 6),
                   depth + 1)
 
@@ -61,7 +61,7 @@ def test_smart_optimum_equals_brute_force_and_its_env_return(tmp_path):
     r = scenario.reward
     assert 0 < costs.p_fail.mean() < 1  # some points fail: the band choice matters
     assert optimum.info["max_planned_moves"] <= 6
-    for p, b in itertools.product(range(sim._next_point.shape[0]), range(2)):
+    for p, b in itertools.product(range(sim.lattice.next_point.shape[0]), range(2)):
         if p == optimum.dest_point:
             continue
         brute = _brute_force(sim, costs, (r.time, r.rate, r.switch), p, b, 6)
@@ -70,10 +70,10 @@ def test_smart_optimum_equals_brute_force_and_its_env_return(tmp_path):
     env = multiuav.parallel_env(scenario, band_policy="smart", cache_dir=tmp_path,
                                 obs_features=OPTIMUM_FEATURES["smart"])
     policy = OptimumPolicy(optimum)
-    for p in range(sim._next_point.shape[0]):
+    for p in range(sim.lattice.next_point.shape[0]):
         if p == optimum.dest_point:
             continue
-        x, y, h = sim.to_metres(sim._coords[p])
+        x, y, h = sim.to_metres(sim.lattice.coords[p])
         obs, _ = env.reset(seed=0, options={"start": {"uav_0": (x, y, h)}})
         total = 0.0
         while env.agents:
@@ -88,15 +88,15 @@ def _path_value(scenario, costs, sim, policy, start):
     rule ``policy``: the band / pending distribution propagated along the fixed path."""
     r = scenario.reward
     path_policy = ShortestPathPolicy(scenario, ("position",))
-    pos, total = sim._coords[start].copy(), 0.0
+    pos, total = sim.lattice.coords[start].copy(), 0.0
     dist = np.array([[1.0, 0.0], [0.0, 0.0]])  # [band, pending]
-    dest = int(sim.fixed_dest @ sim._lattice_strides)
+    dest = int(sim.fixed_dest @ sim.lattice.strides)
     p = start
     while p != dest:
         obs = (pos / np.maximum(np.array(scenario.area.shape) - 1, 1))[None]
         move = int(path_policy.predict(obs)[0][0])
-        p = int(sim._next_point[p, move])
-        pos = sim._coords[p]
+        p = int(sim.lattice.next_point[p, move])
+        pos = sim.lattice.coords[p]
         if policy == "blind":
             total += r.switch * dist[:, 1].sum()
             band = dist.sum(axis=1)[::-1] * 0 + np.array([dist[0, 0] + dist[1, 1],
@@ -122,11 +122,11 @@ def test_with_fading_the_optimum_beats_the_scripted_paths(policy, tmp_path):
     costs, _ = get_step_costs(scenario, cache_dir=tmp_path)
     sim = Simulator(scenario, 1, policy, cache_dir=tmp_path)
     starts = [int(sim.reset(seed).point[0]) for seed in range(20)]
-    value = optimum.value[0, 0] if policy == "blind" else optimum.value[0]
+    value = optimum.value[0]  # band 0, nothing pending (the model state 0)
     for p in starts:
         assert value[p] <= _path_value(scenario, costs, sim, policy, p) + 1e-9
     # and by Monte Carlo in the env, on common random numbers from one fixed start
-    start = tuple(sim.to_metres(sim._coords[starts[0]]))
+    start = tuple(sim.to_metres(sim.lattice.coords[starts[0]]))
     returns = {}
     for name in ("optimum", "scripted"):
         env = multiuav.parallel_env(scenario, band_policy=policy, cache_dir=tmp_path,
@@ -163,7 +163,7 @@ def test_failures_objective_fails_no_more_than_the_reward_one(tmp_path):
         while p != optimum.dest_point:
             a = int(optimum.action[sim.max_moves - t - 1, b, p] if timed else optimum.action[b, p])
             b ^= a >= 6
-            p = int(sim._next_point[p, a % 6])
+            p = int(sim.lattice.next_point[p, a % 6])
             total += costs.p_fail[b, p]
             t += 1 + (a >= 6)
             assert t <= 2 * sim.max_moves

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from multiuav.optimum import plan_blind, plan_oracle, plan_smart
-from multiuav.sim.problem import _move_table
+from multiuav.sim.lattice import _move_table
 
 SHAPE = (3, 2, 1)  # 6 points; moves in z are always blocked (they stay and cost a step)
 COORDS, NEXT = _move_table(SHAPE)
@@ -164,7 +164,7 @@ def test_bad_input_is_named():
 
 @pytest.mark.parametrize("shape", [(3, 2, 1), (1, 4, 3), (2, 1, 5), (4, 3, 2)])
 def test_the_lattice_fast_path_equals_the_gather(shape):
-    from multiuav.optimum.planners import _best_move, _lattice_shape
+    from multiuav.sim.planners import _best_move, _lattice_shape
 
     _, nxt = _move_table(shape)
     assert _lattice_shape(nxt) == shape
@@ -176,7 +176,7 @@ def test_the_lattice_fast_path_equals_the_gather(shape):
 
 
 def test_argmin_fast_path_equals_the_gather():
-    from multiuav.optimum.planners import _best_move_arg
+    from multiuav.sim.planners import _best_move_arg
 
     _, nxt = _move_table((4, 3, 2))
     arrive = np.random.default_rng(2).integers(0, 3, size=(2, len(nxt))).astype(float)

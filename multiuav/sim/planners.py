@@ -17,7 +17,7 @@ API (stable)::
 
 Common arguments:
     next_point: (P, 6) int, the flat index after each of the six moves of MODEL §9 (the point
-        itself where the move is blocked; ``multiuav.sim.problem.Lattice.next_point``).
+        itself where the move is blocked; ``multiuav.sim.lattice.Lattice.next_point``).
     dest_point: int, the destination's flat index: the episode ends on arriving there, so
         V(dest, ·) = 0; the arrival step's cost counts.
     step_cost: (2, P) float ≥ 0, the expected cost of a step that *arrives* at p' on band b'
@@ -43,6 +43,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
+from multiuav.sim.lattice import _move_table
 
 __all__ = ["BlindSolution", "OracleSolution", "SmartSolution", "plan_blind", "plan_oracle",
            "plan_smart"]
@@ -118,8 +120,6 @@ def _mix(prob: NDArray, v_if: NDArray, v_else: NDArray) -> NDArray:
 def _lattice_shape(next_point: NDArray) -> tuple[int, int, int] | None:
     """The (n_x, n_y, n_h) of a standard lattice move table (MODEL §9), or None if
     ``next_point`` is some other graph (then the planners gather through it)."""
-    from multiuav.sim.problem import _move_table
-
     n = next_point.shape[0]
 
     def chain(move):  # points reached from the origin by repeating ``move`` until blocked
