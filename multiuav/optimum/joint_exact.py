@@ -37,6 +37,14 @@ Backward DP over k = moves left (0..K), vectorised over all joint states: the tw
 minimisations are done in turn (min over UAV 2's 12 actions, then UAV 1's), 2 × (2P)² × 12
 per layer. Ties between joint actions go to the lowest index a1 · 12 + a2.
 
+Also here, on the same tables: :func:`path_costs` (the team cost of any joint paths in this
+model), :func:`brute_force_2uav` (exhaustive search over all joint action sequences of a short
+horizon, with its own per-configuration link evaluation: the DP's check), :func:`alone_paths`
+(each UAV's one-UAV optimum) and plain best response (:func:`best_response_step`,
+:func:`best_response_2uav`: each UAV in turn takes its time-indexed best path given the
+other's, on its own or on the team cost). The gap report of the approximate planners is
+``python -m eval.joint_gap``.
+
 >>> from multiuav.optimum.joint_exact import joint_optimum_2uav, joint_scenario
 >>> opt = joint_optimum_2uav(joint_scenario("full_buffer"), "failures")
 >>> opt.pairs.shape, opt.value.shape

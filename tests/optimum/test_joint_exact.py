@@ -226,3 +226,74 @@ def test_module_example():
 
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0 and result.failed == 0
+
+
+@pytest.mark.parametrize(("coupling", "objective"), CASES)
+def test_best_response_step_is_a_best_response(coupling, objective):
+    """One UAV's best response never does worse than its current path (own or team cost), and
+    the joint optimum is a fixed point of team best response."""
+    from multiuav.optimum.joint_exact import best_response_step
+
+    opt, points, bands, _ = _alone_pairs(coupling, objective)
+    t = opt.tables
+    paths = [opt.path(i) for i in range(0, len(opt.pairs), 7)]
+    joint_p = np.array([p.points for p in paths])
+    joint_b = np.array([p.bands for p in paths])
+    for p, b, fixed in ((points, bands, False), (joint_p, joint_b, True)):
+        for u in (0, 1):
+            for cost in ("own", "team"):
+                new_p, new_b = best_response_step(t, p, b, u, cost)
+                cand_p, cand_b = p.copy(), b.copy()
+                cand_p[:, u], cand_b[:, u] = new_p, new_b
+                old_c, new_c = path_costs(t, p, b), path_costs(t, cand_p, cand_b)
+                if cost == "team":
+                    old, new = old_c[0], new_c[0]
+                else:
+                    old = old_c[1][:, u].sum(axis=1) + t.penalty * ~old_c[2][:, u]
+                    new = new_c[1][:, u].sum(axis=1) + t.penalty * ~new_c[2][:, u]
+                assert (new <= old + 1e-12).all()
+                if fixed and cost == "team":
+                    np.testing.assert_allclose(new, old, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(("coupling", "objective"), CASES)
+def test_evaluate_joint_equals_the_dp_step_costs(coupling, objective):
+    """multiuav.optimum.joint_model.evaluate_joint costs every step of the DP's optimal paths
+    as the DP does (to one rounding: the terms are added in another order)."""
+    from multiuav.optimum.joint_model import JointModel, evaluate_joint
+
+    opt = _optimum(coupling, objective)
+    t = opt.tables
+    model = JointModel(t.scenario, objective, use_disk=False)
+    for i in range(0, len(opt.pairs), 37):
+        path = opt.path(i)
+        out = evaluate_joint(model, (path.points, path.bands, np.full(2, t.dest)),
+                             per_step=True)
+        np.testing.assert_allclose(out["step_cost"], path.step_costs, rtol=0, atol=1e-15)
+        assert out["cost"].sum() == pytest.approx(path.cost, rel=0, abs=1e-12)
+        np.testing.assert_array_equal(out["step_p_fail"] > 0,
+                                      path_costs(_optimum(coupling, "failures").tables,
+                                                 path.points, path.bands)[1] >= 1)
+
+
+def test_gap_report_runs_on_a_few_pairs(capsys):
+    """eval.joint_gap with coordinated_plan / selfish_plan on a handful of pairs: their plans
+    cost what the DP says, never below the optimum; selfish = the alone paths together."""
+    from eval.joint_gap import have_planners, joint_gap, main
+
+    assert have_planners()
+    for coupling in COUPLINGS:
+        report = joint_gap(coupling, "failures", every=111)
+        assert report["pairs"] == 6
+        methods, agreement = report["methods"], report["agreement"]
+        for name in ("coordinated", "selfish", "best_response_team", "alone_together"):
+            assert methods[name]["min_gap"] >= -1e-9
+            assert 0.0 <= methods[name]["share_optimal"] <= 1.0
+        assert methods["selfish"]["mean_abs_gap"] == pytest.approx(
+            methods["alone_together"]["mean_abs_gap"], abs=1e-9)
+        for name in ("optimal", "coordinated", "selfish"):
+            assert agreement[name]["disagreeing_pairs"] == 0
+        assert report["env_check"] == []
+    assert main(["--coupling", "full_buffer", "--objective", "reward", "--pairs", "3",
+                 "--no-planners"]) == 0
+    assert "best_response_team" in capsys.readouterr().out
