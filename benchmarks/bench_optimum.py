@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 import multiuav
-from multiuav.evaluation import failure_pct
+from multiuav.metrics import failure_pct
 from multiuav.optimum import get_step_costs, solve
 from multiuav.optimum.costs import DEFAULT_NODES
 from multiuav.optimum.solve import _plan, clear_memory_cache

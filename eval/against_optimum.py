@@ -28,6 +28,7 @@ def against_optimum(run_dir, episodes: int = 200, progress: bool = False) -> dic
     from eval.metrics import optimality_gap
     from eval.optimum import EVAL_SEED_BASE, evaluate_optimum
     from multiuav.evaluation import rollout
+    from multiuav.metrics import failure_pct
     from multiuav.optimum import evaluate_table, policy_table, solve
     from train.policy import TrainedPolicy
     from train.run import make_env_fn
@@ -44,7 +45,7 @@ def against_optimum(run_dir, episodes: int = 200, progress: bool = False) -> dic
                                      progress=progress)
 
     def pct(records):
-        return 100.0 * sum(r.failures for r in records) / max(sum(r.steps for r in records), 1)
+        return failure_pct(sum(r.failures for r in records), sum(r.steps for r in records))
 
     out = {"run": str(run_dir), "method": config.band_policy, "threshold": config.threshold,
            "episodes": episodes,

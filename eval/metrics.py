@@ -14,13 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from multiuav.metrics import failure_pct
+
 __all__ = ["METRICS", "Estimate", "add_gap_columns", "bootstrap_ci", "bootstrap_contrast",
            "bootstrap_diff", "cell_loads", "episode_table", "fmt_ci", "group_by", "jain_index",
            "optimality_gap", "summarise", "summary_table"]
-
-
-def _failure_pct(r: dict[str, np.ndarray]) -> float:
-    return 100.0 * r["failures"].sum() / max(r["steps"].sum(), 1)
 
 
 def _mission(r: dict[str, np.ndarray]) -> float:  # mean steps of the arrived episodes
@@ -29,7 +27,7 @@ def _mission(r: dict[str, np.ndarray]) -> float:  # mean steps of the arrived ep
 
 
 METRICS: dict[str, Callable[[dict[str, np.ndarray]], float]] = {
-    "failure_pct": _failure_pct,
+    "failure_pct": lambda r: failure_pct(r["failures"], r["steps"]),
     "switches": lambda r: float(r["switches"].mean()),
     "arrival_rate": lambda r: float(r["arrived"].mean()),
     "mission_steps": _mission,

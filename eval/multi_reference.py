@@ -32,8 +32,8 @@ import numpy as np
 import multiuav
 from eval.optimum import parse_overrides, summarise_optimum
 from eval.tasks import EVAL_SEED_BASE
-from multiuav.evaluation import failure_pct
 from multiuav.fileio import atomic_write_text
+from multiuav.metrics import failure_pct
 from multiuav.optimum import OBJECTIVES
 from multiuav.optimum.costs import DEFAULT_NODES
 from multiuav.optimum.reference import REFERENCE_POLICIES, single_uav_reference

@@ -16,6 +16,7 @@ import argparse
 from pathlib import Path
 
 import multiuav
+from multiuav.metrics import failure_pct
 from multiuav.policies import ShortestPathPolicy
 
 EXAMPLE_CITY = """x,y,width,depth,height
@@ -51,7 +52,7 @@ def main(argv: list[str] | None = None) -> None:
             info = infos["uav_0"]
             steps, los, failures = steps + 1, los + info["los"], failures + info["failure"]
         print(f"{band:>6}: {steps} steps, LoS to the serving DU on {100 * los / steps:.0f} %, "
-              f"radio failures on {100 * failures / steps:.0f} %, arrived: {info['arrived']}")
+              f"radio failures on {failure_pct(failures, steps):.0f} %, arrived: {info['arrived']}")
 
 
 if __name__ == "__main__":

@@ -1,8 +1,9 @@
-"""Rollouts: any policy on fixed evaluation seeds, with common random numbers, as tidy records.
+"""Rollouts and greedy evaluations: any policy on fixed evaluation seeds, with common random
+numbers, as tidy records or as one summary.
 
-Below both ``train`` and ``eval`` (each imports it; it imports neither): a :class:`Policy` is
-anything with SB3's ``predict`` (``PolicyPredictor``): a trained model, a scripted policy, an
-exact optimum.
+Below both ``train`` and ``eval`` (each imports it; it imports neither, nor SB3 or torch): a
+:class:`Policy` is anything with SB3's ``predict`` (``PolicyPredictor``): a trained model, a
+scripted policy, an exact optimum.
 
 Every policy sees the same starts, destinations and fading streams on the same episode seed: the
 env draws them from the seed alone (starts from ``named_rng(seed, "starts")``, the fading of every
@@ -10,7 +11,11 @@ link of all N UAV slots and every step from ``named_rng(seed, "fading")`` at res
 not depend on the policy's actions.
 
 ``rollout`` returns one record per (episode, agent) and, with ``trace=True``, one per
-(episode, agent, step) for trajectory plots.
+(episode, agent, step) for trajectory plots. ``evaluate_greedy`` summarises the greedy rollouts
+of a set of seeds as an :class:`EvalResult` (what the training loops log and keep in
+``eval.csv``); ``evaluate_greedy_batched`` gives the same numbers with every seed's episode in
+one row of a ``multiuav.vector_env`` batch (% radio failures pooled over the episodes:
+:func:`multiuav.metrics.failure_pct`).
 """
 
 from __future__ import annotations
@@ -22,12 +27,15 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+import multiuav
 from multiuav.config import BAND_NAMES
 from multiuav.envs.parallel import RATE_INFO_KEYS
+from multiuav.metrics import failure_pct
 from multiuav.physics.radiomap import radio_map_key
 from multiuav.sim.reward import paper_weights
 
-__all__ = ["EpisodeRecord", "Policy", "StepRecord", "rollout"]
+__all__ = ["EpisodeRecord", "EvalResult", "Policy", "StepRecord", "evaluate_greedy",
+           "evaluate_greedy_batched", "rollout"]
 
 MMWAVE = BAND_NAMES.index("mmwave")
 RATE_SUB6, RATE_MMWAVE = RATE_INFO_KEYS
@@ -159,3 +167,71 @@ def rollout(
                 time_share_sub6=1.0 - on_mmwave[a] / n, time_share_mmwave=on_mmwave[a] / n,
                 mean_cell_load=load_sum[a] / n, paper_return=paper_ret[a]))
     return episodes, steps_out
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """Greedy evaluation over fixed seeds (per agent-episode averages). ``mean_steps``: moves
+    per agent-episode, arrived or not (``eval.metrics``' ``mission_steps`` is the mean over the
+    arrived episodes only; this was called ``mission_steps`` before)."""
+
+    arrival_rate: float
+    failure_pct: float
+    switches: float
+    mean_steps: float
+    episode_return: float
+    n_agent_episodes: int
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: float(v) for k, v in self.__dict__.items()}
+
+
+def evaluate_greedy(policy: Policy, env_fn: Callable, seeds: Iterable[int]) -> EvalResult:
+    """Run ``policy.predict(obs, deterministic=True)`` on each seed (all agents of an episode in
+    one batch: one shared network), through :func:`rollout`; ``env_fn()`` returns a new
+    ``ParallelEnv``."""
+    records, _ = rollout(policy, env_fn, seeds, policy_name="greedy")
+    n = len(records)
+    steps = sum(r.steps for r in records)
+    return EvalResult(
+        arrival_rate=sum(r.arrived for r in records) / n,
+        failure_pct=failure_pct(sum(r.failures for r in records), steps),
+        switches=sum(r.switches for r in records) / n, mean_steps=steps / n,
+        episode_return=float(np.mean([r.episode_return for r in records])),
+        n_agent_episodes=n,
+    )
+
+
+def evaluate_greedy_batched(policy: Policy, kwargs: dict, seeds: Iterable[int]) -> EvalResult:
+    """:func:`evaluate_greedy`'s numbers for the env ``multiuav.parallel_env(**kwargs)`` (a
+    training config's: ``train.envs.env_kwargs``), with every seed's episode in one row of a
+    ``multiuav.vector_env`` batch: row b replays the ParallelEnv episode of seed b bit for bit,
+    so the result is the same, for one ``predict`` per step of the batch instead of one per
+    step of each episode."""
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("evaluate_greedy_batched: no seeds")
+    env = multiuav.vector_env(num_envs=len(seeds), **kwargs)
+    obs, _ = env.reset(seed=seeds)
+    b, n = len(seeds), env.n_uavs
+    running = np.ones(b, dtype=bool)  # rows still in their first episode
+    ret = np.zeros((b, n))
+    steps = np.zeros((b, n), dtype=np.int64)
+    failures, switches = np.zeros((b, n)), np.zeros((b, n))
+    arrived = np.zeros((b, n), dtype=bool)
+    while running.any():
+        actions, _ = policy.predict(obs.reshape(b * n, -1), deterministic=True)
+        obs, rewards, _, _, infos = env.step(np.asarray(actions, dtype=np.int64).reshape(b, n))
+        live = running[:, None] & infos["active"]
+        ret += np.where(live, rewards, 0.0)
+        steps += live
+        ended = running & infos["_final_obs"]
+        failures[ended] = infos["n_failures"][ended]
+        switches[ended] = infos["n_switches"][ended]
+        arrived[ended] = infos["arrived"][ended]
+        running &= ~ended
+    env.close()
+    return EvalResult(
+        arrival_rate=float(arrived.mean()), failure_pct=failure_pct(failures, steps),
+        switches=float(switches.mean()), mean_steps=float(steps.mean()),
+        episode_return=float(ret.mean()), n_agent_episodes=b * n)

@@ -15,7 +15,8 @@ MODULES = ["multiuav", "multiuav.config", "multiuav.scenarios", "multiuav.envs",
            "multiuav.physics.los", "multiuav.physics.p1410", "multiuav.physics.linkbudget",
            "multiuav.physics.radiomap", "multiuav.physics.scene",
            "multiuav.maps", "multiuav.seeding", "multiuav.fileio", "multiuav.extras",
-           "multiuav.optimum", "multiuav.envs.vector", "multiuav.sim.core"]
+           "multiuav.optimum", "multiuav.envs.vector", "multiuav.sim.core", "multiuav.evaluation",
+           "multiuav.metrics"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -26,19 +26,20 @@ import sys
 import time
 import warnings
 from collections import deque
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import multiuav
+from multiuav.evaluation import evaluate_greedy_batched
 from multiuav.fileio import atomic_write_text
+from multiuav.metrics import failure_pct
 from train.checkpoint import read_eval_csv, write_eval_csv
 from train.config import TrainConfig
 
-__all__ = ["EvalResult", "TrainingInterrupted", "env_kwargs", "evaluate_greedy",
-           "evaluate_greedy_batched", "make_env_fn", "run_directory", "summary", "train"]
+__all__ = ["TrainingInterrupted", "env_kwargs", "make_env_fn", "run_directory", "summary",
+           "train"]
 
 
 def env_kwargs(config: TrainConfig) -> dict:
@@ -62,75 +63,6 @@ def make_env_fn(config: TrainConfig):
         return multiuav.parallel_env(**kwargs)
 
     return env_fn
-
-
-@dataclass(frozen=True)
-class EvalResult:
-    """Greedy evaluation over fixed seeds (per agent-episode averages). ``mean_steps``: moves
-    per agent-episode, arrived or not (``eval.metrics``' ``mission_steps`` is the mean over the
-    arrived episodes only; this was called ``mission_steps`` before)."""
-
-    arrival_rate: float
-    failure_pct: float
-    switches: float
-    mean_steps: float
-    episode_return: float
-    n_agent_episodes: int
-
-    def as_dict(self) -> dict[str, float]:
-        return {k: float(v) for k, v in self.__dict__.items()}
-
-
-def evaluate_greedy(policy, env_fn, seeds) -> EvalResult:
-    """Run ``policy.predict(obs, deterministic=True)`` on each seed (all agents of an episode in
-    one batch: one shared network), through :func:`multiuav.evaluation.rollout`."""
-    from multiuav.evaluation import rollout
-
-    records, _ = rollout(policy, env_fn, seeds, policy_name="greedy")
-    n = len(records)
-    steps = sum(r.steps for r in records)
-    return EvalResult(
-        arrival_rate=sum(r.arrived for r in records) / n,
-        failure_pct=100.0 * sum(r.failures for r in records) / max(steps, 1),
-        switches=sum(r.switches for r in records) / n, mean_steps=steps / n,
-        episode_return=float(np.mean([r.episode_return for r in records])),
-        n_agent_episodes=n,
-    )
-
-
-def evaluate_greedy_batched(policy, kwargs: dict, seeds) -> EvalResult:
-    """:func:`evaluate_greedy`'s numbers for the env ``multiuav.parallel_env(**kwargs)``
-    (:func:`env_kwargs`), with every seed's episode in one row of a ``multiuav.vector_env``
-    batch: row b replays the ParallelEnv episode of seed b bit for bit, so the result is the
-    same, for one ``predict`` per step of the batch instead of one per step of each episode."""
-    seeds = [int(s) for s in seeds]
-    if not seeds:
-        raise ValueError("evaluate_greedy_batched: no seeds")
-    env = multiuav.vector_env(num_envs=len(seeds), **kwargs)
-    obs, _ = env.reset(seed=seeds)
-    b, n = len(seeds), env.n_uavs
-    running = np.ones(b, dtype=bool)  # rows still in their first episode
-    ret = np.zeros((b, n))
-    steps = np.zeros((b, n), dtype=np.int64)
-    failures, switches = np.zeros((b, n)), np.zeros((b, n))
-    arrived = np.zeros((b, n), dtype=bool)
-    while running.any():
-        actions, _ = policy.predict(obs.reshape(b * n, -1), deterministic=True)
-        obs, rewards, _, _, infos = env.step(np.asarray(actions, dtype=np.int64).reshape(b, n))
-        live = running[:, None] & infos["active"]
-        ret += np.where(live, rewards, 0.0)
-        steps += live
-        ended = running & infos["_final_obs"]
-        failures[ended] = infos["n_failures"][ended]
-        switches[ended] = infos["n_switches"][ended]
-        arrived[ended] = infos["arrived"][ended]
-        running &= ~ended
-    env.close()
-    return EvalResult(
-        arrival_rate=float(arrived.mean()),
-        failure_pct=100.0 * float(failures.sum()) / max(int(steps.sum()), 1),
-        switches=float(switches.mean()), mean_steps=float(steps.mean()),
-        episode_return=float(ret.mean()), n_agent_episodes=b * n)
 
 
 # --------------------------------------------------------------------------- files
@@ -442,7 +374,7 @@ class _Loop:
             self.logger.record("rollout/arrival_rate", float(np.mean([e["arrived"]
                                                                       for e in eps])))
             self.logger.record("rollout/failure_pct",
-                               100.0 * sum(e["failures"] for e in eps) / max(n, 1))
+                               failure_pct(sum(e["failures"] for e in eps), n))
             self.logger.record("rollout/switches", float(np.mean([e["switches"] for e in eps])))
         result = evaluate_greedy_batched(model, self.eval_kwargs, self.seeds)
         row = {"timesteps": steps, **result.as_dict(), "wall_s": self.wall(),

@@ -27,7 +27,10 @@ from pathlib import Path
 import numpy as np
 
 import multiuav
+from multiuav.evaluation import evaluate_greedy_batched
 from train.checkpoint import write_eval_csv
+from train.dyna import plan_policy
+from train.radio_model import Flights
 
 __all__ = ["TabularDoubleQ"]
 
@@ -77,10 +80,6 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
                 out: str | Path | None = None) -> list[dict]:
     """Train for ``samples`` flight steps; return the evaluation rows (and write ``eval.csv``
     into ``out`` when given)."""
-    from train.dyna import plan_policy
-    from train.radio_model import Flights
-    from train.run import evaluate_greedy_batched
-
     kwargs = {"scenario": scenario, "band_policy": "smart", "threshold": threshold}
     env = multiuav.parallel_env(**kwargs)
     flights = Flights(env.scenario, n_flights, seed=seed, radio_map=env.sim.radio_map)

@@ -23,6 +23,7 @@ from eval.metrics import (
     summarise,
 )
 from multiuav.evaluation import rollout
+from multiuav.metrics import failure_pct
 from multiuav.policies import ShortestPathPolicy
 
 
@@ -40,6 +41,13 @@ def test_metrics_on_hand_built_records():
     assert s["mission_steps"].value == pytest.approx(75.0)  # arrived episodes only
     for est in s.values():
         assert est.low <= est.value <= est.high or np.isnan(est.value)
+
+
+def test_failure_pct_pools_failure_steps_over_all_steps():
+    assert failure_pct(20, 200) == failure_pct([5, 15, 0], np.array([50, 50, 100])) == 10.0
+    assert failure_pct(np.array([1.0, 2.0]), np.array([3.0, 4.0])) == 100.0 * 3.0 / 7.0
+    assert failure_pct(0, 0) == failure_pct([], []) == 0.0  # no steps: no failures
+    assert type(failure_pct(np.int64(1), np.int64(3))) is float
 
 
 def test_bootstrap_ci_of_a_known_sample():

@@ -170,8 +170,8 @@ def test_train_dyna_runs_and_is_deterministic(tmp_path):
 
 
 def test_plan_policy_flies_the_exact_optimum_like_eval(tiny):
+    from multiuav.evaluation import evaluate_greedy
     from multiuav.optimum import solve
-    from train.run import evaluate_greedy
 
     opt = solve(tiny, "smart", use_disk=False)
     policy = plan_policy(tiny, opt.value, opt.action, opt.dest_point)
@@ -464,7 +464,7 @@ def test_blind_and_oracle_models_plan_the_exact_optimum_and_their_targets_are_be
 
 @pytest.mark.parametrize("policy", ["blind", "optimal"])
 def test_model_rollouts_of_the_plan_arrive_and_the_plan_flies_in_the_env(tiny, policy):
-    from train.run import evaluate_greedy
+    from multiuav.evaluation import evaluate_greedy
 
     exp, _, env = _policy_experience(tiny, policy)
     exp.add_starts(exp.flights.point)

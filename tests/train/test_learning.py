@@ -9,9 +9,10 @@ import csv
 
 import pytest
 
+from multiuav.evaluation import evaluate_greedy
 from train.config import TrainConfig
 from train.policy import RandomPolicy, TrainedPolicy
-from train.run import evaluate_greedy, make_env_fn, train
+from train.run import make_env_fn, train
 
 
 @pytest.mark.slow
