@@ -38,8 +38,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # train/ lives beside the package
 
 from train.config import TrainConfig
+from train.envs import make_train_vec_env
 from train.run import _build_model
-from train.vector import make_train_vec_env
 
 
 def _timed(obj, name: str, clock: list) -> None:

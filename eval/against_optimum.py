@@ -30,8 +30,8 @@ def against_optimum(run_dir, episodes: int = 200, progress: bool = False) -> dic
     from multiuav.evaluation import rollout
     from multiuav.metrics import failure_pct
     from multiuav.optimum import evaluate_table, policy_table, solve
+    from train.envs import make_env_fn
     from train.policy import TrainedPolicy
-    from train.run import make_env_fn
 
     policy = TrainedPolicy.load(run_dir)
     config = policy.config

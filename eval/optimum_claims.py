@@ -44,8 +44,8 @@ def claims_of_runs(runs_dir, episodes: int = 200, prefix: str = "dyna_paper_") -
     from pathlib import Path
 
     from multiuav.evaluation import rollout
+    from train.envs import make_env_fn
     from train.policy import TrainedPolicy
-    from train.run import make_env_fn
 
     seeds = range(EVAL_SEED_BASE, EVAL_SEED_BASE + episodes)
     recs = {}

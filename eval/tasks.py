@@ -205,8 +205,9 @@ def train_eval(spec: dict, out_dir: Path) -> dict:
     on every entry of ``spec["evals"]``."""
     from multiuav.evaluation import rollout
     from train.config import TrainConfig
+    from train.envs import make_env_fn
     from train.policy import TrainedPolicy
-    from train.run import make_env_fn, train
+    from train.run import train
 
     started = time.perf_counter()
     config = TrainConfig.from_dict(spec["train"])

@@ -37,32 +37,9 @@ from multiuav.fileio import atomic_write_text
 from multiuav.metrics import failure_pct
 from train.checkpoint import read_eval_csv, write_eval_csv
 from train.config import TrainConfig
+from train.envs import env_kwargs, make_env_fn, make_train_vec_env
 
-__all__ = ["TrainingInterrupted", "env_kwargs", "make_env_fn", "run_directory", "summary",
-           "train"]
-
-
-def env_kwargs(config: TrainConfig) -> dict:
-    """Keyword arguments of the config's env (shaping weights and overrides applied), for
-    ``multiuav.parallel_env`` and ``multiuav.vector_env``."""
-    overrides = json.loads(json.dumps(config.scenario_overrides))  # deep copy
-    reward = dict(overrides.pop("reward", {}))
-    reward.setdefault("progress", config.progress_shaping)
-    reward.setdefault("arrival", config.arrival_bonus)
-    features = tuple(config.obs_features) if config.obs_features is not None else None
-    return {"scenario": config.scenario, "n_uavs": config.n_uavs,
-            "band_policy": config.band_policy, "threshold": config.threshold,
-            "obs_features": features, "reward": reward, **overrides}
-
-
-def make_env_fn(config: TrainConfig):
-    """Factory of the config's ParallelEnv (shaping weight and overrides applied)."""
-    kwargs = env_kwargs(config)
-
-    def env_fn():
-        return multiuav.parallel_env(**kwargs)
-
-    return env_fn
+__all__ = ["TrainingInterrupted", "run_directory", "summary", "train"]
 
 
 # --------------------------------------------------------------------------- files
@@ -242,7 +219,6 @@ def _train_locked(config, run, scenario_json, resume, progress, force, handle_si
     import torch
 
     from train.double_dqn import DoubleDQN
-    from train.vector import make_train_vec_env
 
     run_dir = run.path
     checkpoint = run.latest()

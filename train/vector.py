@@ -29,6 +29,7 @@ ParallelEnv's per-agent info dict there); every slot's numeric infos of the last
 
 :class:`FlatSlotReplayBuffer` is :class:`train.bridge.SlotReplayBuffer` with one vectorised
 write per ``add`` for one-step returns (the same contents, row order and ring position).
+A config's training ``VecEnv`` of either backend: :func:`train.envs.make_train_vec_env`.
 """
 
 from __future__ import annotations
@@ -39,11 +40,10 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-import multiuav
 from multiuav.envs.vector import MultiUAVVectorEnv
 from train.bridge import MultiAgentVecEnv, SlotReplayBuffer, copy_seed
 
-__all__ = ["BatchedVecEnv", "FlatSlotReplayBuffer", "make_batched_vec_env"]
+__all__ = ["BatchedVecEnv", "FlatSlotReplayBuffer"]
 
 _NOT_INFO = ("final_obs", "_final_obs", "episode_seed", "active")
 
@@ -205,23 +205,3 @@ class FlatSlotReplayBuffer(SlotReplayBuffer):
         self.pos = (self.pos + k) % self.buffer_size
         return None
 
-
-def make_batched_vec_env(config) -> BatchedVecEnv:
-    """The batched ``VecEnv`` of a :class:`~train.config.TrainConfig`: ``n_copies`` episode
-    rows of ``n_uavs`` slots, the env of :func:`train.run.make_env_fn`, seeded like
-    :func:`train.bridge.make_vec_env` (row ``c`` starts with ``copy_seed(config.seed, c)``)."""
-    from train.run import env_kwargs
-
-    vector = multiuav.vector_env(num_envs=config.n_copies, **env_kwargs(config))
-    return BatchedVecEnv(vector, seed=config.seed)
-
-
-def make_train_vec_env(config):
-    """The training ``VecEnv`` of ``config.env_backend``: the SuperSuit bridge
-    (:func:`train.bridge.make_vec_env`, the reference) or :class:`BatchedVecEnv`."""
-    if config.env_backend == "batched":
-        return make_batched_vec_env(config)
-    from train.bridge import make_vec_env
-    from train.run import make_env_fn
-
-    return make_vec_env(make_env_fn(config), n_copies=config.n_copies, seed=config.seed)

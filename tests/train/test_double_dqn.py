@@ -210,8 +210,9 @@ def test_dueling_scaled_network_fit_q_values_save_and_load(tmp_path):
     from train.bridge import make_vec_env
     from train.config import TrainConfig
     from train.double_dqn import DoubleDQN
+    from train.envs import make_env_fn
     from train.networks import ScaledQNetwork
-    from train.run import _build_model, make_env_fn
+    from train.run import _build_model
 
     config = TrainConfig.from_dict({"name": "x", "scenario": "tiny", "dueling": True,
                                     "q_offset": -5.0, "q_scale": 2.0, "net_arch": [16, 16],
@@ -244,7 +245,8 @@ def test_blocked_moves_are_never_greedy_with_the_mask():
 
     from train.bridge import make_vec_env
     from train.config import TrainConfig
-    from train.run import _build_model, make_env_fn
+    from train.envs import make_env_fn
+    from train.run import _build_model
 
     config = TrainConfig.from_dict({"name": "x", "scenario": "tiny", "mask_blocked_moves": True,
                                     "net_arch": [16]})
@@ -273,7 +275,8 @@ def test_fit_q_values_margin_term_is_the_gap_scaled_hinge():
 
     from train.bridge import make_vec_env
     from train.config import TrainConfig
-    from train.run import _build_model, make_env_fn
+    from train.envs import make_env_fn
+    from train.run import _build_model
 
     config = TrainConfig.from_dict({"name": "x", "scenario": "tiny", "dueling": True,
                                     "q_offset": -5.0, "q_scale": 2.0, "net_arch": [16, 16]})

@@ -223,7 +223,8 @@ def test_arrival_holds_and_optimum_line(tmp_path):
 def test_train_config_learning_rate_schedule_and_soft_target():
     from train.bridge import make_vec_env
     from train.config import TrainConfig
-    from train.run import _build_model, make_env_fn
+    from train.envs import make_env_fn
+    from train.run import _build_model
 
     config = TrainConfig(scenario="tiny", learning_rate=1e-3, learning_rate_final=1e-5,
                          target_tau=0.01, target_update_interval=16)

@@ -11,8 +11,9 @@ import pytest
 
 from multiuav.evaluation import evaluate_greedy
 from train.config import TrainConfig
+from train.envs import make_env_fn
 from train.policy import RandomPolicy, TrainedPolicy
-from train.run import make_env_fn, train
+from train.run import train
 
 
 @pytest.mark.slow

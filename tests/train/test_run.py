@@ -12,8 +12,9 @@ from multiuav.evaluation import evaluate_greedy, evaluate_greedy_batched
 from multiuav.policies.scripted import ShortestPathPolicy
 from train.__main__ import main
 from train.config import TrainConfig
+from train.envs import env_kwargs, make_env_fn
 from train.policy import RandomPolicy, TrainedPolicy
-from train.run import env_kwargs, make_env_fn, train
+from train.run import train
 
 QUICK = {"scenario": "tiny", "total_timesteps": 3_000, "learning_starts": 500,
          "eval_every": 1_000, "n_eval_episodes": 3, "n_copies": 2, "buffer_size": 5_000}

@@ -9,8 +9,9 @@ from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor
 
 import multiuav
 from train.config import TrainConfig
+from train.envs import make_train_vec_env
 from train.run import _build_model, train
-from train.vector import BatchedVecEnv, FlatSlotReplayBuffer, make_train_vec_env
+from train.vector import BatchedVecEnv, FlatSlotReplayBuffer
 
 # Starts close to the destination: arrivals (so padding slots) and truncations.
 SHORT = {"episode": {"max_moves": 25, "start_min_manhattan_m": 10.0,
