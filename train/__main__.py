@@ -18,7 +18,9 @@ import shlex
 import sys
 
 from multiuav.extras import missing_extra_message
+from multiuav.fileio import LockedError
 from train.config import CONFIG_DIR, TrainConfig, add_run_arguments
+from train.rundir import summary
 
 
 def _parse_set(items: list[str]) -> dict:
@@ -63,8 +65,8 @@ def main(argv: list[str] | None = None) -> int:
             changes["name"] = args.name
         if changes:
             config = config.replace(**changes)
-        from multiuav.fileio import LockedError
-        from train.run import TrainingInterrupted, summary, train
+        # torch and SB3 are the train extra: --list and --help work without it
+        from train.run import TrainingInterrupted, train
 
         try:
             run_dir = train(config, runs_dir=args.runs_dir, resume=args.resume,

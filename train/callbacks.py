@@ -1,7 +1,5 @@
-"""The SB3 callback of :func:`train.run.train` (imports stable-baselines3; ``train.run`` imports
-this module only when it trains, so ``python -m train --list`` works without the extra).
-
-It drives the training loop's own state (:class:`train.run._Loop`): the progress bar, the
+"""The SB3 callback of :func:`train.run.train`: SB3's training events handed to the training
+loop (:class:`train.run._Loop`, which this module does not import): the progress bar, the
 episode monitor, and the evaluations and checkpoints at rollout boundaries — the one point where
 model, optimizer, replay buffer, env copies and every generator are consistent.
 """
@@ -9,6 +7,7 @@ model, optimizer, replay buffer, env copies and every generator are consistent.
 from __future__ import annotations
 
 from stable_baselines3.common.callbacks import BaseCallback
+from tqdm.auto import tqdm
 
 __all__ = ["LoopCallback"]
 
@@ -22,23 +21,12 @@ class LoopCallback(BaseCallback):
 
     def _on_training_start(self) -> None:
         if self.progress:
-            from tqdm.auto import tqdm
-
             config = self.loop.config
             self.loop.bar = tqdm(total=config.total_timesteps, initial=self.model.num_timesteps,
                                  desc=config.name, unit="step", dynamic_ncols=True)
 
     def _on_rollout_start(self) -> None:
-        from train.run import TrainingInterrupted
-
-        loop = self.loop
-        if self.model.num_timesteps >= loop.next_eval:
-            loop.evaluate()
-            loop.checkpoint()
-        elif loop.stop_requested:
-            loop.checkpoint()
-        if loop.stop_requested:
-            raise TrainingInterrupted(loop.run.path, self.model.num_timesteps)
+        self.loop.at_rollout_start(self.model.num_timesteps)
 
     def _on_step(self) -> bool:
         loop = self.loop

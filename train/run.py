@@ -1,69 +1,42 @@
-"""One training run: parameter-shared Double DQN over the multiuav bridge, with its run folder.
+"""One training run: parameter-shared Double DQN over the multiuav bridge, in its run folder.
 
-``runs/<name>/`` holds ``config.json`` (the TrainConfig), ``scenario.json``, ``meta.json``
-(package version, git commit, library versions), ``model.zip`` (latest checkpoint's model),
-``best_model.zip`` (best greedy evaluation so far), ``eval.csv`` (every evaluation),
-``progress.csv`` and TensorBoard event files (SB3 logger: episode return, arrival rate, % radio
-failures, switches per episode, loss, ε), ``checkpoints/<step>/`` (:mod:`train.checkpoint`: the
-two newest complete checkpoints) and ``.lock`` while a process trains in it. Every file is
-written atomically. ``train(config, resume=True)`` continues an interrupted run from its last
-complete checkpoint exactly as the uninterrupted run would have gone on (same config, scenario
-and package version required unless ``force``).
+:func:`train` builds (or resumes) the model and runs SB3's ``learn`` with the training loop's
+callback (:class:`_Loop`, driven by :class:`train.callbacks.LoopCallback`): greedy evaluations,
+the best model, the logs and the checkpoints, at rollout boundaries. The run folder and what it
+holds: :mod:`train.rundir`; checkpoints: :mod:`train.checkpoint`; logs: :mod:`train.logs`; the
+env: :mod:`train.envs`. ``train(config, resume=True)`` continues an interrupted run from its
+last complete checkpoint exactly as the uninterrupted run would have gone on (same config,
+scenario and package version required unless ``force``).
 """
 
 from __future__ import annotations
 
 import copy
-import json
 import os
 import pickle
-import platform
 import random
 import shutil
 import signal
-import subprocess
 import sys
 import time
-import warnings
 from collections import deque
 from pathlib import Path
-from typing import Any
 
 import numpy as np
+import torch
 
 import multiuav
 from multiuav.evaluation import evaluate_greedy_batched
-from multiuav.fileio import atomic_write_text
 from multiuav.metrics import failure_pct
-from train.checkpoint import read_eval_csv, write_eval_csv
+from train.callbacks import LoopCallback
+from train.checkpoint import RunDir, read_eval_csv, write_eval_csv
 from train.config import TrainConfig
+from train.double_dqn import DoubleDQN
 from train.envs import env_kwargs, make_env_fn, make_train_vec_env
+from train.logs import AppendingCSV, run_logger
+from train.rundir import EVAL_FIELDS, PUBLISHED, prepare_run_folder, run_directory
 
-__all__ = ["TrainingInterrupted", "run_directory", "summary", "train"]
-
-
-# --------------------------------------------------------------------------- files
-
-
-def _git_commit() -> str | None:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).parent, timeout=5, check=True)
-        return out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
-def _meta() -> dict[str, Any]:
-    import stable_baselines3
-    import supersuit
-    import torch
-
-    return {"multiuav": multiuav.__version__, "git_commit": _git_commit(),
-            "python": platform.python_version(), "torch": torch.__version__,
-            "stable_baselines3": stable_baselines3.__version__,
-            "supersuit": getattr(supersuit, "__version__", "unknown"),
-            "numpy": np.__version__, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+__all__ = ["TrainingInterrupted", "train"]
 
 
 # --------------------------------------------------------------------------- training
@@ -138,46 +111,6 @@ class TrainingInterrupted(Exception):
         self.run_dir, self.step = run_dir, step
 
 
-def run_directory(runs_dir: str | os.PathLike, name: str) -> Path:
-    """``<runs_dir>/<name>``; a name that would leave ``runs_dir`` is rejected."""
-    base = Path(runs_dir).resolve()
-    path = (base / name).resolve()
-    if path == base or base not in path.parents:
-        raise ValueError(f"run name {name!r} must name a folder inside --runs-dir {runs_dir}")
-    return Path(runs_dir) / name
-
-
-_PUBLISHED = ("model.zip", "best_model.zip", "eval.csv")
-
-
-def _saved_differences(run_dir: Path, config: TrainConfig, scenario_json: str) -> list[str]:
-    """How the run folder's config, scenario and package version differ from this run's."""
-    out = []
-    try:
-        saved = json.loads((run_dir / "config.json").read_text())
-    except (OSError, ValueError):
-        saved = None
-    if saved is not None and saved != config.to_dict():
-        keys = sorted(k for k in set(saved) | set(config.to_dict())
-                      if saved.get(k) != config.to_dict().get(k))
-        out.append("its config.json differs from the given config ("
-                   + ", ".join(f"{k}: {saved.get(k)!r} -> {config.to_dict().get(k)!r}"
-                               for k in keys) + ")")
-    try:
-        if (run_dir / "scenario.json").read_text() != scenario_json:
-            out.append("its scenario.json differs from the scenario the config gives now "
-                       "(a preset or the scenario code changed)")
-    except OSError:
-        pass
-    try:
-        version = json.loads((run_dir / "meta.json").read_text()).get("multiuav")
-    except (OSError, ValueError):
-        version = multiuav.__version__
-    if version != multiuav.__version__:
-        out.append(f"it was trained with multiuav {version}, this is {multiuav.__version__}")
-    return out
-
-
 def train(config: TrainConfig, runs_dir: str | os.PathLike = "runs", resume: bool = False,
           progress: bool = True, force: bool = False, handle_sigint: bool = False) -> Path:
     """Train (or resume) ``config``; return the run directory.
@@ -193,10 +126,6 @@ def train(config: TrainConfig, runs_dir: str | os.PathLike = "runs", resume: boo
     current rollout, writes a checkpoint and raises :class:`TrainingInterrupted` (the second
     aborts at once; the last checkpoint is kept).
     """
-    import torch
-
-    from train.checkpoint import RunDir
-
     torch.set_num_threads(config.torch_threads)
     run_dir = run_directory(runs_dir, config.name)
     env_fn = make_env_fn(config)
@@ -216,41 +145,13 @@ def _say(progress: bool, text: str) -> None:
 
 
 def _train_locked(config, run, scenario_json, resume, progress, force, handle_sigint):
-    import torch
-
-    from train.double_dqn import DoubleDQN
-
     run_dir = run.path
-    checkpoint = run.latest()
-    started_before = checkpoint is not None or any(
-        (run_dir / name).is_file() for name in ("config.json", "model.zip"))
-    if started_before and not resume:
-        raise ValueError(f"run directory {run_dir} already holds a run; pass --resume to "
-                         "continue it or choose another --name")
-    if started_before:
-        differences = _saved_differences(run_dir, config, scenario_json)
-        if differences and not force:
-            raise ValueError(f"cannot resume {run_dir}: " + "; ".join(differences)
-                             + " (use another --name, or --force to continue it anyway)")
-    if checkpoint is None:  # a fresh start: remove what an attempt without checkpoint left
-        if (run_dir / "model.zip").is_file():
-            warnings.warn(f"run directory {run_dir} has a model.zip but no complete checkpoint "
-                          "(killed before its first one, or an older run layout): training it "
-                          "again from the start", stacklevel=3)
-        for stale in ("progress.csv", "eval.csv", "model.zip", "best_model.zip",
-                      "replay_buffer.pkl", "meta.json"):
-            (run_dir / stale).unlink(missing_ok=True)
-        for events in run_dir.glob("events.out.tfevents.*"):
-            events.unlink()
-    atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
-    atomic_write_text(run_dir / "scenario.json", scenario_json)
-    if checkpoint is None or force or not (run_dir / "meta.json").exists():
-        atomic_write_text(run_dir / "meta.json", json.dumps(_meta(), indent=1))
+    checkpoint = prepare_run_folder(run, config, scenario_json, resume, force)
 
     if checkpoint is not None:
         state = checkpoint.state()
         if state["num_timesteps"] >= config.total_timesteps and state["finished"]:
-            run.publish(checkpoint, _PUBLISHED)
+            run.publish(checkpoint, PUBLISHED)
             _say(progress, f"run {run_dir} is finished ({state['num_timesteps']} of "
                            f"{config.total_timesteps} steps); nothing to train")
             return run_dir
@@ -265,7 +166,7 @@ def _train_locked(config, run, scenario_json, resume, progress, force, handle_si
         np.random.set_state(state["rng"]["numpy"])  # noqa: NPY002 - SB3 samples with it
         random.setstate(state["rng"]["random"])
         torch.set_rng_state(state["rng"]["torch"])
-        history = _read_eval_csv(checkpoint.file("eval.csv"))
+        history = read_eval_csv(checkpoint.file("eval.csv"))
         _say(progress, f"resuming {run_dir} from its checkpoint at step {checkpoint.step}")
     else:
         state = {}
@@ -321,11 +222,8 @@ class _Loop:
         self.started = time.perf_counter()
         self.stop_requested = False
         self.bar = None
-        self.csv = _appending_csv(run.path / "progress.csv", state.get("progress_rows", 0))
-        from stable_baselines3.common.logger import Logger, make_output_format
-
-        self.logger = Logger(str(run.path), [self.csv,
-                                             make_output_format("tensorboard", str(run.path))])
+        self.csv = AppendingCSV(run.path / "progress.csv", state.get("progress_rows", 0))
+        self.logger = run_logger(run.path, self.csv)
         model.set_logger(self.logger)
 
     def on_sigint(self, signum, frame) -> None:
@@ -370,8 +268,6 @@ class _Loop:
                                  eps=f"{model.exploration_rate:.2f}")
 
     def checkpoint(self, finished: bool = False) -> None:
-        import torch
-
         model = self.model
         state = {
             "format": 1, "num_timesteps": model.num_timesteps, "finished": finished,
@@ -390,96 +286,34 @@ class _Loop:
 
         writers = {"model.zip": model.save, "replay_buffer.pkl": model.save_replay_buffer,
                    "state.pkl": write_state,
-                   "eval.csv": lambda path: _write_eval_csv(Path(path), self.history)}
+                   "eval.csv": lambda path: write_eval_csv(Path(path), self.history,
+                                                           EVAL_FIELDS)}
         if getattr(self, "new_best", False):
             writers["best_model.zip"] = model.save
         elif self.best_file is not None:
             writers["best_model.zip"] = lambda path, src=self.best_file: shutil.copyfile(src,
                                                                                          path)
         self.new_best = False
-        written = self.run.write(model.num_timesteps, writers, publish=_PUBLISHED)
+        written = self.run.write(model.num_timesteps, writers, publish=PUBLISHED)
         if written.file("best_model.zip").is_file():
             self.best_file = written.file("best_model.zip")
 
     # ------------------------------------------------------------------ the SB3 callback
-    def callback(self, progress: bool):
-        from train.callbacks import LoopCallback
+    def at_rollout_start(self, steps: int) -> None:
+        """At a rollout boundary (``steps``: SB3's ``num_timesteps``): evaluate and checkpoint
+        when an evaluation is due, else checkpoint when a stop was requested; then stop."""
+        if steps >= self.next_eval:
+            self.evaluate()
+            self.checkpoint()
+        elif self.stop_requested:
+            self.checkpoint()
+        if self.stop_requested:
+            raise TrainingInterrupted(self.run.path, steps)
 
+    def callback(self, progress: bool):
         return LoopCallback(self, progress)
 
     def close_bar(self) -> None:
         if self.bar is not None:
             self.bar.close()
             self.bar = None
-
-
-def _appending_csv(path: Path, keep_rows: int):
-    """A :class:`_AppendingCSV` (a subclass of SB3's ``KVWriter``, built on first use so that
-    importing this module does not import SB3)."""
-    from stable_baselines3.common.logger import KVWriter
-
-    global _AppendingCSV
-    if _AppendingCSV is None:
-        _AppendingCSV = type("_AppendingCSV", (_AppendingCSVBase, KVWriter), {})
-    return _AppendingCSV(path, keep_rows)
-
-
-_AppendingCSV = None
-
-
-class _AppendingCSVBase:
-    """SB3's CSV log (``progress.csv``) continued across resumes: the first ``keep_rows`` data
-    rows of an existing file are kept (those the checkpoint had seen; later rows came from a
-    session that was killed and are written again), new rows are appended. Keys as in SB3's
-    ``CSVOutputFormat``: a new key widens the header and every earlier row."""
-
-    def __init__(self, path: Path, keep_rows: int) -> None:
-        from stable_baselines3.common.logger import CSVOutputFormat
-
-        lines = path.read_text().splitlines(keepends=True) if path.is_file() else []
-        header, rows = (lines[0], lines[1:1 + keep_rows]) if lines and keep_rows else ("", [])
-        rows = [r for r in rows if r.endswith("\n")]
-        atomic_write_text(path, header + "".join(rows))
-        self._format = CSVOutputFormat.__new__(CSVOutputFormat)
-        self._format.file = open(path, "r+")  # noqa: SIM115 - closed by close()
-        self._format.file.seek(0, os.SEEK_END)
-        self._format.keys = header.rstrip("\n").split(",") if header else []
-        self._format.separator, self._format.quotechar = ",", '"'
-        self.n_rows = len(rows)
-
-    def write(self, key_values, key_excluded, step: int = 0) -> None:
-        self._format.write(key_values, key_excluded, step)
-        self.n_rows += 1
-
-    def close(self) -> None:
-        self._format.close()
-
-
-def summary(run_dir: str | os.PathLike) -> str:
-    """The final and the best greedy evaluation of a run and where their models are."""
-    run_dir = Path(run_dir)
-    rows = _read_eval_csv(run_dir / "eval.csv")
-    if not rows:
-        return f"run {run_dir}: no evaluation yet"
-
-    def line(row: dict) -> str:
-        return (f"step {int(row['timesteps'])}: arrival {row['arrival_rate']:.3f}, radio "
-                f"failures {row['failure_pct']:.2f} %, switches {row['switches']:.2f}, return "
-                f"{row['episode_return']:.2f}")
-
-    best = max(rows, key=lambda r: (r["arrival_rate"], r["episode_return"]))
-    return "\n".join([f"run {run_dir} ({len(rows)} evaluations in {run_dir / 'eval.csv'})",
-                      f"  final  {line(rows[-1])}  -> {run_dir / 'model.zip'}",
-                      f"  best   {line(best)}  -> {run_dir / 'best_model.zip'}"])
-
-
-_EVAL_FIELDS = ("timesteps", "arrival_rate", "failure_pct", "switches", "mean_steps",
-                "episode_return", "n_agent_episodes", "wall_s", "exploration_rate")
-
-
-def _write_eval_csv(path: Path, rows: list[dict]) -> None:
-    write_eval_csv(path, rows, _EVAL_FIELDS)
-
-
-def _read_eval_csv(path: Path) -> list[dict]:
-    return read_eval_csv(path)

@@ -172,12 +172,13 @@ def test_learning_curve_plot(tmp_path):
 
 
 def test_eval_csv_of_runs_before_the_mean_steps_rename_still_reads(tmp_path):
-    from train.run import _EVAL_FIELDS, _read_eval_csv, _write_eval_csv
+    from train.checkpoint import read_eval_csv, write_eval_csv
+    from train.rundir import EVAL_FIELDS
 
     old = tmp_path / "eval.csv"
     old.write_text("timesteps,arrival_rate,failure_pct,switches,mission_steps,episode_return,"
                    "n_agent_episodes,wall_s,exploration_rate\n100,0.5,10,2,40,-30,4,1.5,0.1\n")
-    rows = _read_eval_csv(old)
+    rows = read_eval_csv(old)
     assert rows[0]["mean_steps"] == 40.0 and "mission_steps" not in rows[0]
-    _write_eval_csv(tmp_path / "new.csv", rows)
-    assert (tmp_path / "new.csv").read_text().splitlines()[0] == ",".join(_EVAL_FIELDS)
+    write_eval_csv(tmp_path / "new.csv", rows, EVAL_FIELDS)
+    assert (tmp_path / "new.csv").read_text().splitlines()[0] == ",".join(EVAL_FIELDS)
