@@ -384,7 +384,7 @@ def _link_terms(links, ratio: NDArray, cap: float, nodes: int, oracle: bool) -> 
         return _cdf_pdf(np.exp(np.atleast_2d(ln_gamma)), *links[b], pdf=False)
 
     def pdf(b, ln_gamma):
-        return _cdf_pdf(np.exp(ln_gamma), *links[b], pdf=True)
+        return _ln_sinr_density(np.exp(ln_gamma), *links[b])
 
     g1, ga, pass_cost, fail_b, win_b, win_cost_b, win_a = ([None] * n_bands for _ in range(7))
     for b in range(n_bands):
@@ -419,3 +419,21 @@ def _link_terms(links, ratio: NDArray, cap: float, nodes: int, oracle: bool) -> 
                           + cap * win_a[o] + win_cost_b[o])
         out["oracle_keep"], out["oracle_rate_cost"] = np.stack(keep), np.stack(chosen)
     return out
+
+
+def _ln_sinr_density(gamma: NDArray, signal, interferer, noise, m_signal, m_interferer
+                     ) -> NDArray:
+    """The density of ln SINR at ln γ, γ · dP(SINR < γ)/dγ = L(s) s^{m_0} μ_{m_0} / (m_0 − 1)!
+    (:func:`_cdf_pdf` with ``pdf=True``, the same operations, with lgamma(m_0) looked up per
+    integer m_0 instead of evaluated per node)."""
+    m_signal = np.asarray(m_signal)
+    k_max = int(np.max(m_signal))
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        log_l, log_s, mu = _tilted(gamma, signal, interferer, noise, m_signal, m_interferer,
+                                   k_max)
+        m0 = np.broadcast_to(m_signal, log_s.shape)
+        log_mu = np.log(np.choose(m0, mu[: k_max + 1], mode="clip")) if k_max > 1 else (
+            np.log(mu[1]))
+        lgamma = np.array([math.inf] + [math.lgamma(k) for k in range(1, k_max + 1)])
+        out = np.exp(log_l + m0 * log_s + log_mu - lgamma[m0])
+    return np.nan_to_num(out, nan=0.0)
