@@ -39,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # train/ lives bes
 
 from train.config import TrainConfig
 from train.envs import make_train_vec_env
-from train.run import _build_model
+from train.model import build_model
 
 
 def _timed(obj, name: str, clock: list) -> None:
@@ -62,7 +62,7 @@ def _measure(config: TrainConfig, steps: int) -> tuple[float, float, float, floa
 
     torch.set_num_threads(config.torch_threads)
     venv = make_train_vec_env(config)
-    model = _build_model(config, venv)
+    model = build_model(config, venv)
     model.learn(config.learning_starts + 1_000 + venv.num_envs)  # warm up past learning_starts
     env_clock, learn_clock = [0.0], [0.0]
     _timed(venv, "step_wait", env_clock)

@@ -18,7 +18,7 @@
   default.
 
 ``policy_kwargs={"dueling": True, "q_offset": -40.0, "q_scale": 10.0}`` with
-``policy=QPolicy``; :func:`train.run._build_model` does this from the
+``policy=QPolicy``; :func:`train.model.build_model` does this from the
 :class:`~train.config.TrainConfig` fields ``dueling``, ``q_offset`` and ``q_scale``.
 """
 

@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import multiuav
 from multiuav.evaluation import evaluate_greedy_batched
 from multiuav.metrics import failure_pct
 from train.callbacks import LoopCallback
@@ -34,72 +33,10 @@ from train.config import TrainConfig
 from train.double_dqn import DoubleDQN
 from train.envs import env_kwargs, make_env_fn, make_train_vec_env
 from train.logs import AppendingCSV, run_logger
+from train.model import build_model
 from train.rundir import EVAL_FIELDS, PUBLISHED, prepare_run_folder, run_directory
 
 __all__ = ["TrainingInterrupted", "train"]
-
-
-# --------------------------------------------------------------------------- training
-
-
-def _policy_kwargs(config: TrainConfig, q_policy: bool = False) -> dict:
-    from train.features import FourierFeatures, LatticeOneHot
-
-    kwargs: dict = {"net_arch": list(config.net_arch)}
-    if q_policy or config.dueling or config.q_offset != 0.0 or config.q_scale != 1.0 \
-            or config.mask_blocked_moves:
-        position_index = None
-        if config.mask_blocked_moves:
-            env = multiuav.parallel_env(**env_kwargs(config))
-            slices = env.obs_codec.slices
-            env.close()
-            if "position" not in slices:
-                raise ValueError("train config mask_blocked_moves needs the position in the "
-                                 f"observation (obs_features {config.obs_features!r})")
-            position_index = slices["position"].start
-        kwargs.update(dueling=config.dueling, q_offset=config.q_offset, q_scale=config.q_scale,
-                      position_index=position_index,
-                      optimizer_kwargs={"fused": True})  # torch's one-kernel Adam step
-    if config.input_encoding == "fourier" and config.fourier_frequencies:
-        kwargs["features_extractor_class"] = FourierFeatures
-        kwargs["features_extractor_kwargs"] = {"n_frequencies": config.fourier_frequencies}
-    elif config.input_encoding == "onehot":
-        shape = multiuav.get_scenario(config.scenario, config.scenario_overrides).area.shape
-        kwargs["features_extractor_class"] = LatticeOneHot
-        kwargs["features_extractor_kwargs"] = {"lattice_shape": tuple(shape)}
-    return kwargs
-
-
-def _build_model(config: TrainConfig, venv, q_policy: bool = False):
-    """The config's DoubleDQN on ``venv``; ``q_policy``: use :class:`train.networks.QPolicy`
-    even with a plain head (its output scale can then be set later)."""
-    from stable_baselines3.common.utils import LinearSchedule
-
-    from train.bridge import SlotReplayBuffer
-    from train.double_dqn import DoubleDQN
-    from train.vector import FlatSlotReplayBuffer
-
-    learning_rate = config.learning_rate if config.learning_rate_final is None else \
-        LinearSchedule(config.learning_rate, config.learning_rate_final, 1.0)
-    from train.networks import QPolicy
-
-    policy_kwargs = _policy_kwargs(config, q_policy)
-    return DoubleDQN(
-        QPolicy if "dueling" in policy_kwargs else "MlpPolicy", venv,
-        learning_rate=learning_rate, buffer_size=config.buffer_size,
-        learning_starts=config.learning_starts, batch_size=config.batch_size,
-        gamma=config.gamma, train_freq=config.train_freq,
-        gradient_steps=config.gradient_steps,
-        target_update_interval=config.target_update_interval, tau=config.target_tau,
-        exploration_fraction=config.exploration_fraction,
-        exploration_initial_eps=config.exploration_initial_eps,
-        exploration_final_eps=config.exploration_final_eps,
-        replay_buffer_class=FlatSlotReplayBuffer if config.env_backend == "batched"
-        else SlotReplayBuffer,
-        replay_buffer_kwargs={"n_steps": config.n_steps, "gamma": config.gamma},
-        policy_kwargs=policy_kwargs,
-        seed=config.seed, device="cpu", verbose=0,
-    )
 
 
 class TrainingInterrupted(Exception):
@@ -171,7 +108,7 @@ def _train_locked(config, run, scenario_json, resume, progress, force, handle_si
     else:
         state = {}
         venv = make_train_vec_env(config)  # config.env_backend: supersuit bridge or batched
-        model = _build_model(config, venv)
+        model = build_model(config, venv)
         history = []
     loop = _Loop(config, run, model, history, state, checkpoint)
     previous = signal.getsignal(signal.SIGINT) if handle_sigint else None

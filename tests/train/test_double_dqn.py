@@ -211,14 +211,14 @@ def test_dueling_scaled_network_fit_q_values_save_and_load(tmp_path):
     from train.config import TrainConfig
     from train.double_dqn import DoubleDQN
     from train.envs import make_env_fn
+    from train.model import build_model
     from train.networks import ScaledQNetwork
-    from train.run import _build_model
 
     config = TrainConfig.from_dict({"name": "x", "scenario": "tiny", "dueling": True,
                                     "q_offset": -5.0, "q_scale": 2.0, "net_arch": [16, 16],
                                     "learning_rate": 0.01})
     venv = make_vec_env(make_env_fn(config), n_copies=1, seed=0)
-    model = _build_model(config, venv)
+    model = build_model(config, venv)
     assert isinstance(model.q_net, ScaledQNetwork) and model.q_net.dueling
     obs = th.rand(8, venv.observation_space.shape[0])
     head = model.q_net.q_net(model.q_net.extract_features(obs, model.q_net.features_extractor))
@@ -246,12 +246,12 @@ def test_blocked_moves_are_never_greedy_with_the_mask():
     from train.bridge import make_vec_env
     from train.config import TrainConfig
     from train.envs import make_env_fn
-    from train.run import _build_model
+    from train.model import build_model
 
     config = TrainConfig.from_dict({"name": "x", "scenario": "tiny", "mask_blocked_moves": True,
                                     "net_arch": [16]})
     venv = make_vec_env(make_env_fn(config), n_copies=1, seed=0)
-    model = _build_model(config, venv)
+    model = build_model(config, venv)
     net = model.q_net
     assert net.position_index == 0
     obs = th.tensor([[1.0, 0.5, 0.0, 0.0], [0.5, 0.5, 0.5, 1.0]])  # at +x edge and bottom
@@ -264,10 +264,10 @@ def test_blocked_moves_are_never_greedy_with_the_mask():
         head.bias[0] = 100.0
     actions, _ = model.predict(obs.numpy(), deterministic=True)
     assert actions[0] not in (0, 5, 6, 11) and actions[1] == 0
-    from train.run import _policy_kwargs
+    from train.model import policy_kwargs
 
     with pytest.raises(ValueError, match="needs the position"):
-        _policy_kwargs(config.replace(obs_features=["band", "rate"]))
+        policy_kwargs(config.replace(obs_features=["band", "rate"]))
 
 
 def test_fit_q_values_margin_term_is_the_gap_scaled_hinge():
@@ -276,12 +276,12 @@ def test_fit_q_values_margin_term_is_the_gap_scaled_hinge():
     from train.bridge import make_vec_env
     from train.config import TrainConfig
     from train.envs import make_env_fn
-    from train.run import _build_model
+    from train.model import build_model
 
     config = TrainConfig.from_dict({"name": "x", "scenario": "tiny", "dueling": True,
                                     "q_offset": -5.0, "q_scale": 2.0, "net_arch": [16, 16]})
     venv = make_vec_env(make_env_fn(config), n_copies=1, seed=0)
-    plain, ranked = _build_model(config, venv), _build_model(config, venv)
+    plain, ranked = build_model(config, venv), build_model(config, venv)
     obs = th.rand(8, venv.observation_space.shape[0])
     with th.no_grad():
         q = plain.q_net(obs).numpy()

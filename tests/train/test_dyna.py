@@ -224,12 +224,12 @@ def test_train_config_learning_rate_schedule_and_soft_target():
     from train.bridge import make_vec_env
     from train.config import TrainConfig
     from train.envs import make_env_fn
-    from train.run import _build_model
+    from train.model import build_model
 
     config = TrainConfig(scenario="tiny", learning_rate=1e-3, learning_rate_final=1e-5,
                          target_tau=0.01, target_update_interval=16)
     venv = make_vec_env(make_env_fn(config), n_copies=1, seed=0)
-    model = _build_model(config, venv)
+    model = build_model(config, venv)
     assert model.tau == 0.01
     assert model.lr_schedule(1.0) == pytest.approx(1e-3)
     assert model.lr_schedule(0.0) == pytest.approx(1e-5)

@@ -52,10 +52,10 @@ def test_lattice_one_hot_codes_each_cell():
 
 def test_input_encodings_build(tmp_path):
     from train.config import TrainConfig
-    from train.run import _policy_kwargs
+    from train.model import policy_kwargs
 
     for encoding in ("fourier", "onehot", "raw"):
-        kwargs = _policy_kwargs(TrainConfig(scenario="tiny", input_encoding=encoding))
+        kwargs = policy_kwargs(TrainConfig(scenario="tiny", input_encoding=encoding))
         assert ("features_extractor_class" in kwargs) == (encoding != "raw")
     with pytest.raises(ValueError, match="input_encoding"):
         TrainConfig(input_encoding="magic")

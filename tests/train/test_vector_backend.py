@@ -10,7 +10,8 @@ from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor
 import multiuav
 from train.config import TrainConfig
 from train.envs import make_train_vec_env
-from train.run import _build_model, train
+from train.model import build_model
+from train.run import train
 from train.vector import BatchedVecEnv, FlatSlotReplayBuffer
 
 # Starts close to the destination: arrivals (so padding slots) and truncations.
@@ -30,7 +31,7 @@ def _config(backend: str, **extra) -> TrainConfig:
 def _trained(config: TrainConfig):
     torch.manual_seed(0)
     venv = make_train_vec_env(config)
-    model = _build_model(config, venv)
+    model = build_model(config, venv)
     model.learn(config.total_timesteps)
     return model
 
