@@ -96,7 +96,7 @@ def _measure_dyna(measurements: int) -> tuple[float, float, float, float]:
 
     from train.double_dqn import DoubleDQN
     from train.dyna import DynaConfig, train_dyna
-    from train.radio_model import Flights
+    from train.dyna.flights import Flights
 
     config = DynaConfig.from_file("dyna/paper_smart_T3").replace(
         measurements=measurements, eval_every=measurements, eval_plan=False, polish_updates=0)

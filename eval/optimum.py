@@ -30,6 +30,7 @@ from eval.metrics import bootstrap_ci
 from multiuav.evaluation import rollout
 from multiuav.optimum import OBJECTIVES, OPTIMUM_FEATURES, OPTIMUM_POLICIES, OptimumPolicy, solve
 from multiuav.optimum.costs import DEFAULT_NODES
+from multiuav.sim.band_rules import check_plannable
 
 __all__ = ["evaluate_optimum", "main", "method_name", "parse_overrides", "summarise_optimum"]
 
@@ -52,8 +53,7 @@ def evaluate_optimum(scenario: str = "paper", policy: str = "smart", threshold: 
     """Solve and fly the optimum; return ``(episode records, step records, info)``; ``info``
     has ``solve`` (the solution's info, with ``seconds``), ``planned_value`` and, for the
     ``reward`` objective, ``expected_return``."""
-    if policy not in OPTIMUM_POLICIES:
-        raise ValueError(f"policy must be one of {OPTIMUM_POLICIES}, got {policy!r}")
+    check_plannable(policy)
     env = multiuav.parallel_env(scenario, band_policy=policy, threshold=threshold,
                                 obs_features=OPTIMUM_FEATURES[policy], cache_dir=cache_dir,
                                 **(overrides or {}))

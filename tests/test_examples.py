@@ -13,6 +13,7 @@ ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
 
 CASES = {
+    "band_rule.py": ["--episodes", "100"],
     "custom_city.py": [],
     "multi_uav_scripted.py": ["--scenario", "tiny", "--n-uavs", "3"],
     "own_training_loop.py": ["--episodes", "30", "--eval-episodes", "3"],
@@ -36,6 +37,10 @@ def test_example_runs(name, tmp_path):
         assert [line.split(":")[0].strip() for line in lines[1:]] == ["sub6", "mmwave"]
         los = [float(line.split("serving DU on ")[1].split(" %")[0]) for line in lines[1:]]
         assert min(los) < 100  # the custom buildings do block some links
+    elif name == "band_rule.py":  # flown and exact failures of the new rule's optimum agree
+        flown, exact = (float(lines[-1].split(": ")[1].split(" %")[i].split(", ")[-1])
+                        for i in (0, 1))
+        assert abs(flown - exact) < 1.0 and lines[-1].endswith("exact arrival 1.000")
     elif name == "multi_uav_scripted.py":
         assert [line.split(":")[0] for line in lines] == ["uav_0", "uav_1", "uav_2"]
     else:

@@ -26,10 +26,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch as th
 from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.dqn.policies import DQNPolicy, QNetwork
 from torch import nn
+
+from multiuav.sim.lattice import N_MOVES, ActionCodec
 
 __all__ = ["DuelingHead", "QPolicy", "ScaledQNetwork"]
 
@@ -87,15 +90,16 @@ class ScaledQNetwork(QNetwork):
         return self.q_offset + self.q_scale * super().forward(obs)
 
     def blocked_moves(self, obs: th.Tensor) -> th.Tensor:
-        """(batch, n_actions) bool: the action's move (action mod 6; MODEL §9 order +x, −x,
-        +y, −y, +z, −z) would leave the area."""
+        """(batch, n_actions) bool: the action's move (MODEL §9 order +x, −x, +y, −y, +z, −z;
+        :class:`~multiuav.sim.lattice.ActionCodec`) would leave the area."""
         i = self.position_index
         pos = obs.flatten(1)[:, i:i + 3]
         tol = 1e-4  # lattice steps are >= 1/200 apart in [0, 1]
         per_move = th.stack([pos[:, 0] >= 1 - tol, pos[:, 0] <= tol, pos[:, 1] >= 1 - tol,
                              pos[:, 1] <= tol, pos[:, 2] >= 1 - tol, pos[:, 2] <= tol], dim=1)
-        n = int(self.action_space.n)
-        return per_move[:, th.arange(n) % 6]
+        moves = ActionCodec(int(self.action_space.n) // N_MOVES).move(
+            np.arange(int(self.action_space.n)))
+        return per_move[:, th.as_tensor(moves)]
 
     def _predict(self, observation, deterministic: bool = True) -> th.Tensor:
         q_values = self(observation)

@@ -5,7 +5,7 @@
 
 The state is (band, lattice point), exactly the paper's smart state (MODEL §10), so there is
 no function approximation: what this learner cannot learn in a budget, a network fed the same
-experience will not either. Experience comes from :class:`train.radio_model.Flights` (B
+experience will not either. Experience comes from :class:`train.dyna.flights.Flights` (B
 independent one-UAV episodes, the env's physics; each step's reward is the env's reward of the
 flown band, the paper's weights unless ``shaping`` / ``arrival`` are set). Double Q-learning
 (van Hasselt, NeurIPS 2010): two tables, each step a coin picks the one to update, its own
@@ -30,7 +30,7 @@ import multiuav
 from multiuav.evaluation import evaluate_greedy_batched
 from train.checkpoint import write_eval_csv
 from train.dyna import plan_policy
-from train.radio_model import Flights
+from train.dyna.flights import Flights
 
 __all__ = ["TabularDoubleQ"]
 
@@ -83,7 +83,8 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
     kwargs = {"scenario": scenario, "band_policy": "smart", "threshold": threshold}
     env = multiuav.parallel_env(**kwargs)
     flights = Flights(env.scenario, n_flights, seed=seed, radio_map=env.sim.radio_map)
-    learner = TabularDoubleQ(flights.n_points, gamma, alpha_power, q_init, seed=seed + 1)
+    learner = TabularDoubleQ(flights.problem.lattice.n_points, gamma, alpha_power, q_init,
+                             seed=seed + 1)
     rng = np.random.default_rng([seed, 2])
     w = env.scenario.reward
     seeds = range(eval_seed_base, eval_seed_base + eval_episodes)
@@ -93,7 +94,8 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
     while done_steps < samples:
         greedy = learner.greedy(flights.band, flights.point)
         explore = rng.random(n_flights) < eps
-        step = flights.step(np.where(explore, rng.integers(12, size=n_flights), greedy))
+        random = rng.integers(flights.problem.actions.n, size=n_flights)
+        step = flights.step(np.where(explore, random, greedy))
         reward = -(w.time + w.rate * step["cost"] + w.switch * step["switched"])
         learner.update(step["band"], step["point"], step["action"], reward, step["next_band"],
                        step["next_point"], step["arrived"])
@@ -101,7 +103,8 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
         if done_steps >= next_eval or done_steps >= samples:
             next_eval += eval_every
             table = learner.policy_table()
-            policy = plan_policy(env.scenario, np.zeros(table.shape), table, flights.dest_point)
+            policy = plan_policy(env.scenario, np.zeros(table.shape), table,
+                                 flights.problem.dest_point)
             result = evaluate_greedy_batched(policy, kwargs, seeds)
             rows.append({"timesteps": done_steps, **result.as_dict(),
                          "seen_fraction": float((learner.n.sum(axis=(0, 3)) > 0).mean()),

@@ -35,6 +35,7 @@ from multiuav.optimum.costs import DEFAULT_NODES
 from multiuav.optimum.exact_eval import expected_episodes
 from multiuav.optimum.solve import OBJECTIVES, OPTIMUM_POLICIES, get_step_costs, plan_capped
 from multiuav.scenarios import get_scenario
+from multiuav.sim.band_rules import check_plannable
 from multiuav.sim.problem import DecisionProblem
 
 __all__ = ["REFERENCE_POLICIES", "SingleUavReference", "single_uav_reference"]
@@ -122,8 +123,7 @@ def single_uav_reference(scenario: Scenario | str, starts: ArrayLike, destinatio
     ``episode.max_moves`` moves, as in the env. One plan per distinct destination (≈ 4 s
     each on the paper lattice, smart or optimal, one core of a loaded machine).
     """
-    if policy not in REFERENCE_POLICIES:
-        raise ValueError(f"policy must be one of {REFERENCE_POLICIES}, got {policy!r}")
+    check_plannable(policy)
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     if isinstance(scenario, str):

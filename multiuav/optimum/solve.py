@@ -49,6 +49,7 @@ from multiuav.sim.band_rules import (
     OBJECTIVES,
     BandRule,
     band_rule,
+    check_plannable,
     plan_objective,
     plannable_rules,
 )
@@ -200,8 +201,7 @@ def solve(scenario: Scenario, policy: str = "smart", objective: str = "reward",
     paths are random: their arrival within K is measured by the evaluation (1.000 on
     ``paper``, README).
     """
-    if policy not in OPTIMUM_POLICIES:
-        raise ValueError(f"policy must be one of {OPTIMUM_POLICIES}, got {policy!r}")
+    check_plannable(policy)
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     if scenario.episode.destination_m is None:

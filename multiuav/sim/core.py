@@ -24,9 +24,6 @@ the B = 1 case; the coupling of MODEL §8 acts within each episode only).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import ClassVar
-
 import numpy as np
 from numpy.typing import NDArray
 
@@ -42,6 +39,7 @@ from multiuav.sim.coupling import LinkEvaluation, evaluate
 from multiuav.sim.lattice import MOVES, Lattice, LinkTables
 from multiuav.sim.problem import DecisionProblem
 from multiuav.sim.reward import REWARD_TERMS, reward_terms, reward_weights
+from multiuav.sim.state import _SLOT_FIELDS, BatchState, SimState, StepResult, _false, _index
 
 __all__ = ["BAND_POLICIES", "MOVES", "BatchState", "SimState", "Simulator", "StepResult",
            "oracle_band"]
@@ -50,122 +48,8 @@ __all__ = ["BAND_POLICIES", "MOVES", "BatchState", "SimState", "Simulator", "Ste
 BAND_POLICIES: tuple[str, ...] = tuple(BAND_RULES)
 
 
-@dataclass
-class SimState:
-    """Everything that changes during an episode (arrays indexed by UAV slot)."""
-
-    episode_seed: int
-    t: int  # moves done
-    pos: NDArray  # (N, 3) lattice indices
-    dest: NDArray  # (N, 3)
-    point: NDArray  # (N,) flat lattice index of pos
-    dest_point: NDArray  # (N,) flat lattice index of dest
-    band: NDArray  # (N,) 0 = sub6, 1 = mmwave
-    flying: NDArray  # (N,) bool: in U (not arrived, not truncated)
-    arrived: NDArray  # (N,) bool
-    pending_switch: NDArray  # (N,) bool (blind: failure last step)
-    n_switches: NDArray  # (N,) int
-    n_failures: NDArray  # (N,) int
-    fading: NDArray | None  # (K+1, [M,] 2, N, C) float32 LoS (or all) links (a view of the
-    # slot-major (N, K+1, [M,] 2, C) draws)
-    fading_nlos: NDArray | None  # same, NLoS links, when m differs by LoS
-    link: LinkEvaluation | None = None  # at the current positions and bands
-    history: list = field(default_factory=list)  # (pos, band, failure) per step, for render
-
-    n_episodes: ClassVar[int] = 1
-
-    def fading_rows(self, t: int) -> tuple[NDArray | None, NDArray | None]:
-        """The ([M,] 2, N, C) fading gains (float64) of step t (LoS / all links, NLoS links or
-        None)."""
-        if self.fading is None:
-            return None, None
-        # contiguous float64 copies, as the batch hands them to evaluate()
-        return (np.ascontiguousarray(self.fading[t], dtype=np.float64),
-                None if self.fading_nlos is None else
-                np.ascontiguousarray(self.fading_nlos[t], dtype=np.float64))
-
-
-@dataclass
-class BatchState:
-    """B independent episodes of N slots each, flat over S = B·N slots (slot s is UAV s % N of
-    episode s // N). Fields as in :class:`SimState`, with (S, ...) arrays; ``t`` is (S,) (each
-    slot carries its episode's move count) and ``episode_seed`` (B,) int64. Fading is stored
-    per slot, ``(S, K+1, [M,] 2, C)``: the same draws as the episode's ``SimState.fading``
-    (``(K+1, [M,] 2, N, C)``), with the slot axis moved first."""
-
-    n_episodes: int
-    episode_seed: NDArray  # (B,)
-    t: NDArray  # (S,)
-    pos: NDArray  # (S, 3)
-    dest: NDArray  # (S, 3)
-    point: NDArray  # (S,)
-    dest_point: NDArray  # (S,)
-    band: NDArray  # (S,)
-    flying: NDArray  # (S,)
-    arrived: NDArray  # (S,)
-    pending_switch: NDArray  # (S,)
-    n_switches: NDArray  # (S,)
-    n_failures: NDArray  # (S,)
-    fading: NDArray | None  # (S, K+1, [M,] 2, C)
-    fading_nlos: NDArray | None
-    link: LinkEvaluation | None = None  # (S, 2) arrays
-
-    def fading_rows(self, t: NDArray) -> tuple[NDArray | None, NDArray | None]:
-        """The ([M,] 2, S, C) fading gains (float64) of each slot at its episode's step ``t``
-        (S,)."""
-        if self.fading is None:
-            return None, None
-        s, k1 = self.fading.shape[:2]
-        at = _index(s) * k1 + t
-        rows = [np.ascontiguousarray(np.moveaxis(
-                    np.take(f.reshape(s * k1, *f.shape[2:]), at, axis=0), 0, -2), dtype=np.float64)
-                for f in (self.fading, self.fading_nlos) if f is not None]
-        return rows[0], rows[1] if len(rows) > 1 else None
-
-
-@dataclass(slots=True)
-class StepResult:
-    """Outputs of one step for all N slots (zeros / False for UAVs that did not act)."""
-
-    acted: NDArray  # (N,) bool: flying at the start of the step
-    rate_bps: NDArray  # (N,) on the UAV's band
-    sinr_db: NDArray  # (N,)
-    rates_bps: NDArray  # (N, 2) on each band, others' bands held fixed
-    serving_cell: NDArray  # (N,) on the UAV's band
-    los: NDArray  # (N,) LoS to the serving DU
-    failure: NDArray  # (N,) bool
-    switched: NDArray  # (N,) bool
-    blocked: NDArray  # (N,) bool: the move would have left the area or height band
-    terms: NDArray  # (N, 5) reward terms (time, rate, switch, progress, arrival)
-    reward: NDArray  # (N,)
-    terminated: NDArray  # (N,) bool: arrived this step
-    truncated: NDArray  # (N,) bool: K-th move without arriving
-
-
-_SLOT_FIELDS = ("t", "pos", "dest", "point", "dest_point", "band", "flying", "arrived",
-                "pending_switch", "n_switches", "n_failures")
-_INDEX: dict[int, NDArray] = {}
 #: Resets of at least this many episodes hash their seeds together (cheaper from about 6).
 _VECTOR_SEEDS_MIN = 8
-_FALSE: dict[int, NDArray] = {}
-
-
-def _index(n: int) -> NDArray:
-    """Cached read-only arange(n) (the hot path needs it every step)."""
-    idx = _INDEX.get(n)
-    if idx is None:
-        idx = _INDEX[n] = np.arange(n)
-        idx.setflags(write=False)
-    return idx
-
-
-def _false(n: int) -> NDArray:
-    """Cached read-only (n,) all-False."""
-    out = _FALSE.get(n)
-    if out is None:
-        out = _FALSE[n] = np.zeros(n, dtype=bool)
-        out.setflags(write=False)
-    return out
 
 
 class Simulator:
@@ -361,16 +245,22 @@ class Simulator:
         )
 
     # ------------------------------------------------------------------ batches
-    def batch_state(self, n_episodes: int) -> BatchState:
+    def batch_state(self, n_episodes: int, fading_rng: np.random.Generator | None = None
+                    ) -> BatchState:
         """An empty :class:`BatchState` of ``n_episodes`` episodes (every slot finished); fill
-        it with :meth:`reset_episodes`."""
+        it with :meth:`reset_episodes` (episode seeds: each row replays an env episode).
+
+        ``fading_rng``: a batch with fresh fading instead, for learners that fly millions of
+        episodes and need no episode of their own to replay: every step's gains are drawn
+        from this generator when the step needs them (i.i.d. over steps and links, the same
+        law, MODEL §6), nothing is stored; fill it with :meth:`restart_episodes`."""
         if isinstance(n_episodes, bool) or not isinstance(n_episodes, int | np.integer) \
                 or n_episodes < 1:
             raise ValueError(f"n_episodes must be an integer >= 1, got {n_episodes!r}")
         b = int(n_episodes)
         s = b * self.n_uavs
         fading = fading_nlos = None
-        if self.scenario.channel.fading:
+        if self.scenario.channel.fading and fading_rng is None:
             draws = () if self.scenario.channel.rate == "instantaneous" else (
                 self.scenario.channel.ergodic_draws,
             )
@@ -387,6 +277,7 @@ class Simulator:
             pending_switch=np.zeros(s, dtype=bool), n_switches=zeros.copy(),
             n_failures=zeros.copy(), fading=fading, fading_nlos=fading_nlos,
         )
+        state.fading_rng = fading_rng
         per_band = (s, N_BANDS)
         state.link = LinkEvaluation(np.zeros(per_band), np.zeros(per_band),
                                     np.zeros(per_band, dtype=np.intp), np.ones(per_band))
@@ -407,6 +298,9 @@ class Simulator:
         if overrides is not None and len(overrides) != len(episodes):
             raise ValueError(f"expected one override per episode ({len(episodes)}), got "
                              f"{len(overrides)}")
+        if state.fading_rng is not None:
+            raise ValueError("a batch with fresh fading has no episode seeds; start its "
+                             "episodes with restart_episodes()")
         # Copy before writing: a StepResult of the last step may share these arrays.
         for name in _SLOT_FIELDS:
             setattr(state, name, getattr(state, name).copy())
@@ -422,6 +316,44 @@ class Simulator:
             state.pos[sl], state.dest[sl], state.band[sl] = pos, dest, band
             state.episode_seed[b] = seed
         slots = (episodes[:, None] * n + _index(n)).reshape(-1)
+        fading = fading_nlos = None
+        if state.fading is not None:  # the start links' draws (row 0 of each new episode)
+            fading = np.ascontiguousarray(np.moveaxis(state.fading[slots, 0], 0, -2),
+                                          dtype=np.float64)
+            if state.fading_nlos is not None:
+                fading_nlos = np.ascontiguousarray(
+                    np.moveaxis(state.fading_nlos[slots, 0], 0, -2), dtype=np.float64)
+        self._start_rows(state, slots, len(episodes), fading, fading_nlos)
+        return slots
+
+    def restart_episodes(self, state: BatchState, episodes, rng: np.random.Generator
+                         ) -> NDArray:
+        """Start new episodes in rows ``episodes`` of a fresh-fading batch
+        (:meth:`batch_state` with ``fading_rng``), in place: destinations (where they vary)
+        and starts drawn from ``rng`` for all rows at once, from the distribution of MODEL §9,
+        on the initial band. Returns the slots of those rows."""
+        if state.fading_rng is None and self.scenario.channel.fading:
+            raise ValueError("restart_episodes() needs a batch with fresh fading "
+                             "(batch_state(..., fading_rng=...)); use reset_episodes()")
+        n = self.n_uavs
+        episodes = np.asarray(episodes, dtype=np.intp).reshape(-1)
+        slots = (episodes[:, None] * n + _index(n)).reshape(-1)
+        for name in _SLOT_FIELDS:
+            setattr(state, name, getattr(state, name).copy())
+        if self.fixed_dest is not None:
+            dest = np.repeat(self.fixed_dest[None], slots.size, axis=0)
+        else:
+            dest = rng.integers(0, self._shape_column, size=(3, slots.size)).T
+        state.dest[slots] = dest
+        state.pos[slots] = self.draw_starts(rng, dest)
+        state.band[slots] = self.rule.initial_band(self.scenario)
+        self._start_rows(state, slots, len(episodes), *self._fresh_fading(state, slots.size))
+        return slots
+
+    def _start_rows(self, state: BatchState, slots: NDArray, n_episodes: int, fading,
+                    fading_nlos) -> None:
+        """The start bookkeeping of new episodes in ``slots`` (their positions, destinations
+        and bands set) and their start links, evaluated together (each episode on its own)."""
         state.point[slots] = state.pos[slots] @ self._lattice_strides
         state.dest_point[slots] = state.dest[slots] @ self._lattice_strides
         state.t[slots] = 0
@@ -430,21 +362,12 @@ class Simulator:
         state.pending_switch[slots] = False
         state.n_switches[slots] = 0
         state.n_failures[slots] = 0
-        # The start links of the new rows, evaluated together (each episode on its own).
-        fading = fading_nlos = None
-        if state.fading is not None:
-            fading = np.ascontiguousarray(np.moveaxis(state.fading[slots, 0], 0, -2),
-                                          dtype=np.float64)
-            if state.fading_nlos is not None:
-                fading_nlos = np.ascontiguousarray(
-                    np.moveaxis(state.fading_nlos[slots, 0], 0, -2), dtype=np.float64)
         link = self._evaluate_links(state.point[slots], state.pos[slots], state.band[slots],
-                                    state.flying[slots], fading, fading_nlos, len(episodes))
+                                    state.flying[slots], fading, fading_nlos, n_episodes)
         for name in ("rate_bps", "sinr_db", "serving_cell", "share"):
             merged = np.array(getattr(state.link, name))  # the step's arrays may be views
             merged[slots] = getattr(link, name)
             setattr(state.link, name, merged)
-        return slots
 
     def _episode_rngs(self, seeds: list[int]):
         """The (starts, fading) generators of each seed in turn (``named_rng``'s). For many
@@ -518,8 +441,29 @@ class Simulator:
         return los, nakagami_gains_f32(rng, self.m_nlos, shape, out_nlos)
 
     # ------------------------------------------------------------------ links
-    def _links(self, state: SimState | BatchState, t, flying: NDArray) -> LinkEvaluation:
-        fading, fading_nlos = state.fading_rows(t)
+    def _fresh_fading(self, state, n_slots: int) -> tuple[NDArray | None, NDArray | None]:
+        """([M,] 2, S, C) float64 gains of one step drawn from the batch's ``fading_rng`` (None
+        without fading)."""
+        rng = getattr(state, "fading_rng", None)
+        if rng is None or not self.scenario.channel.fading:
+            return None, None
+        draws = () if self.scenario.channel.rate == "instantaneous" else (
+            self.scenario.channel.ergodic_draws,)
+        size = (n_slots, *draws, self.radio_map.n_cells)
+        out = [np.ascontiguousarray(np.moveaxis(nakagami_gains_f32(rng, m, size), 0, -2),
+                                    dtype=np.float64)
+               for m in ((self.m_los,) if self._same_m else (self.m_los, self.m_nlos))]
+        return out[0], out[1] if len(out) > 1 else None
+
+    def _fading_at(self, state: SimState | BatchState, t):
+        """The step-t fading gains of every slot: the stored draws, or a fresh draw."""
+        if getattr(state, "fading_rng", None) is not None:
+            return self._fresh_fading(state, len(state.point))
+        return state.fading_rows(t)
+
+    def _links(self, state: SimState | BatchState, t, flying: NDArray,
+               rows: tuple | None = None) -> LinkEvaluation:
+        fading, fading_nlos = self._fading_at(state, t) if rows is None else rows
         return self._evaluate_links(state.point, state.pos, state.band, flying, fading,
                                     fading_nlos, state.n_episodes)
 
@@ -618,13 +562,14 @@ class Simulator:
         pos = np.take(self._coords, point, axis=0)
         state.point, state.pos, state.band, state.t = point, pos, band, state.t + 1
 
-        link = self._links(state, state.t, acted)
+        rows = self._fading_at(state, state.t)  # one draw for the step's evaluations
+        link = self._links(state, state.t, acted, rows)
         better = rule.after_link(link.rate_bps, band, self.threshold_bps, acted)
         if better is not None and better.any():
             band = state.band = switch_band(band, better)
             switched = better
             if self.n_uavs > 1:  # the others' bands changed too: final rates use them all
-                link = self._links(state, state.t, acted)
+                link = self._links(state, state.t, acted, rows)
         state.link = link
 
         rate = link.rate_bps[uav, band]

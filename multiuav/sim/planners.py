@@ -44,10 +44,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from multiuav.sim.lattice import _move_table
+from multiuav.sim.lattice import N_MOVES, _move_table
 
-__all__ = ["BlindSolution", "OracleSolution", "SmartSolution", "plan_blind", "plan_oracle",
-           "plan_smart"]
+__all__ = ["BlindSolution", "OracleSolution", "PlanSolution", "SmartSolution", "plan_blind",
+           "plan_oracle", "plan_outcomes", "plan_smart"]
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,20 @@ class OracleSolution:
     action: NDArray  # (2, P) int8 in 0..5
     iterations: int
     residual: float
+
+
+@dataclass(frozen=True)
+class PlanSolution:
+    """A plan in the rule's model-state layout: ``value`` (S, P) expected cost to go (+inf where
+    the destination is unreachable) and ``action`` (S, P) — or (K, S, P) for a time-indexed plan,
+    ``action[k − 1]`` with k moves left —, ``iterations`` (sweeps), ``residual`` (stochastic
+    planners: the last sweep's largest change, else 0)."""
+
+    value: NDArray
+    action: NDArray
+    iterations: int
+    residual: float = 0.0
+
 
 
 def _check(next_point, dest_point, time_cost, switch_cost=0.0, **arrays) -> tuple:
@@ -305,3 +319,49 @@ def plan_oracle(next_point, dest_point, step_cost, keep_prob, time_cost: float,
     action = _argmin_move(arrive(value), nxt, shape)
     action[:, dest] = 0
     return OracleSolution(value, action, it, residual)
+
+
+def plan_outcomes(rule, next_point, dest_point, costs, objective, tol: float = 1e-9,
+                  max_iter: int = 100_000):
+    """Value iteration of any band rule on its own exact step outcomes (MODEL §14): V(s, p) =
+    min over the rule's actions of E[step cost] + Σ_k prob_k · V(s'_k, p'), V(·, dest) = 0,
+    from V = +inf off the destination (Bellman–Ford: after k sweeps, the least expected cost
+    over policies that arrive surely within k moves). ``rule``: a
+    :class:`~multiuav.sim.band_rules.BandRule` with ``outcomes``; ``costs`` its
+    ``ExpectedCosts``; ``objective`` a ``PlanObjective``. Returns a
+    :class:`PlanSolution` (value, action (S, P)); ties go to the
+    lowest action. The built-in rules plan with the faster specialised planners above."""
+    nxt = np.asarray(next_point, dtype=np.intp)
+    n_points, n_states = nxt.shape[0], rule.n_model_states
+    n_actions = N_MOVES * rule.switch_actions
+    point = np.tile(np.arange(n_points), n_states)
+    state = np.repeat(np.arange(n_states), n_points)
+    steps = [rule.outcomes(nxt, point, state, np.full(point.size, a), costs)
+             for a in range(n_actions)]
+    step_cost = [s.step_cost(objective) for s in steps]
+    value = np.full((n_states, n_points), np.inf)
+    value[:, dest_point] = 0.0
+    action = np.zeros((n_states, n_points), dtype=np.int64)
+    for it in range(1, max_iter + 1):
+        best = np.full(point.size, np.inf)
+        arg = np.zeros(point.size, dtype=np.int64)
+        for a, (s, c) in enumerate(zip(steps, step_cost, strict=True)):
+            ahead = _mix_outcomes(s.prob, value[s.next_state, s.next_point[:, None]])
+            q = c + ahead
+            better = q < best
+            best = np.where(better, q, best)
+            arg = np.where(better, a, arg)
+        new = best.reshape(n_states, n_points)
+        new[:, dest_point] = 0.0
+        residual = _residual(new, value)
+        value, action = new, arg.reshape(n_states, n_points)
+        if residual <= tol:
+            return PlanSolution(value, action, it, residual)
+    raise RuntimeError(f"value iteration of band rule {rule.name!r} did not converge in "
+                       f"{max_iter} sweeps (residual {residual:.3g})")
+
+
+def _mix_outcomes(prob: NDArray, value: NDArray) -> NDArray:
+    """Σ_k prob_k · value_k with 0 · inf = 0 (an outcome of probability 0 never happens)."""
+    with np.errstate(invalid="ignore"):
+        return np.where(prob > 0, prob * value, 0.0).sum(axis=1)

@@ -113,3 +113,81 @@ def test_a_registered_toy_rule_works_end_to_end(alternate):
         assert obs["uav_0"][-1] == bands[-1] and infos["uav_0"]["switched"]
     assert bands[1:] == [(bands[0] + t) % 2 for t in range(1, len(bands))]
     assert infos["uav_0"]["n_switches"] == len(bands) - 1
+
+
+# ---------------------------------------------------------------- planning views
+
+@pytest.fixture
+def mmwave_first():
+    """The worked example of examples/band_rule.py: a new rule in one file, registered."""
+    import runpy
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "examples" / "band_rule.py"
+    rule = runpy.run_path(str(path), run_name="band_rule_example")["MmWaveFirst"]
+    yield rule
+    del BAND_RULES[rule.name]
+
+
+@pytest.mark.parametrize("name", ["smart", "blind", "optimal"])
+def test_the_generic_planner_equals_each_built_in_planner(name):
+    from multiuav.optimum import get_step_costs
+    from multiuav.sim.band_rules import plan_objective
+    from multiuav.sim.planners import plan_outcomes
+
+    scenario = multiuav.get_scenario("tiny")
+    problem = Simulator(scenario, 1, name).problem
+    rule = problem.rule
+    costs, _ = get_step_costs(scenario, use_disk=False)
+    expected = rule.expected_costs(costs)
+    for objective in ("reward", "failures"):
+        target = plan_objective(scenario.reward, objective)
+        own = rule.plan(problem.lattice.next_point, problem.dest_point, expected, target)
+        generic = plan_outcomes(rule, problem.lattice.next_point, problem.dest_point,
+                                expected, target, tol=1e-12)
+        np.testing.assert_allclose(generic.value, own.value, rtol=1e-7, atol=1e-9)
+
+
+def test_a_new_plannable_rule_is_solved_evaluated_exactly_and_learned(mmwave_first, tmp_path):
+    from multiuav.evaluation import rollout
+    from multiuav.optimum import OptimumPolicy, get_step_costs, single_uav_reference, solve
+    from multiuav.optimum.exact_eval import expected_episodes
+    from train.dyna import DynaConfig, train_dyna
+
+    scenario = multiuav.get_scenario("tiny")
+    name = mmwave_first.name
+    # its env behaviour: mmWave whenever it passes, else sub-6 when that passes, else keep
+    rule = band_rule(name)
+    rates = np.array([[5e5, 5e6], [5e5, 1e5], [1e4, 1e4], [1e4, 1e4]])
+    threshold = np.array([4e5, 4e6])
+    switched = rule.after_link(rates, np.array([0, 1, 0, 1]), threshold, np.ones(4, bool))
+    np.testing.assert_array_equal(switched, [True, True, False, False])
+    # its exact optimum, flown in the env, agrees with its exact evaluation from the same starts
+    optimum = solve(scenario, name, use_disk=False)
+    env = multiuav.parallel_env(scenario, band_policy=name, obs_features=("position", "band"))
+    seeds = range(2_000_000, 2_000_300)
+    records, _ = rollout(OptimumPolicy(optimum), lambda: env, seeds, policy_name="optimum")
+    problem = env.sim.problem
+    starts = np.array([int(env.sim.reset(seed).point[0]) for seed in seeds])
+    costs, _ = get_step_costs(scenario, use_disk=False)
+    exact = expected_episodes(costs, problem.lattice.next_point, optimum.action,
+                              problem.dest_point, starts, problem.initial_band,
+                              problem.max_moves, name, scenario.reward)
+    np.testing.assert_allclose(exact["return"], -optimum.value[0, starts], rtol=1e-6)
+    for key in ("failures", "switches", "steps"):  # the path depends on the random band
+        flown = np.array([getattr(r, key) for r in records], dtype=float)
+        se = flown.std() / np.sqrt(len(flown))
+        assert abs(flown.mean() - exact[key].mean()) < 4 * se + 1e-3, key
+    ref = single_uav_reference(scenario, problem.lattice.to_metres(
+        problem.lattice.coords[starts[:3]]), [scenario.episode.destination_m] * 3, name,
+        use_disk=False, progress=False)
+    np.testing.assert_allclose(ref.failures, exact["failures"][:3], rtol=1e-9)
+    # the model-based learner learns it like the oracle (both bands' rates at each point)
+    config = DynaConfig.from_file("dyna/tiny_smart").replace(
+        measurements=1280, n_flights=64, eval_every=1280, replan_every=640,
+        updates_per_step=1, onpolicy_starts=16, eval_plan=True,
+        ddqn={"n_eval_episodes": 2, "batch_size": 32, "net_arch": [32, 32],
+              "band_policy": name, "obs_features": ["position", "band"]})
+    run = train_dyna(config, runs_dir=tmp_path, progress=False)
+    saved = np.load(run / "radio_map_estimate.npz")
+    assert "switch_sum" in saved.files and saved["count"][0].sum() == saved["count"][1].sum()

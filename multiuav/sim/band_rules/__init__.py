@@ -48,6 +48,7 @@ from multiuav.sim.band_rules.smart import Smart
 
 __all__ = ["BAND_RULES", "FAILURE_SWITCH_COST", "FAILURE_TRAVEL_COST", "OBJECTIVES", "BandRule",
            "ExpectedCosts", "PlanObjective", "PlanSolution", "StepOutcomes", "band_rule",
+           "check_plannable",
            "oracle_band", "other_band", "plan_objective", "plannable_rules", "rate_cost",
            "register", "switch_band"]
 
@@ -72,6 +73,15 @@ def band_rule(name: str) -> BandRule:
     if cls is None:
         raise ValueError(f"band_policy must be one of {tuple(BAND_RULES)}, got {name!r}")
     return cls()
+
+
+def check_plannable(name: str) -> BandRule:
+    """The rule registered as ``name`` if it has a planning view; ValueError otherwise."""
+    rule = BAND_RULES.get(name) if isinstance(name, str) else None
+    if rule is None or not rule.plannable:
+        raise ValueError(f"policy must be one of {plannable_rules()} (the band rules with a "
+                         f"planning view), got {name!r}")
+    return rule()
 
 
 def plannable_rules() -> tuple[str, ...]:

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.config import BAND_NAMES, N_BANDS, Scenario
+from multiuav.sim.planners import PlanSolution, plan_outcomes
 from multiuav.sim.reward import rate_cost
 
 __all__ = ["FAILURE_SWITCH_COST", "FAILURE_TRAVEL_COST", "OBJECTIVES", "BandRule",
@@ -92,19 +93,6 @@ def plan_objective(reward, objective: str = "reward") -> PlanObjective:
     if objective == "failures":
         return PlanObjective(FAILURE_TRAVEL_COST, 1.0, FAILURE_SWITCH_COST, "fail")
     raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
-
-
-@dataclass(frozen=True)
-class PlanSolution:
-    """A plan in the rule's model-state layout: ``value`` (S, P) expected cost to go (+inf where
-    the destination is unreachable) and ``action`` (S, P) — or (K, S, P) for a time-indexed plan,
-    ``action[k − 1]`` with k moves left —, ``iterations`` (sweeps), ``residual`` (stochastic
-    planners: the last sweep's largest change, else 0)."""
-
-    value: NDArray
-    action: NDArray
-    iterations: int
-    residual: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -183,6 +171,10 @@ class BandRule:
     #: observation features the rule's exact optimum is flown with (``time``: a time-indexed
     #: plan reads the moves left; blind reads its pending switch from ``rate`` and ``time``).
     optimum_features: ClassVar[tuple[str, ...]] = ("position", "band")
+    #: what :meth:`measurements` counts beside the rate cost: ``"fail"`` (the failure
+    #: indicator) or ``"switch"`` (the switch indicator of a rule that chooses the band after
+    #: the move, from both bands' rates: the oracle).
+    statistic: ClassVar[str] = "fail"
 
     def _no_plan(self):
         return NotImplementedError(f"band rule {self.name!r} has no planning view (exact "
@@ -203,11 +195,29 @@ class BandRule:
         :class:`multiuav.optimum.StepCosts`)."""
         raise self._no_plan()
 
+    def learned_costs(self, rate: NDArray, statistic: NDArray) -> ExpectedCosts:
+        """The rule's :class:`ExpectedCosts` from estimated per-(band, point) means of the rate
+        cost and of its :attr:`statistic` (a learned radio map). A rule that chooses after the
+        move learns its switch rate; its failures (both bands failing) are not estimated
+        (NaN): the paper's reward needs only the rate cost and the switches."""
+        if self.statistic == "switch":
+            return ExpectedCosts(rate=rate, fail=np.full_like(rate, np.nan), switch=statistic)
+        return ExpectedCosts(rate=rate, fail=statistic)
+
     def plan(self, next_point: NDArray, dest_point: int, costs: ExpectedCosts,
              objective: PlanObjective, horizon: int | None = None) -> PlanSolution:
         """The optimal plan to the flat point ``dest_point`` on the move table ``next_point``
-        (P, 6) (MODEL §14); ``horizon`` = K: arrive within K moves (time-indexed)."""
-        raise self._no_plan()
+        (P, 6) (MODEL §14); ``horizon`` = K: arrive within K moves (time-indexed).
+
+        The base planner is value iteration on the rule's own :meth:`outcomes`
+        (:func:`~multiuav.sim.planners.plan_outcomes`), so a new rule needs no planner of its
+        own; the built-in rules have faster specialised ones."""
+        if not self.plannable:
+            raise self._no_plan()
+        if horizon is not None:
+            raise NotImplementedError(f"a time-indexed plan of band rule {self.name!r} is not "
+                                      "implemented")
+        return plan_outcomes(self, next_point, dest_point, costs, objective)
 
     def outcomes(self, next_point: NDArray, point: NDArray, state: NDArray, action: NDArray,
                  costs: ExpectedCosts) -> StepOutcomes:
@@ -221,6 +231,19 @@ class BandRule:
         indicator for rules whose costs need ``fail``, the switch indicator for the oracle.
         ``rates_bps`` (n, 2) at the new ``point``; ``flown`` the band the step was on."""
         rows = np.arange(len(point))
+        if self.statistic == "switch":
+            # both bands' rates at a point tell what the rule does for *either* band it
+            # arrives on: per arrival band, the rate cost of the band it picks and whether it
+            # switches
+            acted = np.ones(len(point), dtype=bool)
+            out = []
+            for b in range(N_BANDS):
+                arrived_on = np.full(len(point), b, dtype=np.int64)
+                switched = self.after_link(rates_bps, arrived_on, threshold_bps, acted)
+                chosen = arrived_on if switched is None else arrived_on ^ switched
+                cost = rate_cost(rates_bps[rows, chosen], threshold_bps[chosen], cap)
+                out.append((arrived_on, point, cost, chosen != b))
+            return out
         rate = rates_bps[rows, flown]
         threshold = threshold_bps[flown]
         return [(flown, point, rate_cost(rate, threshold, cap), rate < threshold)]

@@ -19,7 +19,6 @@ from multiuav.sim.band_rules.base import (
     PlanSolution,
     StepOutcomes,
     other_band,
-    rate_cost,
 )
 from multiuav.sim.planners import plan_oracle
 
@@ -63,6 +62,8 @@ class Optimal(BandRule):
                              fail=np.broadcast_to(both, (2, both.size)),
                              switch=np.asarray(costs.oracle_switch()))
 
+    statistic = "switch"
+
     def plan(self, next_point, dest_point, costs, objective: PlanObjective, horizon=None):
         if horizon is not None:
             raise NotImplementedError("a time-indexed oracle plan is not implemented")
@@ -78,16 +79,3 @@ class Optimal(BandRule):
         return StepOutcomes(p2, costs.rate[state, p2], costs.fail[state, p2], switch,
                             np.stack([state, 1 - state], axis=1),
                             np.stack([1.0 - switch, switch], axis=1))
-
-    def measurements(self, rates_bps, point, flown, threshold_bps, cap):
-        """Both bands' rates at a point tell what the oracle does for *either* band it arrives
-        on: per arrival band, the rate cost of the band it picks and whether it switches."""
-        rows = np.arange(len(point))
-        acted = np.ones(len(point), dtype=bool)
-        out = []
-        for b in range(2):
-            arrived_on = np.full(len(point), b, dtype=np.int64)
-            chosen = oracle_band(rates_bps, arrived_on, threshold_bps, acted)
-            cost = rate_cost(rates_bps[rows, chosen], threshold_bps[chosen], cap)
-            out.append((arrived_on, point, cost, chosen != b))
-        return out
