@@ -7,6 +7,7 @@ Adam; everything else is our choice, documented field by field.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -195,8 +196,6 @@ class TrainConfig:
         """Each field has its annotated type (ints for int fields, finite numbers for float
         fields, lists for list fields...), so a value such as ``learning_rate="abc"`` from
         ``--set`` is named instead of failing later."""
-        import math
-
         checks = {
             "int": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
             "float": (lambda v: isinstance(v, int | float) and not isinstance(v, bool)

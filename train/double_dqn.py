@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 import torch as th
 from stable_baselines3 import DQN
+from stable_baselines3.common.logger import Logger
 from torch.nn import functional as F
 
 __all__ = ["DoubleDQN"]
@@ -129,8 +130,6 @@ class DoubleDQN(DQN):
         ``prepare=False`` skips setting the training mode and the scheduled learning rate
         (for the second and later of consecutive calls). Returns the loss."""
         if getattr(self, "_logger", None) is None:  # set by learn() or set_logger()
-            from stable_baselines3.common.logger import Logger
-
             self.set_logger(Logger(folder=None, output_formats=[]))
             prepare = True
         if prepare:

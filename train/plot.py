@@ -70,6 +70,7 @@ def plot_learning_curves(runs: dict[str, dict[str, list[float]]], optimum: float
     """Greedy arrival rate and % radio failures against training slot-steps (and % failures
     against wall time when the runs have ``wall_s``), one line a run; ``optimum`` (% failures)
     as a horizontal line."""
+    # matplotlib (heavy) for the figure only, with Agg chosen before pyplot loads
     import matplotlib
 
     matplotlib.use("Agg")

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from train.config import TrainConfig
+
 __all__ = ["RandomPolicy", "TrainedPolicy"]
 
 
@@ -31,8 +33,7 @@ class TrainedPolicy:
         and ``checkpoint="best"`` loads ``best_model.zip``, the best greedy evaluation of the
         training loop (on its own seeds, ``eval_seed_base + i``).
         """
-        from train.config import TrainConfig
-        from train.double_dqn import DoubleDQN
+        from train.double_dqn import DoubleDQN  # SB3 is the train extra: RandomPolicy needs none
 
         if checkpoint not in ("final", "best"):
             raise ValueError(f"checkpoint must be 'final' or 'best', got {checkpoint!r}")
