@@ -25,6 +25,7 @@ from multiuav.metrics import failure_pct
 from multiuav.optimum import get_step_costs, solve
 from multiuav.optimum.costs import DEFAULT_NODES
 from multiuav.optimum.solve import _plan, clear_memory_cache
+from multiuav.sim.band_rules import PAPER_POLICIES, SMART
 from multiuav.sim.core import Simulator
 
 
@@ -46,7 +47,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=200)
     args = parser.parse_args()
     scenario = multiuav.get_scenario(args.scenario, {"threshold": args.threshold})
-    sim = Simulator(scenario, 1, "smart")
+    sim = Simulator(scenario, 1, SMART)
     dest = int(sim.fixed_dest @ sim.lattice.strides)
     print(f"scenario {args.scenario} {args.threshold}: {sim.lattice.next_point.shape[0]:,} lattice "
           f"points x {sim.radio_map.n_cells} cells, {DEFAULT_NODES} quadrature nodes; "
@@ -57,11 +58,11 @@ def main() -> None:
         costs, _ = get_step_costs(scenario, cache_dir=cache)
         warm = _median(lambda: get_step_costs(scenario, cache_dir=cache), args.repeats)
         print(f"  step costs: cold build {cold:.1f} s, warm load {warm:.2f} s")
-        for policy in ("smart", "blind", "optimal"):
+        for policy in PAPER_POLICIES:
             seconds = _median(lambda p=policy: _plan(p, "reward", scenario, costs,
                                                      sim.lattice.next_point, dest), args.repeats)
             print(f"  planner {policy:<8} {seconds:.1f} s")
-        for policy in ("smart", "blind", "optimal"):
+        for policy in PAPER_POLICIES:
             def whole(p=policy, d=None):
                 clear_memory_cache()
                 return solve(scenario, p, cache_dir=d or tempfile.mkdtemp(dir=cache))
@@ -83,7 +84,7 @@ def _check_nodes(args, cache) -> None:
     runs, costs = {}, {}
     for nodes in (DEFAULT_NODES, 2 * DEFAULT_NODES):
         clear_memory_cache()
-        runs[nodes], _, _ = evaluate_optimum(args.scenario, "smart", args.threshold,
+        runs[nodes], _, _ = evaluate_optimum(args.scenario, SMART, args.threshold,
                                              seeds=seeds, nodes=nodes, cache_dir=cache)
         scenario = multiuav.get_scenario(args.scenario, {"threshold": args.threshold})
         costs[nodes] = get_step_costs(scenario, nodes, cache_dir=cache)[0]

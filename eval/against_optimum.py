@@ -19,6 +19,8 @@ import json
 import sys
 from pathlib import Path
 
+from multiuav.sim.band_rules import SMART
+
 __all__ = ["against_optimum", "main"]
 
 
@@ -56,12 +58,12 @@ def against_optimum(run_dir, episodes: int = 200, progress: bool = False) -> dic
     gap = optimality_gap(learned, optimum)
     out["gap_failure_pct"] = {"value": gap.value, "low": gap.low, "high": gap.high}
     features = tuple(config.obs_features or ("position", "band"))
-    if config.band_policy == "smart" and set(features) <= {"position", "band"}:
+    if config.band_policy == SMART and set(features) <= {"position", "band"}:
         scenario = multiuav.get_scenario(config.scenario, {**config.scenario_overrides,
                                                            "threshold": config.threshold})
         table = policy_table(policy, scenario, features)
         exact = evaluate_table(scenario, table)
-        best = solve(scenario, "smart")
+        best = solve(scenario, SMART)
         if best.action.ndim == 2:  # a stationary optimum has a table too
             out["optimum_exact"] = evaluate_table(scenario, best.action)
         out["learned_exact"] = exact

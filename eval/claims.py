@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eval.metrics import Estimate, bootstrap_ci, bootstrap_contrast, bootstrap_diff, group_by
+from multiuav.sim.band_rules import BLIND, OPTIMAL, SMART
 
 __all__ = ["CLAIMS", "RULE", "Claim", "ClaimData", "claims"]
 
@@ -136,8 +137,8 @@ def fig2a_smart_equals_blind_at_low(data: ClaimData) -> list[Claim]:
     t_lo = data.thresholds[0]
     n_boot = data.n_boot
     # Fig. 2a.
-    if recs("smart", t_lo) and recs("blind", t_lo):
-        est = bootstrap_diff(recs("smart", t_lo), recs("blind", t_lo), "failure_pct",
+    if recs(SMART, t_lo) and recs(BLIND, t_lo):
+        est = bootstrap_diff(recs(SMART, t_lo), recs(BLIND, t_lo), "failure_pct",
                              n_boot=n_boot)
         verdict = ("holds" if est.low >= -3 and est.high <= 3 else
                    "does not hold" if est.low > 3 or est.high < -3 else "mixed")
@@ -153,11 +154,11 @@ def fig2a_blind_grows_more(data: ClaimData) -> list[Claim]:
     recs = data.recs
     t_lo, t_hi = data.thresholds[0], data.thresholds[-1]
     n_boot = data.n_boot
-    if all(recs(m, t) for m in ("smart", "blind") for t in (t_lo, t_hi)):
+    if all(recs(m, t) for m in (SMART, BLIND) for t in (t_lo, t_hi)):
         growth = {m: bootstrap_diff(recs(m, t_hi), recs(m, t_lo), "failure_pct", n_boot=n_boot)
-                  for m in ("smart", "blind")}
+                  for m in (SMART, BLIND)}
         # (smart_hi − smart_lo) − (blind_hi − blind_lo), the common episodes resampled jointly
-        joint = bootstrap_contrast([recs(m, t) for m in ("smart", "blind") for t in (t_hi, t_lo)],
+        joint = bootstrap_contrast([recs(m, t) for m in (SMART, BLIND) for t in (t_hi, t_lo)],
                                    [1.0, -1.0, -1.0, 1.0], "failure_pct", n_boot=n_boot, seed=1)
         out.append(Claim(
             "Fig. 2a", f"as the threshold grows, blind's failures grow more than smart's "
@@ -176,9 +177,9 @@ def fig2a_optimal_is_lowest(data: ClaimData) -> list[Claim]:
     lower = []
     evidence = []
     for t in thresholds:
-        for other in ("smart", "blind"):
-            if recs("optimal", t) and recs(other, t):
-                est = bootstrap_diff(recs("optimal", t), recs(other, t), "failure_pct",
+        for other in (SMART, BLIND):
+            if recs(OPTIMAL, t) and recs(other, t):
+                est = bootstrap_diff(recs(OPTIMAL, t), recs(other, t), "failure_pct",
                                      n_boot=n_boot)
                 lower.append(_verdict_less(est))
                 evidence.append(f"optimal − {other} at {t}: {_d(est)} → {lower[-1]}")
@@ -205,10 +206,10 @@ def investigations(data: ClaimData) -> list[Claim]:
     for variant in variants:
         parts, evidence = [], []
         for t in thresholds:
-            if recs(variant, t) and recs("blind", t) and recs("smart", t):
-                vs_blind = bootstrap_diff(recs(variant, t), recs("blind", t), "failure_pct",
+            if recs(variant, t) and recs(BLIND, t) and recs(SMART, t):
+                vs_blind = bootstrap_diff(recs(variant, t), recs(BLIND, t), "failure_pct",
                                           n_boot=n_boot)
-                vs_smart = bootstrap_diff(recs(variant, t), recs("smart", t), "failure_pct",
+                vs_smart = bootstrap_diff(recs(variant, t), recs(SMART, t), "failure_pct",
                                           n_boot=n_boot)
                 arrival = bootstrap_ci(recs(variant, t), "arrival_rate", n_boot=n_boot)
                 # Failing less by not flying to the destination is not a better band policy.
@@ -230,10 +231,10 @@ def fig2b_smart_switches_less(data: ClaimData) -> list[Claim]:
     t_hi = data.thresholds[-1]
     n_boot = data.n_boot
     # Fig. 2b.
-    if recs("smart", t_hi) and recs("blind", t_hi):
-        est = bootstrap_diff(recs("smart", t_hi), recs("blind", t_hi), "switches", n_boot=n_boot)
-        blind = bootstrap_ci(recs("blind", t_hi), "switches", n_boot=n_boot)
-        smart = bootstrap_ci(recs("smart", t_hi), "switches", n_boot=n_boot)
+    if recs(SMART, t_hi) and recs(BLIND, t_hi):
+        est = bootstrap_diff(recs(SMART, t_hi), recs(BLIND, t_hi), "switches", n_boot=n_boot)
+        blind = bootstrap_ci(recs(BLIND, t_hi), "switches", n_boot=n_boot)
+        smart = bootstrap_ci(recs(SMART, t_hi), "switches", n_boot=n_boot)
         out.append(Claim("Fig. 2b", f"at {t_hi} smart switches markedly less than blind",
                          _verdict_less(est),
                          f"switches per episode at {t_hi}: smart {smart}, blind {blind}; "

@@ -54,6 +54,7 @@ from multiuav.fileio import (
     check_files,
     remove_stale_temps,
 )
+from multiuav.sim.band_rules import BLIND, OPTIMAL
 
 __all__ = [
     "BACKENDS",
@@ -560,7 +561,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     cells = [Cell(SELFCHECK_CELL, {"seed": 10 * k, "band_policy": bp},
                   f"selfcheck {bp} {k}")
-             for k in range(args.cells // 2) for bp in ("blind", "optimal")]
+             for k in range(args.cells // 2) for bp in (BLIND, OPTIMAL)]
     with tempfile.TemporaryDirectory() as tmp:
         cache = args.cache or tmp
         started = time.perf_counter()

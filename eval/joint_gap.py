@@ -65,6 +65,7 @@ from multiuav.optimum.joint_exact import (
     joint_scenario,
     path_costs,
 )
+from multiuav.sim.band_rules import OPTIMAL, SMART
 from multiuav.sim.problem import Lattice
 
 __all__ = ["env_step_costs", "gap_stats", "joint_gap", "main"]
@@ -88,7 +89,7 @@ def env_step_costs(scenario, points: NDArray, bands: NDArray, objective: str) ->
     """(2, K) step costs of a joint path (flat ``points``, ``bands`` (2, K+1)) flown in the
     PettingZoo env (0 once an agent has left): −reward, or failure + 1e-3 per move and
     switch."""
-    env = multiuav.parallel_env(scenario, n_uavs=2, band_policy="smart")
+    env = multiuav.parallel_env(scenario, n_uavs=2, band_policy=SMART)
     lat = Lattice.of(scenario)
     metres = lat.to_metres(lat.coords)
     env.reset(seed=0, options={
@@ -155,7 +156,7 @@ def _planner_paths(opt: JointOptimum, which: str, objective: str, pairs: NDArray
     points, bands, costs, seconds = [], [], [], 0.0
     for pair in pairs:
         started = time.perf_counter()
-        plan = plan_of(t.scenario, np.asarray(pair), np.full(2, t.dest), band_policy="smart",
+        plan = plan_of(t.scenario, np.asarray(pair), np.full(2, t.dest), band_policy=SMART,
                        objective=objective, use_disk=False, model=model)
         seconds += time.perf_counter() - started
         pts, bds = np.asarray(plan.points), np.asarray(plan.bands)
@@ -195,9 +196,9 @@ def joint_gap(coupling: str, objective: str, every: int = 1, planners: bool = Tr
 
         model = JointModel(t.scenario, objective, use_disk=False)
         paths = [opt.path(int(i)) for i in idx]
-        report["agreement"]["optimal"] = _agreement(
+        report["agreement"][OPTIMAL] = _agreement(
             opt, model, np.array([p.points for p in paths]),
-            np.array([p.bands for p in paths]), "optimal", report["env_check"])
+            np.array([p.bands for p in paths]), OPTIMAL, report["env_check"])
     alone_p, alone_b = alone_paths(opt, pairs)
     report["methods"]["alone_together"] = gap_stats(path_costs(t, alone_p, alone_b)[0], best)
     for cost in ("own", "team"):

@@ -50,7 +50,7 @@ from eval.metrics import (
 from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
 from multiuav.extras import missing_extra_message
 from multiuav.fileio import atomic_write_text, save_figure
-from multiuav.sim.band_rules import band_rule
+from multiuav.sim.band_rules import BLIND, OPTIMAL, PAPER_POLICIES, SMART, band_rule
 
 __all__ = ["FEATURE_SETS", "STUDY_PROFILES", "StudyProfile", "build_cells", "main", "study"]
 
@@ -59,7 +59,7 @@ FEATURE_SETS = {
     "neighbours": ["position", "band", "destination", "offset", "rate", "neighbours"],
 }
 COUPLINGS = ("network_band", "full_buffer")
-SCRIPTED = ("blind", "optimal", "sub6", "mmwave")
+SCRIPTED = (BLIND, OPTIMAL, "sub6", "mmwave")
 
 
 @dataclass(frozen=True)
@@ -139,15 +139,15 @@ def build_cells(p: StudyProfile) -> list[Cell]:
         return Cell("eval.tasks:train_eval", spec, f"train {method} N={n} seed {seed}")
 
     for n in p.n_values:
-        for method in ("smart", "blind", "optimal"):
+        for method in PAPER_POLICIES:
             for seed in range(p.seeds):
                 cells.append(train_cell(method, method, n, "base", seed))
         if n in p.ablation_n:
             for seed in range(p.seeds):
-                cells.append(train_cell("smart+nbr", "smart", n, "neighbours", seed))
+                cells.append(train_cell("smart+nbr", SMART, n, "neighbours", seed))
         if n in p.scaled_n:  # as many gradient updates as at N = transfer_from
             factor = max(1, n // p.transfer_from)
-            for method in ("smart", "blind", "optimal"):
+            for method in PAPER_POLICIES:
                 for seed in range(p.seeds):
                     cells.append(train_cell(f"{method} ({factor}x steps)", method, n, "base",
                                             seed, factor))
@@ -202,7 +202,7 @@ def _transfer_lines(summary: list[dict], transfer_from: int) -> list[dict]:
     """Per learned method: trained at each N vs trained at ``transfer_from`` (network_band)."""
     out = []
     for r in summary:
-        if r["coupling"] != "network_band" or r["method"] not in ("smart", "blind", "optimal"):
+        if r["coupling"] != "network_band" or r["method"] not in PAPER_POLICIES:
             continue
         if r["trained_n_uavs"] == r["n_uavs"]:
             out.append({**r, "method": f"{r['method']} (trained at each N)"})
@@ -224,7 +224,7 @@ def _budget_lines(summary: list[dict], p: StudyProfile) -> list[dict]:
         if r["coupling"] != "network_band":
             continue
         method, _, scaled = r["method"].partition(" (")
-        if method not in ("smart", "blind", "optimal"):
+        if method not in PAPER_POLICIES:
             continue
         kind = "" if not scaled else ("target)" if scaled.endswith("target)") else "steps)")
         kinds = [kind] if kind or r["n_uavs"] in p.scaled_n else list(names)
@@ -335,7 +335,7 @@ def study(p: StudyProfile, out: str | os.PathLike, cache_dir: str | os.PathLike,
         write_csv(out / f"{name}.csv", rows)
         written.append(name)
 
-    methods = ["smart", "blind", "optimal", "shortest path + blind", "shortest path + optimal",
+    methods = [SMART, BLIND, OPTIMAL, "shortest path + blind", "shortest path + optimal",
                "shortest path + sub6", "shortest path + mmwave"]
     for coupling in COUPLINGS:
         rows = [r for r in _same_n(summary) if r["coupling"] == coupling]
@@ -353,12 +353,12 @@ def study(p: StudyProfile, out: str | os.PathLike, cache_dir: str | os.PathLike,
                                 f"of gradient updates as at N = {p.transfer_from}"),
                "multi_budget", lines)
     abl = [r for r in _same_n(summary) if r["coupling"] == "network_band"
-           and r["method"] in ("smart", "smart+nbr")]
-    figure(fig_metrics_vs_n(abl, ["smart", "smart+nbr"], f"{p.label}: smart with neighbour "
+           and r["method"] in (SMART, "smart+nbr")]
+    figure(fig_metrics_vs_n(abl, [SMART, "smart+nbr"], f"{p.label}: smart with neighbour "
                             "and rate features (smart+nbr) vs base features"),
            "multi_neighbours", abl)
     if loads:
-        figure(fig_cell_load([r for r in loads if r["method"] == "smart"] or loads,
+        figure(fig_cell_load([r for r in loads if r["method"] == SMART] or loads,
                              f"{p.label}: time-sharing load per cell (smart, network_band)"),
                "multi_cell_load", loads)
     manifest = {

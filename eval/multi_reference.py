@@ -37,6 +37,7 @@ from multiuav.metrics import failure_pct
 from multiuav.optimum import OBJECTIVES
 from multiuav.optimum.costs import DEFAULT_NODES
 from multiuav.optimum.reference import REFERENCE_POLICIES, single_uav_reference
+from multiuav.sim.band_rules import SMART
 
 __all__ = ["draw_episodes", "main", "reference_summary"]
 
@@ -57,7 +58,7 @@ _METRICS = {
 
 
 def draw_episodes(scenario: str = "paper-multi", n_uavs: int = 1, seeds: Sequence[int] = range(
-        EVAL_SEED_BASE, EVAL_SEED_BASE + 50), band_policy: str = "smart",
+        EVAL_SEED_BASE, EVAL_SEED_BASE + 50), band_policy: str = SMART,
         threshold: str | None = "T3", overrides: dict | None = None, cache_dir=None):
     """The UAVs of the evaluation episodes: ``(scenario, rows)``, one row per (seed, UAV) with
     ``episode_seed``, ``agent``, ``start_m`` and ``destination_m`` ((x, y, h) in metres), as

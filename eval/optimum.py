@@ -30,7 +30,7 @@ from eval.metrics import bootstrap_ci
 from multiuav.evaluation import rollout
 from multiuav.optimum import OBJECTIVES, OPTIMUM_FEATURES, OPTIMUM_POLICIES, OptimumPolicy, solve
 from multiuav.optimum.costs import DEFAULT_NODES
-from multiuav.sim.band_rules import check_plannable
+from multiuav.sim.band_rules import SMART, check_plannable
 
 __all__ = ["evaluate_optimum", "main", "method_name", "parse_overrides", "summarise_optimum"]
 
@@ -45,7 +45,7 @@ def method_name(policy: str, objective: str = "reward") -> str:
     return f"{policy} optimum" + ("" if objective == "reward" else f" ({objective})")
 
 
-def evaluate_optimum(scenario: str = "paper", policy: str = "smart", threshold: str | None = None,
+def evaluate_optimum(scenario: str = "paper", policy: str = SMART, threshold: str | None = None,
                      objective: str = "reward", seeds: Sequence[int] = range(EVAL_SEED_BASE,
                                                                               EVAL_SEED_BASE + 200),
                      overrides: dict | None = None, nodes: int = DEFAULT_NODES,
@@ -117,7 +117,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                "failure steps (+1e-3 per move and per switch). Solutions are cached "
                "($MULTIUAV_CACHE_DIR, default ~/.cache/multiuav).")
     parser.add_argument("--scenario", default="paper", help="scenario preset (default paper)")
-    parser.add_argument("--policy", choices=OPTIMUM_POLICIES, default="smart",
+    parser.add_argument("--policy", choices=OPTIMUM_POLICIES, default=SMART,
                         help="band policy whose optimum is solved (default smart; see below)")
     parser.add_argument("--threshold", default=None,
                         help="threshold set, e.g. T1 / T2 / T3 (default: the scenario's)")

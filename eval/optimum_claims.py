@@ -22,9 +22,10 @@ import sys
 from eval.metrics import bootstrap_contrast, bootstrap_diff
 from eval.optimum import evaluate_optimum
 from eval.tasks import EVAL_SEED_BASE
+from multiuav.sim.band_rules import BLIND, OPTIMAL, PAPER_POLICIES, SMART
 
 THRESHOLDS = ("T1", "T2", "T3")
-POLICIES = ("smart", "blind", "optimal")
+POLICIES = PAPER_POLICIES
 
 
 def claims_at_optimum(scenario: str = "paper", episodes: int = 200) -> dict:
@@ -72,18 +73,18 @@ def claims_of(recs: dict) -> dict:
 
     out = {}
     for t in THRESHOLDS:
-        out[f"failures smart-blind {t}"] = est(bootstrap_diff(recs["smart", t], recs["blind", t],
+        out[f"failures smart-blind {t}"] = est(bootstrap_diff(recs[SMART, t], recs[BLIND, t],
                                                               "failure_pct"))
-        out[f"failures optimal-smart {t}"] = est(bootstrap_diff(recs["optimal", t],
-                                                                recs["smart", t], "failure_pct"))
-        out[f"failures optimal-blind {t}"] = est(bootstrap_diff(recs["optimal", t],
-                                                                recs["blind", t], "failure_pct"))
-        out[f"switches smart-blind {t}"] = est(bootstrap_diff(recs["smart", t], recs["blind", t],
+        out[f"failures optimal-smart {t}"] = est(bootstrap_diff(recs[OPTIMAL, t],
+                                                                recs[SMART, t], "failure_pct"))
+        out[f"failures optimal-blind {t}"] = est(bootstrap_diff(recs[OPTIMAL, t],
+                                                                recs[BLIND, t], "failure_pct"))
+        out[f"switches smart-blind {t}"] = est(bootstrap_diff(recs[SMART, t], recs[BLIND, t],
                                                               "switches"))
-    for policy in ("smart", "blind"):
+    for policy in (SMART, BLIND):
         out[f"growth {policy} T1->T3"] = est(bootstrap_diff(recs[policy, "T3"], recs[policy, "T1"],
                                                             "failure_pct"))
-    groups = [recs["smart", "T3"], recs["smart", "T1"], recs["blind", "T3"], recs["blind", "T1"]]
+    groups = [recs[SMART, "T3"], recs[SMART, "T1"], recs[BLIND, "T3"], recs[BLIND, "T1"]]
     out["growth smart-blind T1->T3"] = est(bootstrap_contrast(groups, [1, -1, -1, 1],
                                                               "failure_pct"))
     return out

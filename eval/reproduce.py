@@ -51,14 +51,15 @@ from eval.metrics import (
 from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
 from multiuav.extras import missing_extra_message
 from multiuav.fileio import atomic_write_text, save_figure
+from multiuav.sim.band_rules import BLIND, OPTIMAL, PAPER_POLICIES, SMART
 
 __all__ = ["PROFILES", "Profile", "build_cells", "claims", "main", "reproduce"]
 
-METHODS = ("smart", "blind", "optimal")
-SCRIPTED = ("blind", "optimal", "max_rate", "sub6", "mmwave")
+METHODS = PAPER_POLICIES
+SCRIPTED = (BLIND, OPTIMAL, "max_rate", "sub6", "mmwave")
 BOUND = "shortest path + per-step best band (bound)"  # eval.tasks.bound_eval
 #: Learned method -> its exact one-UAV optimum (eval.tasks.optimum_eval), for the gap columns.
-OPTIMUM_OF = {"smart": "smart optimum", "blind": "blind optimum", "optimal": "optimal optimum"}
+OPTIMUM_OF = {SMART: "smart optimum", BLIND: "blind optimum", OPTIMAL: "optimal optimum"}
 # Variants of smart (method name -> changes to its training config), see REPRODUCTION.md.
 INVESTIGATIONS = {
     "smart+rate": {"obs_features": ["position", "band", "rate"]},  # sees its last rate, as blind
@@ -122,7 +123,7 @@ def build_cells(profile: Profile, scenario: str = "paper",
 
     cells = []
     variants = [(m, m, {}) for m in methods]
-    variants += [(name, "smart", INVESTIGATIONS[name]) for name in profile.investigations]
+    variants += [(name, SMART, INVESTIGATIONS[name]) for name in profile.investigations]
     for method, policy, variant in variants:
         change = dict(variant)
         factor = change.pop("timesteps_factor", 1)
@@ -280,7 +281,7 @@ def _fig1a(d: FigureData):
     from multiuav.scenarios import get_scenario
 
     thresholds = d.thresholds
-    trace = [s for s in d.steps if s["method"] == method_name("blind", True)
+    trace = [s for s in d.steps if s["method"] == method_name(BLIND, True)
              and s["threshold"] == thresholds[0]]
     if trace:
         first = (trace[0]["episode_seed"], trace[0]["agent"])
@@ -314,8 +315,8 @@ def _fig2a(d: FigureData):
     by, thresholds = d.by, d.thresholds
     scripted = {method_name(p, True) for p in SCRIPTED} | {BOUND}
     variants = sorted({r["method"] for r in d.summary} - set(METHODS) - scripted)
-    methods = [m for m in (*METHODS, *variants, method_name("blind", True),
-                           method_name("optimal", True), BOUND)
+    methods = [m for m in (*METHODS, *variants, method_name(BLIND, True),
+                           method_name(OPTIMAL, True), BOUND)
                if all((m, t) in by for t in thresholds)]
     if methods:
         yield (figures.fig2a_failures_by_method(
@@ -327,7 +328,7 @@ def _fig2b(d: FigureData):
     """Fig. 2b: CDF of switches per episode, smart and blind, lowest and highest threshold."""
     from eval import figures
 
-    cdf_rows = [r for r in d.episodes if r["method"] in ("smart", "blind")
+    cdf_rows = [r for r in d.episodes if r["method"] in (SMART, BLIND)
                 and r["threshold"] in (d.thresholds[0], d.thresholds[-1])]
     if cdf_rows:
         yield (figures.fig2b_switch_cdf(cdf_rows, group_by=("method", "threshold")),
@@ -349,7 +350,7 @@ def _trajectories(d: FigureData):
     extent = [0.0, scenario.area.x_max_m, 0.0, scenario.area.y_max_m]
     for t in d.thresholds:
         chosen = []
-        for method in ("smart", "blind", "optimal"):
+        for method in PAPER_POLICIES:
             rows = [s for s in d.steps if s["method"] == method and s["threshold"] == t]
             if rows:
                 key = (rows[0]["training_seed"], rows[0]["episode_seed"])

@@ -7,12 +7,12 @@ episodes step by step) and return a small JSON summary (see :mod:`eval.grid`).
 
 Spec of ``scripted_eval``::
 
-    {"scenario": "paper", "overrides": {}, "band_policy": "blind", "threshold": "T1",
+    {"scenario": "paper", "overrides": {}, "band_policy": BLIND, "threshold": "T1",
      "n_uavs": 1, "obs_features": null, "seeds": [2000000, 100], "trace": 1, "method": "..."}
 
 Spec of ``train_eval``::
 
-    {"train": <TrainConfig dict>, "method": "smart",
+    {"train": <TrainConfig dict>, "method": SMART,
      "evals": [{"name": "n4", "n_uavs": 4, "overrides": {}, "seeds": [2000000, 100],
                 "trace": 1}]}
 
@@ -37,6 +37,7 @@ import multiuav
 from multiuav.config import merge_overrides
 from multiuav.fileio import atomic_write_text
 from multiuav.seeding import TRAINING_SEED_MIN
+from multiuav.sim.band_rules import BLIND, SMART
 
 __all__ = ["EVAL_SEED_BASE", "bound_eval", "collect", "optimum_eval", "read_csv", "run_cells",
            "run_manifest", "scripted_eval", "selfcheck_cell", "train_eval", "write_csv"]
@@ -299,7 +300,7 @@ def optimum_eval(spec: dict, out_dir: Path) -> dict:
     """The exact one-UAV optimum of a band policy (MODEL §14, :mod:`eval.optimum`) flown on
     the evaluation seeds. Spec::
 
-        {"scenario": "paper", "overrides": {}, "policy": "smart", "objective": "reward",
+        {"scenario": "paper", "overrides": {}, "policy": SMART, "objective": "reward",
          "threshold": "T3", "seeds": [2000000, 100], "trace": 1, "method": "..."}
 
     ``method`` defaults to ``"<policy> optimum"`` (``" (failures)"`` appended for that
@@ -307,7 +308,7 @@ def optimum_eval(spec: dict, out_dir: Path) -> dict:
     from eval.optimum import evaluate_optimum, method_name
 
     started = time.perf_counter()
-    policy, objective = spec.get("policy", "smart"), spec.get("objective", "reward")
+    policy, objective = spec.get("policy", SMART), spec.get("objective", "reward")
     seeds = _seeds(spec.get("seeds", [EVAL_SEED_BASE, 100]))
     trace = int(spec.get("trace", 0))
     episodes, steps, info = evaluate_optimum(
@@ -348,6 +349,6 @@ def selfcheck_cell(spec: dict, out_dir: Path) -> dict:
     if spec.get("pid_file"):
         Path(spec["pid_file"]).write_text(str(os.getpid()))
     time.sleep(float(spec.get("sleep_s", 0.0)))
-    return scripted_eval({"scenario": "tiny", "band_policy": spec.get("band_policy", "blind"),
+    return scripted_eval({"scenario": "tiny", "band_policy": spec.get("band_policy", BLIND),
                           "threshold": spec.get("threshold", "T1"),
                           "seeds": [spec.get("seed", 0), spec.get("episodes", 3)]}, out_dir)

@@ -46,11 +46,34 @@ from multiuav.sim.band_rules.heuristics import FirstFit, MaxRate, MmWave, Sub6
 from multiuav.sim.band_rules.optimal import Optimal, oracle_band
 from multiuav.sim.band_rules.smart import Smart
 
-__all__ = ["BAND_RULES", "FAILURE_SWITCH_COST", "FAILURE_TRAVEL_COST", "OBJECTIVES", "BandRule",
-           "ExpectedCosts", "PlanObjective", "PlanSolution", "StepOutcomes", "band_rule",
-           "check_plannable",
-           "oracle_band", "other_band", "plan_objective", "plannable_rules", "rate_cost",
-           "register", "switch_band"]
+__all__ = [
+    "BAND_RULES",
+    "BLIND",
+    "FAILURE_SWITCH_COST",
+    "FAILURE_TRAVEL_COST",
+    "OBJECTIVES",
+    "OPTIMAL",
+    "PAPER_POLICIES",
+    "SMART",
+    "BandRule",
+    "ExpectedCosts",
+    "PlanObjective",
+    "PlanSolution",
+    "StepOutcomes",
+    "band_rule",
+    "check_plannable",
+    "oracle_band",
+    "other_band",
+    "plan_objective",
+    "plannable_rules",
+    "rate_cost",
+    "register",
+    "switch_band",
+]
+
+#: The paper's three band policies (the learned switch, the reactive baseline, the oracle), by
+#: name: the methods whose claims the evaluation judges.
+SMART, BLIND, OPTIMAL = PAPER_POLICIES = ("smart", "blind", "optimal")
 
 #: Every band rule by policy name, in registration order (the built-in six first).
 BAND_RULES: dict[str, type[BandRule]] = {}
