@@ -19,21 +19,21 @@ import json
 import sys
 from pathlib import Path
 
+import multiuav
+from eval.metrics import optimality_gap
+from eval.optimum import EVAL_SEED_BASE, evaluate_optimum
+from multiuav.evaluation import rollout
+from multiuav.metrics import failure_pct
+from multiuav.optimum import evaluate_table, policy_table, solve
 from multiuav.sim.band_rules import SMART
+from train.envs import make_env_fn
+from train.policy import TrainedPolicy
 
 __all__ = ["against_optimum", "main"]
 
 
 def against_optimum(run_dir, episodes: int = 200, progress: bool = False) -> dict:
     """One run's comparison (the keys the module docstring lists)."""
-    import multiuav
-    from eval.metrics import optimality_gap
-    from eval.optimum import EVAL_SEED_BASE, evaluate_optimum
-    from multiuav.evaluation import rollout
-    from multiuav.metrics import failure_pct
-    from multiuav.optimum import evaluate_table, policy_table, solve
-    from train.envs import make_env_fn
-    from train.policy import TrainedPolicy
 
     policy = TrainedPolicy.load(run_dir)
     config = policy.config

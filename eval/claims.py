@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eval.metrics import Estimate, bootstrap_ci, bootstrap_contrast, bootstrap_diff, group_by
+from multiuav.config import PAPER_THRESHOLDS
 from multiuav.sim.band_rules import BLIND, OPTIMAL, SMART
 
 __all__ = ["CLAIMS", "RULE", "Claim", "ClaimData", "claims"]
@@ -255,8 +256,6 @@ def claims(data: ClaimData) -> list[Claim]:
 
 
 def _thresholds_equal(band: str, a: str, b: str) -> bool:
-    from multiuav.config import PAPER_THRESHOLDS
-
     table = {t.name: t for t in PAPER_THRESHOLDS}
     if a not in table or b not in table:
         return False

@@ -51,6 +51,7 @@ from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
 from multiuav.extras import missing_extra_message
 from multiuav.fileio import atomic_write_text, save_figure
 from multiuav.sim.band_rules import BLIND, OPTIMAL, PAPER_POLICIES, SMART, band_rule
+from train.config import TrainConfig
 
 __all__ = ["FEATURE_SETS", "STUDY_PROFILES", "StudyProfile", "build_cells", "main", "study"]
 
@@ -107,8 +108,6 @@ def _features(name: str, band_policy: str) -> list[str]:
 
 
 def build_cells(p: StudyProfile) -> list[Cell]:
-    from train.config import TrainConfig
-
     base = TrainConfig.from_file("paper-multi_smart_n4")
     cells = []
 

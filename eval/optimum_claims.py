@@ -22,7 +22,10 @@ import sys
 from eval.metrics import bootstrap_contrast, bootstrap_diff
 from eval.optimum import evaluate_optimum
 from eval.tasks import EVAL_SEED_BASE
+from multiuav.evaluation import rollout
 from multiuav.sim.band_rules import BLIND, OPTIMAL, PAPER_POLICIES, SMART
+from train.envs import make_env_fn
+from train.policy import TrainedPolicy
 
 THRESHOLDS = ("T1", "T2", "T3")
 POLICIES = PAPER_POLICIES
@@ -44,9 +47,6 @@ def claims_of_runs(runs_dir, episodes: int = 200, prefix: str = "dyna_paper_") -
     (each one UAV, its final greedy network), flown on the evaluation seeds."""
     from pathlib import Path
 
-    from multiuav.evaluation import rollout
-    from train.envs import make_env_fn
-    from train.policy import TrainedPolicy
 
     seeds = range(EVAL_SEED_BASE, EVAL_SEED_BASE + episodes)
     recs = {}

@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from eval import figures
 from eval.claims import RULE, Claim, ClaimData
 from eval.claims import claims as measure_claims
 from eval.grid import Cell, GridFailed, add_grid_arguments
@@ -49,9 +50,13 @@ from eval.metrics import (
     summary_table,
 )
 from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
+from multiuav.config import PAPER_THRESHOLDS
 from multiuav.extras import missing_extra_message
 from multiuav.fileio import atomic_write_text, save_figure
+from multiuav.physics.scene import scene_of
+from multiuav.scenarios import get_scenario
 from multiuav.sim.band_rules import BLIND, OPTIMAL, PAPER_POLICIES, SMART
+from train.config import TrainConfig
 
 __all__ = ["PROFILES", "Profile", "build_cells", "claims", "main", "reproduce"]
 
@@ -119,7 +124,6 @@ def build_cells(profile: Profile, scenario: str = "paper",
                 thresholds: Sequence[str] = ("T1", "T2", "T3"),
                 methods: Sequence[str] = METHODS) -> list[Cell]:
     """The reproduction grid: trainings (method × threshold × seed) and scripted references."""
-    from train.config import TrainConfig
 
     cells = []
     variants = [(m, m, {}) for m in methods]
@@ -216,8 +220,6 @@ def claims(episodes: list[dict], steps: list[dict], n_boot: int = 2000,
 
 
 def _legend() -> list[str]:
-    from multiuav.config import PAPER_THRESHOLDS
-
     def rate(bps):
         return f"{bps / 1e6:g} Mbit/s" if bps >= 1e6 else f"{bps / 1e3:g} kbit/s"
 
@@ -277,8 +279,6 @@ def _est(row: dict, metric: str) -> Estimate:
 
 def _fig1a(d: FigureData):
     """Fig. 1a: the first traced scripted-blind episode at the lowest threshold."""
-    from eval import figures
-    from multiuav.scenarios import get_scenario
 
     thresholds = d.thresholds
     trace = [s for s in d.steps if s["method"] == method_name(BLIND, True)
@@ -296,7 +296,6 @@ def _fig1a(d: FigureData):
 
 def _fig1b(d: FigureData):
     """Fig. 1b: % failures of the one-band rules against the threshold."""
-    from eval import figures
 
     by = d.by
     table = {band: {t: _est(by[(method_name(band, True), t)], "failure_pct")
@@ -310,7 +309,6 @@ def _fig1b(d: FigureData):
 
 def _fig2a(d: FigureData):
     """Fig. 2a: % failures of every method (learned, variants, references) per threshold."""
-    from eval import figures
 
     by, thresholds = d.by, d.thresholds
     scripted = {method_name(p, True) for p in SCRIPTED} | {BOUND}
@@ -326,7 +324,6 @@ def _fig2a(d: FigureData):
 
 def _fig2b(d: FigureData):
     """Fig. 2b: CDF of switches per episode, smart and blind, lowest and highest threshold."""
-    from eval import figures
 
     cdf_rows = [r for r in d.episodes if r["method"] in (SMART, BLIND)
                 and r["threshold"] in (d.thresholds[0], d.thresholds[-1])]
@@ -337,9 +334,6 @@ def _fig2b(d: FigureData):
 
 def _trajectories(d: FigureData):
     """One traced episode of smart, blind and optimal per threshold over the city heights."""
-    from eval import figures
-    from multiuav.physics.scene import scene_of
-    from multiuav.scenarios import get_scenario
 
     scenario = get_scenario(d.scenario_name)
     city = scene_of(scenario).city

@@ -34,10 +34,18 @@ import time
 from pathlib import Path
 
 import multiuav
-from multiuav.config import merge_overrides
+from eval.grid import GridFailed, load_cell, run_grid
+from eval.optimum import evaluate_optimum, method_name
+from multiuav.config import BAND_NAMES, merge_overrides
+from multiuav.evaluation import EpisodeRecord, rollout
 from multiuav.fileio import atomic_write_text
+from multiuav.physics.radiomap import cache_path, get_radio_map, radio_map_key
+from multiuav.policies import ShortestPathPolicy
 from multiuav.seeding import TRAINING_SEED_MIN
 from multiuav.sim.band_rules import BLIND, SMART
+from train.config import TrainConfig
+from train.envs import make_env_fn
+from train.policy import TrainedPolicy
 
 __all__ = ["EVAL_SEED_BASE", "bound_eval", "collect", "optimum_eval", "read_csv", "run_cells",
            "run_manifest", "scripted_eval", "selfcheck_cell", "train_eval", "write_csv"]
@@ -123,8 +131,6 @@ def warm_radio_maps(cells, cache_dir, progress: bool = True) -> None:
     to compute need and that is not on disk yet, saying so; the workers then load it instead of
     each building it at once. Radio maps depend on the physics only, so one map usually serves
     the whole grid."""
-    from eval.grid import load_cell
-    from multiuav.physics.radiomap import cache_path, get_radio_map, radio_map_key
 
     seen = set()
     for cell in cells:
@@ -150,7 +156,6 @@ def run_cells(cells, cache_dir, desc: str, **grid_kwargs):
     """Run (or load) a grid of these cells; raise :class:`eval.grid.GridFailed` if any cell
     failed; return ``(results, episode rows, step rows)``. Radio maps the grid needs are built
     first (:func:`warm_radio_maps`)."""
-    from eval.grid import GridFailed, run_grid
 
     warm_radio_maps(cells, cache_dir, progress=grid_kwargs.get("progress", True))
     results = run_grid(cells, cache_dir, desc=desc, **grid_kwargs)
@@ -178,8 +183,6 @@ def run_manifest(results, command: str, backend: str, workers, started: float,
 
 def scripted_eval(spec: dict, out_dir: Path) -> dict:
     """The shortest lattice path flown with ``spec["band_policy"]`` (no learning)."""
-    from multiuav.evaluation import rollout
-    from multiuav.policies import ShortestPathPolicy
 
     started = time.perf_counter()
     features = spec.get("obs_features")
@@ -204,10 +207,7 @@ def scripted_eval(spec: dict, out_dir: Path) -> dict:
 def train_eval(spec: dict, out_dir: Path) -> dict:
     """Train ``spec["train"]`` (resuming a run left in ``out_dir``) and evaluate the final model
     on every entry of ``spec["evals"]``."""
-    from multiuav.evaluation import rollout
-    from train.config import TrainConfig
-    from train.envs import make_env_fn
-    from train.policy import TrainedPolicy
+    # train.run needs the train extra (torch, SB3): this module imports without it
     from train.run import train
 
     started = time.perf_counter()
@@ -254,10 +254,6 @@ def bound_eval(spec: dict, out_dir: Path) -> dict:
     the other band if that one does; flown from sub-6. Spec as :func:`scripted_eval` (its
     ``band_policy`` is ignored).
     """
-    from multiuav.config import BAND_NAMES
-    from multiuav.evaluation import EpisodeRecord
-    from multiuav.physics.radiomap import radio_map_key
-    from multiuav.policies import ShortestPathPolicy
 
     started = time.perf_counter()
     if int(spec.get("n_uavs", 1)) != 1:
@@ -305,7 +301,6 @@ def optimum_eval(spec: dict, out_dir: Path) -> dict:
 
     ``method`` defaults to ``"<policy> optimum"`` (``" (failures)"`` appended for that
     objective); the solution is cached on disk (``multiuav.optimum.solve``)."""
-    from eval.optimum import evaluate_optimum, method_name
 
     started = time.perf_counter()
     policy, objective = spec.get("policy", SMART), spec.get("objective", "reward")
