@@ -19,6 +19,7 @@ import argparse
 import numpy as np
 
 import multiuav
+from multiuav.metrics import failure_pct
 from multiuav.optimum import get_step_costs, solve
 from multiuav.optimum.exact_eval import expected_episodes
 from multiuav.sim.band_rules import BandRule, ExpectedCosts, StepOutcomes, register
@@ -81,7 +82,7 @@ def main() -> None:
 
     seeds = range(2_000_000, 2_000_000 + args.episodes)
     records, _ = rollout(OptimumPolicy(optimum), lambda: env, seeds, policy_name="optimum")
-    flown = 100.0 * sum(r.failures for r in records) / sum(r.steps for r in records)
+    flown = failure_pct(sum(r.failures for r in records), sum(r.steps for r in records))
     # 3. its exact evaluation from the same starts (the episodes' own draws)
     problem = env.sim.problem
     starts = np.array([int(env.sim.reset(seed).point[0]) for seed in seeds])
@@ -89,7 +90,7 @@ def main() -> None:
     exact = expected_episodes(costs, problem.lattice.next_point, optimum.action,
                               problem.dest_point, starts, problem.initial_band,
                               problem.max_moves, MmWaveFirst.name, scenario.reward)
-    expected = 100.0 * exact["failures"].sum() / exact["steps"].sum()
+    expected = failure_pct(exact["failures"], exact["steps"])
     print(f"{MmWaveFirst.name} optimum on {scenario.name}, {args.episodes} episodes: "
           f"{flown:.2f} % failures flown, {expected:.2f} % exact from the same starts, "
           f"exact arrival {exact['arrival'].mean():.3f}")
