@@ -13,27 +13,13 @@ input or a refused resume, 130 interrupted.
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import sys
 
 from multiuav.extras import missing_extra_message
 from multiuav.fileio import LockedError
-from train.config import CONFIG_DIR, TrainConfig, add_run_arguments
+from train.config import CONFIG_DIR, TrainConfig, add_run_arguments, parse_set
 from train.rundir import summary
-
-
-def _parse_set(items: list[str]) -> dict:
-    changes = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--set expects key=value, got {item!r}")
-        try:
-            changes[key] = json.loads(value)
-        except json.JSONDecodeError:
-            changes[key] = value
-    return changes
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
                                  *([] if args.resume else ["--resume"])])
     try:
         config = TrainConfig.from_file(args.config)
-        changes = _parse_set(args.set)
+        changes = parse_set(args.set)
         if args.name:
             changes["name"] = args.name
         if changes:

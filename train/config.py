@@ -14,7 +14,7 @@ from typing import Any
 
 from multiuav.seeding import TRAINING_SEED_MIN
 
-__all__ = ["CONFIG_DIR", "TrainConfig"]
+__all__ = ["CONFIG_DIR", "TrainConfig", "parse_set"]
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 
@@ -242,3 +242,18 @@ class TrainConfig:
 
     def replace(self, **changes) -> TrainConfig:
         return TrainConfig.from_dict({**self.to_dict(), **changes})
+
+
+def parse_set(items: list[str]) -> dict:
+    """``--set key=value`` items of a CLI as a dict (each value parsed as JSON, else kept as
+    the string); ValueError for an item without ``=``."""
+    changes = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set expects key=value, got {item!r}")
+        try:
+            changes[key] = json.loads(value)
+        except json.JSONDecodeError:
+            changes[key] = value
+    return changes

@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from multiuav.config import Scenario
+from multiuav.metrics import failure_pct
 from multiuav.optimum.costs import DEFAULT_NODES
 from multiuav.optimum.exact_eval import expected_episodes
 from multiuav.optimum.solve import OBJECTIVES, OPTIMUM_POLICIES, get_step_costs, plan_capped
@@ -67,7 +68,7 @@ class SingleUavReference:
     def failure_pct(self) -> float:
         """Pooled % radio failures: Σ expected failures / Σ expected steps (the env's
         ``failure_pct`` over these UAVs' episodes, in expectation)."""
-        return float(100.0 * self.failures.sum() / self.steps.sum())
+        return failure_pct(self.failures, self.steps)
 
     @property
     def mission_steps(self) -> float:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from train.config import add_run_arguments
+from train.config import add_run_arguments, parse_set
 from train.dyna.config import DynaConfig
 from train.dyna.loop import train_dyna
 
@@ -13,8 +13,6 @@ DESCRIPTION = "Dyna Double DQN with a learned radio map (SNARM's idea) for one U
 
 
 def main(argv: list[str] | None = None) -> int:
-    from train.__main__ import _parse_set
-
     parser = argparse.ArgumentParser(prog="python -m train.dyna", description=DESCRIPTION)
     add_run_arguments(parser, "dyna/paper_smart_T3",
                       "a JSON file or the name of one in train/configs/ (dyna/...)",
@@ -22,7 +20,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         config = DynaConfig.from_file(args.config)
-        changes = _parse_set(args.set)
+        changes = parse_set(args.set)
         ddqn = {k.removeprefix("ddqn."): v for k, v in changes.items() if k.startswith("ddqn.")}
         changes = {k: v for k, v in changes.items() if not k.startswith("ddqn.")}
         if args.name:

@@ -22,6 +22,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from multiuav.envs.codec import default_features
 from multiuav.evaluation import evaluate_greedy_batched
@@ -224,8 +225,6 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
     losses: list[float] = []
     bar = None
     if progress:
-        from tqdm.auto import tqdm
-
         bar = tqdm(total=config.measurements, desc=config.name, unit="step", dynamic_ncols=True)
     while done_steps < config.measurements:
         state = model_state(flights.band, flights.pending)
