@@ -70,7 +70,7 @@ def get_scenario(
     >>> get_scenario("paper", {"bands": {"sub6": {"bandwidth_hz": -1}}})
     Traceback (most recent call last):
     ...
-    multiuav.config.ConfigError: scenario.bands.sub6.bandwidth_hz must be > 0, got -1.0
+    multiuav.validation.ConfigError: scenario.bands.sub6.bandwidth_hz must be > 0, got -1.0
     """
     if isinstance(name, Scenario):
         base = name

@@ -65,10 +65,6 @@ class ActionCodec:
         """The move of each action."""
         return np.asarray(actions) % N_MOVES
 
-    def switch(self, actions) -> NDArray:
-        """The switch request of each action (bool)."""
-        return np.asarray(actions) >= N_MOVES
-
     def encode(self, move, switch=False):
         """(move, switch) → action; arrays or scalars (a switch is dropped without one)."""
         if np.ndim(move) == 0 and np.ndim(switch) == 0:
@@ -119,14 +115,6 @@ class Lattice:
     def flat(self, idx) -> NDArray:
         """(…, 3) lattice indices → (…,) flat indices."""
         return np.asarray(idx) @ self.strides
-
-    def step(self, point, move) -> NDArray:
-        """The flat point after ``move`` (0..5) from ``point`` (arrays broadcast)."""
-        return self.next_point[point, move]
-
-    def neighbours(self, point) -> NDArray:
-        """(…, 6) the flat point after each move."""
-        return self.next_point[point]
 
     def to_metres(self, idx) -> NDArray:
         """(…, 3) lattice indices → metres."""
@@ -189,11 +177,3 @@ class LinkTables:
     def n_cells(self) -> int:
         return self.interferer.shape[-1]
 
-    @property
-    def same_m(self) -> bool:
-        """Whether every band's m is the same for LoS and NLoS links."""
-        return bool(np.array_equal(self.m_los, self.m_nlos))
-
-    def los_of_cells(self, point) -> NDArray:
-        """(…, C) bool: LoS of the link from each cell's DU to the flat ``point``."""
-        return np.repeat(np.take(self.los, point, axis=0), self.n_sectors, axis=-1)

@@ -12,8 +12,7 @@ exact optima and their evaluation, the scripted policies and the learners. Nothi
   physics read (:mod:`multiuav.sim.lattice`);
 * the band rule (:mod:`multiuav.sim.band_rules`): its env behaviour and its planning view;
 * :class:`DecisionProblem`: one UAV's problem — lattice, actions, band rule, horizon K, initial
-  band, destination — with the start region of MODEL §9 and the deterministic transition of a
-  move and a switch request.
+  band, destination — with the start region of MODEL §9.
 
 >>> import multiuav
 >>> from multiuav.sim.problem import DecisionProblem
@@ -31,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.config import Scenario
-from multiuav.sim.band_rules import BandRule, band_rule, switch_band
+from multiuav.sim.band_rules import BandRule, band_rule
 from multiuav.sim.lattice import ActionCodec, Lattice
 
 __all__ = ["DecisionProblem"]
@@ -95,18 +94,3 @@ class DecisionProblem:
         ok = (manhattan >= ep.start_min_manhattan_m - 1e-9) & (
             manhattan <= ep.start_max_manhattan_m + 1e-9)
         return np.flatnonzero(ok)
-
-    def transition(self, point, band, action) -> tuple[NDArray, NDArray, NDArray]:
-        """The deterministic part of a step (MODEL §10 order): the switch the action requests
-        (only where the rule's action has one), then the move. Returns the next flat point, the
-        band after the switch and the switch flags (a rule's pending switch or its choice after
-        the move is its own: :mod:`multiuav.sim.band_rules`)."""
-        move, switch = self.actions.decode(action)
-        switched = switch & self.actions.with_switch
-        return (self.lattice.next_point[point, move], switch_band(np.asarray(band), switched),
-                switched)
-
-    def initial_bands(self, n: int) -> NDArray:
-        """(n,) the initial band index."""
-        return np.full(n, self.initial_band, dtype=np.int64)
-
