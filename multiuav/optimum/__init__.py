@@ -13,7 +13,11 @@
   :func:`policy_table` to tabulate a policy with ``predict`` (e.g. a trained Q-network);
 * :mod:`multiuav.optimum.reference` — :func:`single_uav_reference`, the exact single-UAV
   optimum of each UAV from its own start to its own destination (scenarios without a fixed
-  destination, e.g. ``paper-multi``).
+  destination, e.g. ``paper-multi``);
+* :mod:`multiuav.optimum.joint` — yardsticks for N UAVs (MODEL §15): :func:`evaluate_joint`
+  (the exact expectations of a fixed joint plan in the coupled model), :func:`selfish_plan`
+  (every UAV on its one-UAV optimum, together), :func:`coordinated_plan` (a joint plan on the
+  team cost), :class:`JointPlanPolicy` to fly them.
 
 >>> import multiuav
 >>> from multiuav.optimum import OptimumPolicy, OPTIMUM_FEATURES, solve
@@ -29,6 +33,14 @@
 
 from multiuav.optimum.costs import StepCosts, step_costs
 from multiuav.optimum.exact_eval import evaluate_table, policy_table
+from multiuav.optimum.joint import (
+    JointPlan,
+    alone_expected,
+    coordinated_plan,
+    selfish_plan,
+)
+from multiuav.optimum.joint_model import JointModel, JointPaths, evaluate_joint
+from multiuav.optimum.joint_policy import JOINT_FEATURES, FixedEpisodes, JointPlanPolicy
 from multiuav.optimum.policy import OPTIMUM_FEATURES, OptimumPolicy
 from multiuav.optimum.reference import SingleUavReference, single_uav_reference
 from multiuav.optimum.solve import OBJECTIVES, OPTIMUM_POLICIES, Optimum, get_step_costs, solve
@@ -41,7 +53,9 @@ from multiuav.sim.planners import (
     plan_smart,
 )
 
-__all__ = ["OBJECTIVES", "OPTIMUM_FEATURES", "OPTIMUM_POLICIES", "BlindSolution", "Optimum",
-           "OptimumPolicy", "OracleSolution", "SingleUavReference", "SmartSolution", "StepCosts",
+__all__ = ["JOINT_FEATURES", "OBJECTIVES", "OPTIMUM_FEATURES", "OPTIMUM_POLICIES",
+           "BlindSolution", "FixedEpisodes", "JointModel", "JointPaths", "JointPlan",
+           "JointPlanPolicy", "Optimum", "OptimumPolicy", "OracleSolution", "SingleUavReference",
+           "SmartSolution", "StepCosts", "alone_expected", "coordinated_plan", "evaluate_joint",
            "evaluate_table", "get_step_costs", "plan_blind", "plan_oracle", "plan_smart",
-           "policy_table", "single_uav_reference", "solve", "step_costs"]
+           "policy_table", "selfish_plan", "single_uav_reference", "solve", "step_costs"]

@@ -27,7 +27,7 @@ coupling.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,7 +37,8 @@ from multiuav.optimum.costs import DEFAULT_NODES, _check_supported, link_costs
 from multiuav.optimum.solve import FAILURE_SWITCH_COST, FAILURE_TRAVEL_COST, OBJECTIVES
 from multiuav.sim.core import Simulator
 
-__all__ = ["JointModel", "JointPaths", "coupling_terms", "evaluate_joint"]
+__all__ = ["JointModel", "JointPaths", "JointPlan", "coupling_terms", "evaluate_joint",
+           "path_actions"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,6 +51,48 @@ class JointPaths:
     points: NDArray
     bands: NDArray
     destinations: NDArray
+
+
+@dataclass(frozen=True, eq=False)
+class JointPlan:
+    """A joint plan of N UAVs.
+
+    ``starts`` / ``destinations`` (N,) flat lattice indices; ``points`` (N, K+1) and ``bands``
+    (N, K+1) the planned point and band at every step (column 0: start, initial band; after
+    arrival the destination and the last band); ``actions`` (N, K) the ``smart`` action of
+    each step (move + 6 · switch; −1 after arrival; for ``optimal`` the move); ``expected``:
+    :func:`~multiuav.optimum.joint_model.evaluate_joint` of the plan (per-UAV (N,) arrays);
+    ``team_cost`` = Σ ``expected["cost"]``; ``info``: how it was made (``rounds``,
+    ``stopped`` "converged" | "round_cap", ``tolerance``, ``costs_per_round``, ``seconds``,
+    ``corridor``, ``selfish_team_cost``, ``runs`` per starting plan, …)."""
+
+    scenario: Scenario
+    band_policy: str
+    objective: str
+    starts: NDArray
+    destinations: NDArray
+    points: NDArray
+    bands: NDArray
+    actions: NDArray
+    expected: dict
+    team_cost: float
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_uavs(self) -> int:
+        return int(self.starts.size)
+
+    @property
+    def paths(self) -> JointPaths:
+        return JointPaths(self.points, self.bands, self.destinations)
+
+    def starts_m(self) -> NDArray:
+        """(N, 3) starts in metres (for env reset options)."""
+        return _metres(self.scenario, self.starts)
+
+    def destinations_m(self) -> NDArray:
+        """(N, 3) destinations in metres."""
+        return _metres(self.scenario, self.destinations)
 
 
 class JointModel:
@@ -105,6 +148,7 @@ class JointModel:
         self._active: dict[bytes, tuple[float, float]] = {}
         self._du_of_cell = np.arange(self.links.n_cells) // self.links.n_sectors
         self.evaluations = 0  # link cost evaluations done (quadrature), for the reports
+        self.oracle_cache: dict[bytes, NDArray] = {}  # the optimal band rule's step terms
 
     # ------------------------------------------------------------------ step costs
     def step_terms(self, band, point, share, activity=None) -> tuple[NDArray, NDArray]:
@@ -392,3 +436,10 @@ def path_actions(paths: JointPaths, next_point: NDArray, max_moves: int) -> NDAr
     actions = move + 6 * switch
     actions[np.arange(max_moves)[None, :] >= steps[:, None]] = -1
     return actions.reshape(n, max_moves)
+
+
+def _metres(scenario: Scenario, points: NDArray) -> NDArray:
+    from multiuav.sim.problem import DecisionProblem
+
+    lat = DecisionProblem(scenario, "smart").lattice
+    return lat.to_metres(lat.coords[np.asarray(points)])

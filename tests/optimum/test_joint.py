@@ -188,3 +188,79 @@ def test_bad_input_is_refused_naming_it():
         evaluate_joint(model, (np.array([[0, 500, 501]]), np.zeros((1, 3), int)))
     with pytest.raises(ValueError, match="before its destination"):
         evaluate_joint(model, (np.array([[0, 1, 2]]), np.zeros((1, 3), int), [9]))
+
+
+def _fly_oracle(plan, seeds):
+    env = multiuav.parallel_env(plan.scenario, n_uavs=plan.n_uavs, band_policy="optimal",
+                                obs_features=JOINT_FEATURES)
+    records, _ = rollout(JointPlanPolicy(plan), lambda: FixedEpisodes.of(env, plan), seeds,
+                         "oracle plan")
+    return {key: np.array([[getattr(r, key) for r in records if r.agent == f"uav_{u}"]
+                           for u in range(plan.n_uavs)], dtype=float)
+            for key in ("failures", "steps", "switches", "paper_return")}
+
+
+@pytest.mark.parametrize("coupling", ["network_band", "full_buffer"])
+def test_oracle_plans_without_fading_are_the_simulator_run(coupling):
+    scenario = tiny(False, coupling)
+    plan = coordinated_plan(scenario, STARTS, DESTS, band_policy="optimal", n_rounds=2, **FAST)
+    selfish = selfish_plan(scenario, STARTS, DESTS, band_policy="optimal", **FAST)
+    assert plan.team_cost <= selfish.team_cost + 1e-12
+    flown = _fly_oracle(plan, [3])
+    for key, exact in (("failures", "failures"), ("steps", "steps"), ("switches", "switches")):
+        np.testing.assert_array_equal(flown[key][:, 0], plan.expected[exact])
+    np.testing.assert_allclose(flown["paper_return"][:, 0], plan.expected["return"], atol=1e-9)
+
+
+def test_one_uav_oracle_plan_is_exact_against_flights():
+    """One UAV: the oracle's band law along the planned moves is carried forward exactly."""
+    plan = coordinated_plan(tiny(True), STARTS[2:], DESTS[2:], band_policy="optimal",
+                            objective="failures", **FAST)
+    flown = _fly_oracle(plan, range(2000, 2400))
+    for key, exact in (("failures", "failures"), ("switches", "switches"),
+                       ("paper_return", "return")):
+        mean, se = flown[key].mean(axis=1), flown[key].std(axis=1) / np.sqrt(400)
+        assert (np.abs(mean - plan.expected[exact]) <= 4.0 * se + 1e-9).all(), key
+    # the open-loop optimum alone cannot beat the one-UAV (closed-loop) exact optimum
+    ref = single_uav_reference(plan.scenario, STARTS[2:], DESTS[2:], "optimal", "failures",
+                               progress=False, **FAST)
+    alone = ref.failures + 1e-3 * (ref.steps + ref.switches)
+    assert plan.team_cost >= alone.sum() - 1e-9
+
+
+@pytest.mark.parametrize("coupling", ["network_band", "full_buffer"])
+def test_the_pair_move_on_the_whole_lattice_is_the_exact_two_uav_optimum(coupling):
+    from multiuav.optimum.joint_exact import joint_optimum_2uav, joint_scenario
+    from multiuav.optimum.joint_pair import pair_response
+
+    opt = joint_optimum_2uav(joint_scenario(coupling), "reward")
+    t = opt.tables
+    model = JointModel(t.scenario, "reward", use_disk=False)
+    none = OtherPlans.of(model, np.zeros((0, t.max_moves + 1), int),
+                         np.zeros((0, t.max_moves + 1), int), np.zeros(0, int))
+    for i in (0, 100, 400):
+        plan = selfish_plan(t.scenario, np.asarray(opt.pairs[i]), np.full(2, t.dest),
+                            model=model, **FAST)
+        pr = pair_response(model, none, plan.points, plan.bands, plan.destinations,
+                           plan.expected["steps"].astype(int), 1, t.max_moves, radius=20,
+                           slack=20)
+        exact = evaluate_joint(model, JointPaths(pr.points, pr.bands, plan.destinations))
+        assert exact["cost"].sum() == pytest.approx(opt.value[i], abs=1e-9)
+        assert pr.value == pytest.approx(opt.value[i], abs=1e-9)
+
+
+def test_plans_are_cached_on_disk_and_a_corrupt_file_is_recomputed(tmp_path):
+    from multiuav.optimum.joint import JointCacheWarning
+
+    scenario = tiny(False)
+    kw = {"cache_dir": tmp_path, "n_rounds": 2}
+    first = coordinated_plan(scenario, STARTS, DESTS, **kw)
+    again = coordinated_plan(scenario, STARTS, DESTS, **kw)
+    assert not first.info["cached"] and again.info["cached"]
+    np.testing.assert_array_equal(first.points, again.points)
+    assert again.team_cost == first.team_cost
+    for path in tmp_path.glob("joint-plan-*.npz"):
+        path.write_bytes(b"not a zip file")
+    with pytest.warns(JointCacheWarning, match="unusable"):
+        redone = coordinated_plan(scenario, STARTS, DESTS, **kw)
+    assert not redone.info["cached"] and redone.team_cost == first.team_cost

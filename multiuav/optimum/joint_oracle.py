@@ -1,0 +1,457 @@
+"""Joint plans with the failure-aware oracle band (``optimal``, MODEL §10) for N UAVs:
+mean-field evaluation and coordination (MODEL §15).
+
+With the oracle the band is random: after each move it picks, from u's two instantaneous rates
+at the new point with the other UAVs' bands held at their values before the decision, the band
+of MODEL §10. A joint plan here fixes each UAV's *moves* (an open-loop path; the band stays the
+oracle's), so positions are deterministic and a plan flies through
+:class:`~multiuav.optimum.joint_policy.JointPlanPolicy` like a smart one.
+
+Evaluation (:func:`evaluate_oracle`). One UAV alone: its band is a Markov chain along the path
+(keep probability ``oracle_keep`` per (band, point)); carrying its law forward is exact. N > 1,
+mean field — three stated approximations:
+
+1. the UAVs' bands are independent (each UAV's law is carried forward on its own);
+2. within a step the others' bands are those before the decision, for u's decision *and* for
+   u's rate (the simulator re-evaluates the rate after every UAV's decision);
+3. ``network_band``: every other cell's band activity is its expected band mix
+   (:func:`_mean_activity`; exact where at most one other UAV can be in the cell), and u's
+   cost is taken at that activity (the time shares are not approximated: the law of the
+   number of UAVs in each of u's two candidate cells is convolved exactly from the others'
+   band laws).
+
+Given the shares (n0, n1) and the activities, u's step is exact: the two bands' rates are
+independent, threshold n_b R_TH, interferers a_j I_j (:func:`~multiuav.optimum.costs.
+link_costs` with ``oracle=True``). Without fading every law is a point mass and the evaluation
+is the simulator's own run (exact). The error of the mean field against flights is measured
+(MODEL §15).
+
+Coordination (:func:`oracle_coordinated`): rounds of single-UAV best responses over moves on
+the corridor of :mod:`multiuav.optimum.joint_br` — a time-indexed shortest path whose step cost
+at (t, p) is u's mean-field cost with its band law of the current plan, plus the change it
+causes in the others' mean-field costs at t — each kept only if the mean-field team cost drops
+by more than ``tol``. ``selfish`` here is each UAV's best open-loop path alone (the same search
+with no others, from its one-UAV smart path), flown together.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from multiuav.optimum.costs import link_costs
+from multiuav.optimum.joint_alone import alone_paths
+from multiuav.optimum.joint_br import corridor
+from multiuav.optimum.joint_model import JointModel, JointPaths, JointPlan, _pad, arrival_steps
+
+__all__ = ["evaluate_oracle", "oracle_coordinated", "oracle_plan", "oracle_selfish_plan"]
+
+
+# --------------------------------------------------------------------------- step terms
+
+
+def oracle_terms(model: JointModel, point, n0, n1, act0=None, act1=None):
+    """Exact oracle terms of M steps at flat ``point`` (M,) with time shares n0, n1 (M,) on
+    the two bands and activities ``act0``, ``act1`` (M, C) (None: all 1): (p_fail (2, M),
+    keep (2, M) P(the oracle keeps b | arriving on b), rate (2, M) its expected rate cost)."""
+    point = np.asarray(point, dtype=np.intp)
+    n = np.stack([np.asarray(n0), np.asarray(n1)]).astype(np.int64)
+    m = point.size
+    acts = [act0, act1]
+    lk = model.links
+    if not model.fading:
+        return _deterministic(model, point, n, acts)
+    canon = [np.ones((m, lk.n_cells)) if a is None else
+             np.where(lk.interferer[b, point] > 0, a, 1.0) for b, a in enumerate(acts)]
+    rows = np.ascontiguousarray(np.concatenate([point[:, None], n.T, canon[0], canon[1]], 1)
+                                .astype(float))
+    void = rows.view(np.dtype((np.void, rows.dtype.itemsize * rows.shape[1])))[:, 0]
+    uniq, first, inverse = np.unique(void, return_index=True, return_inverse=True)
+    keys = [k.tobytes() for k in uniq]
+    cache = model.oracle_cache
+    missing = [i for i, k in enumerate(keys) if k not in cache]
+    if missing:
+        idx = first[missing]
+        got = _quadrature(model, point[idx], n[:, idx], [c[idx] for c in canon])
+        for j, i in enumerate(missing):
+            cache[keys[i]] = got[:, :, j]
+    vals = np.stack([cache[k] for k in keys])[inverse]  # (M, 3, 2)
+    return vals[:, 0].T, vals[:, 1].T, vals[:, 2].T
+
+
+def _quadrature(model, point, n, acts) -> NDArray:
+    lk = model.links
+    links = []
+    for b in (0, 1):
+        m_sig = np.where(lk.serving_los[b, point], lk.m_los[b], lk.m_nlos[b]).astype(int)
+        if lk.m_los[b] == lk.m_nlos[b]:
+            m_int = float(lk.m_los[b])
+        else:
+            los = lk.los[point][:, np.arange(lk.n_cells) // lk.n_sectors]
+            m_int = np.where(los, lk.m_los[b], lk.m_nlos[b]).astype(float)
+        links.append((lk.signal[b, point], lk.interferer[b, point] * acts[b],
+                      float(lk.noise_mw[b]), m_sig, m_int))
+    ratio = n * (lk.threshold_bps / lk.bandwidth_hz)[:, None]
+    got = link_costs(links, ratio, model.cap, model.nodes, oracle=True)
+    model.evaluations += point.size
+    return np.stack([got["p_fail"], got["oracle_keep"], got["oracle_rate_cost"]])  # (3, 2, M)
+
+
+def _deterministic(model, point, n, acts):
+    """Without fading: the rates on both bands and the oracle's deterministic choice."""
+    lk = model.links
+    fail, rate_ratio = np.empty((2, point.size)), np.empty((2, point.size))
+    for b in (0, 1):
+        interferer = lk.interferer[b, point]
+        weight = interferer if acts[b] is None else interferer * acts[b]
+        sinr = lk.signal[b, point] / (lk.noise_mw[b] + weight.sum(axis=-1))
+        rate = ((1.0 / n[b]) * lk.bandwidth_hz[b]) * np.log2(1.0 + sinr)
+        fail[b] = rate < lk.threshold_bps[b]
+        rate_ratio[b] = rate / lk.threshold_bps[b]
+    cost = np.minimum(1.0 / np.maximum(rate_ratio, 1e-300), model.cap)
+    keep = np.empty((2, point.size))
+    for b in (0, 1):
+        o = 1 - b
+        switch = fail[b].astype(bool) & (~fail[o].astype(bool) | (rate_ratio[o] > rate_ratio[b]))
+        keep[b] = ~switch
+    rate = np.stack([np.where(keep[b] > 0, cost[b], cost[1 - b]) for b in (0, 1)])
+    return fail, keep, rate
+
+
+# --------------------------------------------------------------------------- mean field
+
+
+def _share_law(k0, k1, c0, c1, q) -> NDArray:
+    """(R, O+1, O+1) law of (x0, x1) = other UAVs in cells k0[r], k1[r] (R,) when each other
+    UAV v is on band 1 with probability q[v] (O,) and then in cell c1[v], else in c0[v]."""
+    r, o = k0.size, q.size
+    law = np.zeros((r, o + 2, o + 2))
+    law[:, 0, 0] = 1.0
+    for v in range(o):
+        nxt = np.zeros_like(law)
+        for prob, cell in ((1.0 - q[v], c0[v]), (q[v], c1[v])):
+            if prob <= 0:
+                continue
+            a, b = (cell == k0).astype(int), (cell == k1).astype(int)
+            for da in (0, 1):
+                for db in (0, 1):
+                    rows = (a == da) & (b == db)
+                    if rows.any():
+                        nxt[rows, da:, db:] += prob * law[rows, :o + 2 - da, :o + 2 - db]
+        law = nxt
+    return law[:, :o + 1, :o + 1]
+
+
+def _mean_activity(model, c0, c1, q) -> NDArray:
+    """(F, 2, C) the activity a_j^o seen by each of F flying UAVs on option o (approximation
+    3): cell j's expected band mix, P(j serves another UAV) · E[others on o in j] / E[others
+    in j] + P(j serves none) · (E[others on o] + 1) / F (exact where at most one other UAV
+    can be in j); the UAVs on band 1 with probability q (F,), then in cell c1, else c0."""
+    n_cells = model.links.n_cells
+    f = q.size
+    p_in = np.zeros((f, n_cells, 2))
+    p_in[np.arange(f), c0, 0] += 1.0 - q
+    p_in[np.arange(f), c1, 1] += q
+    total = p_in.sum(axis=0)  # (C, 2)
+    others = total[None] - p_in  # (F, C, 2) expected others in j on o
+    absent = 1.0 - p_in.sum(axis=2)  # (F, C) P(v not in j)
+    mask = ~np.eye(f, dtype=bool)
+    none = np.stack([np.prod(absent[mask[u]], axis=0) for u in range(f)])  # (F, C)
+    on_o = np.stack([(1.0 - q).sum() - (1.0 - q), q.sum() - q], axis=1)  # (F, 2)
+    idle = (on_o + 1.0) / f  # (F, 2)
+    m = others.sum(axis=2)  # (F, C)
+    mix = others / np.maximum(m, 1e-300)[..., None]
+    act = np.where((m > 0)[..., None], (1.0 - none)[..., None] * mix
+                   + none[..., None] * idle[:, None, :], idle[:, None, :])
+    return act.transpose(0, 2, 1)
+
+
+def _step_costs(model, t, pts, q_prev, flying, query=None):
+    """Mean-field step terms at step t of the flying UAVs (``pts`` (N,) points, ``q_prev``
+    (N,) P(band 1) before the decision): dict of (N,) ``fail``, ``switch``, ``rate``,
+    ``q`` (P(band 1) after). ``query``: (u, points (R,)) — the same terms of UAV u at other
+    points instead (for its best response), returned as (R,) arrays."""
+    lk = model.links
+    uavs = np.flatnonzero(flying)
+    c0_all, c1_all = lk.serving_cell[0, pts], lk.serving_cell[1, pts]
+    if query is None:
+        targets = [(u, np.array([pts[u]])) for u in uavs]
+    else:
+        targets = [query]
+    if not model.full_buffer:
+        activity = _mean_activity(model, c0_all[uavs], c1_all[uavs], q_prev[uavs])
+    rows_p, rows_n0, rows_n1, rows_w, rows_t, acts0, acts1 = [], [], [], [], [], [], []
+    for i, (u, points) in enumerate(targets):
+        o = uavs[uavs != u]
+        k0, k1 = lk.serving_cell[0, points], lk.serving_cell[1, points]
+        law = _share_law(k0, k1, c0_all[o], c1_all[o], q_prev[o])
+        r, x0, x1 = np.nonzero(law > 1e-15)
+        rows_p.append(points[r])
+        rows_n0.append(1 + x0)
+        rows_n1.append(1 + x1)
+        rows_w.append(law[r, x0, x1])
+        rows_t.append(np.full(r.size, i) if query is None else r)
+        if not model.full_buffer:
+            act = activity[int(np.flatnonzero(uavs == u)[0])]
+            acts0.append(np.repeat(act[0][None], r.size, 0))
+            acts1.append(np.repeat(act[1][None], r.size, 0))
+    p = np.concatenate(rows_p)
+    pf, keep, rate = oracle_terms(model, p, np.concatenate(rows_n0), np.concatenate(rows_n1),
+                                  None if model.full_buffer else np.concatenate(acts0),
+                                  None if model.full_buffer else np.concatenate(acts1))
+    w, owner = np.concatenate(rows_w), np.concatenate(rows_t)
+    n_out = len(targets) if query is None else query[1].size
+    q_u = q_prev[uavs] if query is None else np.full(n_out, q_prev[query[0]])
+
+    def agg(x):
+        return np.bincount(owner, w * x, minlength=n_out)
+
+    out = {"fail": agg(pf[0] * pf[1]),
+           "switch": (1 - q_u) * agg(1 - keep[0]) + q_u * agg(1 - keep[1]),
+           "rate": (1 - q_u) * agg(rate[0]) + q_u * agg(rate[1]),
+           "q": (1 - q_u) * agg(1 - keep[0]) + q_u * agg(keep[1])}
+    if query is not None:
+        return out
+    full = {}
+    for k, v in out.items():
+        arr = np.zeros(pts.size) if k != "q" else q_prev.copy()
+        arr[uavs] = v
+        full[k] = arr
+    return full
+
+
+def evaluate_oracle(model: JointModel, points: NDArray, dests: NDArray) -> dict[str, NDArray]:
+    """Expected metrics of the oracle joint plan with moves ``points`` (N, T+1) to ``dests``
+    (N,): the keys of :func:`~multiuav.optimum.joint_model.evaluate_joint` and ``band_prob``
+    (N, K+1) P(mmWave) after each step (mean field; exact for one UAV and without fading)."""
+    k_max = model.max_moves
+    pts = _pad(np.asarray(points, dtype=np.intp), k_max)
+    dests = np.asarray(dests, dtype=np.intp)
+    steps, arrived = arrival_steps(JointPaths(pts, pts, dests), k_max)
+    n = dests.size
+    if not model.fading:
+        return _simulate(model, pts, dests, steps, arrived)
+    q = np.zeros((n, k_max + 1))
+    q[:, 0] = model.initial_band
+    acc = {k: np.zeros(n) for k in ("fail", "switch", "rate")}
+    for t in range(1, int(steps.max()) + 1):
+        flying = steps >= t
+        got = _step_costs(model, t, pts[:, t], q[:, t - 1], flying)
+        for k in acc:
+            acc[k] += got[k]
+        q[:, t] = np.where(flying, got["q"], q[:, t - 1])
+    return _metrics(model, steps, arrived, acc["fail"], acc["rate"], acc["switch"], q)
+
+
+def _metrics(model, steps, arrived, fail, rate, switch, q):
+    r = model.scenario.reward
+    out = {"failures": fail, "steps": steps.astype(float), "switches": switch,
+           "arrival": arrived.astype(float), "rate_cost": rate}
+    out["cost"] = model.time_cost * out["steps"] + model.objective_cost(fail, rate) \
+        + model.switch_cost * switch
+    out["return"] = -(r.time * out["steps"] + r.rate * rate + r.switch * switch)
+    out["band_prob"] = q
+    return out
+
+
+def _simulate(model, pts, dests, steps, arrived):
+    """Without fading: the simulator's deterministic run of the moves (exact)."""
+    from multiuav.sim.core import Simulator
+    from multiuav.sim.reward import REWARD_TERMS
+
+    n, k_max = dests.size, model.max_moves
+    sim = Simulator(model.scenario, n, "optimal")
+    coords = model.lattice.coords
+    state = sim.reset(0, starts={u: coords[pts[u, 0]] for u in range(n)},
+                      destinations={u: coords[dests[u]] for u in range(n)})
+    nxt = model.lattice.next_point
+    moves = (nxt[pts[:, :-1]] == pts[:, 1:, None]).argmax(axis=2)  # (N, K)
+    fail, rate, switch = np.zeros(n), np.zeros(n), np.zeros(n)
+    q = np.zeros((n, k_max + 1))
+    q[:, 0] = state.band
+    col = REWARD_TERMS.index("rate")
+    while state.flying.any():
+        t = int(state.t)
+        res = sim.step(state, moves[:, t])
+        fail += res.failure
+        rate -= res.terms[:, col]
+        switch += res.switched
+        q[:, t + 1] = state.band
+    for t in range(1, k_max + 1):
+        q[:, t] = np.where(steps >= t, q[:, t], q[:, t - 1])
+    return _metrics(model, steps, arrived, fail, rate, switch, q)
+
+
+# --------------------------------------------------------------------------- best response
+
+
+def _objective(model, terms) -> NDArray:
+    return model.objective_cost(terms["fail"], terms["rate"]) + model.switch_cost * terms[
+        "switch"]
+
+
+def oracle_best_response(model: JointModel, u: int, pts: NDArray, dests: NDArray,
+                         steps: NDArray, q: NDArray, radius: int, slack: int,
+                         team: bool = True) -> tuple[NDArray, float, float]:
+    """UAV u's best moves on its corridor given the others' paths ``pts`` (N, K+1) and the
+    band laws ``q`` (N, K+1) of the current plan (module docstring): (new padded path (K+1,),
+    its DP cost, the current path's DP cost)."""
+    k_max = model.max_moves
+    tube = corridor(model, pts[u], int(dests[u]), radius, slack)
+    local = np.unique(np.concatenate(tube))
+    n_loc = local.size
+    nxt = model.lattice.next_point[local]
+    nbr = np.minimum(np.searchsorted(local, nxt), n_loc - 1)
+    nbr = np.where(local[nbr] == nxt, nbr, n_loc)
+    cost = np.full((k_max + 1, n_loc + 1), np.inf)
+    others_flying = steps[None, :] >= np.arange(k_max + 1)[:, None]  # (K+1, N)
+    for t in range(1, k_max + 1):
+        points = tube[t]
+        if points.size == 0:
+            continue
+        flying = others_flying[t].copy()
+        flying[u] = True
+        qt = q[:, t - 1].copy()
+        own = _step_costs(model, t, pts[:, t], qt, flying, query=(u, points))
+        c = _objective(model, own)
+        if team and (flying.sum() > 1):
+            c = c + _team_delta(model, t, u, pts[:, t], qt, flying, points)
+        cost[t, np.searchsorted(local, points)] = c + model.time_cost
+    is_dest = local == dests[u]
+    value = np.where(is_dest, 0.0, np.inf)
+    moves = np.zeros((k_max, n_loc), dtype=np.int8)
+    for t in range(k_max - 1, -1, -1):
+        cont = np.append(np.where(is_dest, 0.0, value), np.inf)
+        arrive = cost[t + 1] + cont
+        options = arrive[nbr]  # (L, 6)
+        moves[t] = options.argmin(axis=1)
+        value = np.take_along_axis(options, moves[t][:, None].astype(np.intp), 1)[:, 0]
+    li = int(np.searchsorted(local, pts[u, 0]))
+    total = float(value[li])
+    path = np.empty(k_max + 1, dtype=np.intp)
+    path[0] = pts[u, 0]
+    for t in range(k_max):
+        li = int(nbr[li, moves[t, li]])
+        path[t + 1] = local[li]
+        if local[li] == dests[u]:
+            path[t + 2:] = dests[u]
+            break
+    current = 0.0
+    for t in range(1, int(steps[u]) + 1):
+        current += cost[t, int(np.searchsorted(local, pts[u, t]))]
+    return path, total, current
+
+
+def _team_delta(model, t, u, pts_t, q_t, flying, points) -> NDArray:
+    """(R,) change of the others' mean-field costs at step t with u at each of ``points``
+    (its band law q_t[u]) instead of absent; a function of u's two candidate cells."""
+    lk = model.links
+    without = flying.copy()
+    without[u] = False
+    others = np.flatnonzero(without)
+    base = _objective(model, _step_costs(model, t, pts_t, q_t, without))[others].sum()
+    key = lk.serving_cell[0, points] * lk.n_cells + lk.serving_cell[1, points]
+    uniq, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    delta = np.empty(uniq.size)
+    for i, j in enumerate(first.tolist()):
+        moved = pts_t.copy()
+        moved[u] = points[j]
+        got = _step_costs(model, t, moved, q_t, flying)
+        delta[i] = _objective(model, got)[others].sum() - base
+    return delta[inv]
+
+
+# --------------------------------------------------------------------------- plans
+
+
+def _search(model, start, dest, pts, options, others_absent=False):
+    """Rounds of oracle best responses from the moves ``pts`` (N, K+1); the best plan met."""
+    n = dest.size
+    tol = options["tol"]
+
+    def team(p):
+        if others_absent:
+            return sum(float(evaluate_oracle(model, p[u:u + 1], dest[u:u + 1])["cost"][0])
+                       for u in range(n))
+        return float(evaluate_oracle(model, p, dest)["cost"].sum())
+
+    cost = team(pts)
+    per_round, stopped, rounds, moves = [cost], "round_cap", 0, 0
+    for _ in range(options["n_rounds"]):
+        rounds += 1
+        improved = False
+        for u in range(n):
+            rows = [u] if others_absent else list(range(n))
+            e = evaluate_oracle(model, pts[rows], dest[rows])
+            steps = e["steps"].astype(int)
+            i = rows.index(u)
+            new, value, current = oracle_best_response(
+                model, i, pts[rows], dest[rows], steps, e["band_prob"], options["radius"],
+                options["slack"], team=options["team"])
+            moves += 1
+            if current - value <= tol:
+                continue
+            cand = pts.copy()
+            cand[u] = new
+            new_cost = team(cand)
+            if cost - new_cost > tol:
+                pts, cost, improved = cand, new_cost, True
+        per_round.append(cost)
+        if not improved:
+            stopped = "converged"
+            break
+    return pts, cost, {"rounds": rounds, "stopped": stopped, "costs_per_round": per_round,
+                       "best_responses": moves}
+
+
+def _alone_oracle_paths(model, start, dest, options):
+    """Each UAV's best open-loop path alone (the search with no others, from its one-UAV
+    smart path)."""
+    pts, _ = alone_paths(model, start, dest)
+    opts = {**options, "team": False}
+    pts, _, info = _search(model, start, dest, pts, opts, others_absent=True)
+    return pts, info
+
+
+def oracle_selfish_plan(model: JointModel, start, dest, started: float):
+    """:func:`~multiuav.optimum.joint.selfish_plan` for ``optimal``."""
+    opts = {"n_rounds": 10, "tol": 1e-6, "radius": 2, "slack": 4, "team": False}
+    pts, info = _alone_oracle_paths(model, start, dest, opts)
+    alone = [evaluate_oracle(model, pts[u:u + 1], dest[u:u + 1]) for u in range(dest.size)]
+    alone = {k: np.concatenate([a[k] for a in alone]) for k in alone[0] if k != "band_prob"}
+    info = {"method": "selfish", "alone": alone, "alone_search": info,
+            "seconds": time.perf_counter() - started, "approximation": "mean field"}
+    return oracle_plan(model, start, dest, pts, info)
+
+
+def oracle_coordinated(model: JointModel, start, dest, options, progress):
+    """:func:`~multiuav.optimum.joint.coordinated_plan` for ``optimal``: (points, bands,
+    info); ``bands`` holds the most likely band of each step (information only)."""
+    del progress
+    pts, alone_info = _alone_oracle_paths(model, start, dest, options)
+    selfish = float(evaluate_oracle(model, pts, dest)["cost"].sum())
+    pts, _, info = _search(model, start, dest, pts, options)
+    e = evaluate_oracle(model, pts, dest)
+    bands = (e["band_prob"] > 0.5).astype(np.intp)
+    info.update(method="coordinated", tolerance=options["tol"], selfish_team_cost=selfish,
+                corridor={"radius": options["radius"], "slack": options["slack"]},
+                team=options["team"], alone_search=alone_info, approximation="mean field",
+                evaluations=model.evaluations, best_start="selfish")
+    return pts, bands, info
+
+
+def oracle_plan(model: JointModel, start, dest, pts, info):
+    """A :class:`~multiuav.optimum.joint.JointPlan` of the oracle moves ``pts``."""
+    pts = _pad(np.asarray(pts, dtype=np.intp), model.max_moves)
+    e = evaluate_oracle(model, pts, dest)
+    bands = (e["band_prob"] > 0.5).astype(np.intp)
+    steps, _ = arrival_steps(JointPaths(pts, pts, dest), model.max_moves)
+    nxt = model.lattice.next_point
+    actions = (nxt[pts[:, :-1]] == pts[:, 1:, None]).argmax(axis=2)
+    actions[np.arange(model.max_moves)[None, :] >= steps[:, None]] = -1
+    expected = {k: v for k, v in e.items() if k != "band_prob"}
+    info = {**info, "band_prob": e["band_prob"]}
+    return JointPlan(model.scenario, "optimal", model.objective, start, dest, pts, bands,
+                     actions, expected, float(expected["cost"].sum()), info)
