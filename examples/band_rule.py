@@ -22,7 +22,13 @@ import multiuav
 from multiuav.metrics import failure_pct
 from multiuav.optimum import get_step_costs, solve
 from multiuav.optimum.exact_eval import expected_episodes
-from multiuav.sim.band_rules import BandRule, ExpectedCosts, StepOutcomes, register
+from multiuav.sim.band_rules import (
+    BandRule,
+    ExpectedCosts,
+    StepOutcomes,
+    after_link_outcomes,
+    register,
+)
 
 SUB6, MMWAVE = 0, 1
 
@@ -55,14 +61,10 @@ class MmWaveFirst(BandRule):
                              fail=np.stack([both, both]), switch=switch)
 
     def outcomes(self, next_point, point, state, action, costs) -> StepOutcomes:
-        """Model state = the band it arrives on; the move is the action; at the new point it
-        keeps the band with probability 1 − switch."""
-        state = np.asarray(state)
-        p2 = next_point[point, action]
-        switch = costs.switch[state, p2]
-        return StepOutcomes(p2, costs.rate[state, p2], costs.fail[state, p2], switch,
-                            np.stack([state, 1 - state], axis=1),
-                            np.stack([1.0 - switch, switch], axis=1))
+        """Model state = the band it arrives on, the action the move; at the new point it keeps
+        the band with probability 1 − switch (the model of every rule that picks the band after
+        the move)."""
+        return after_link_outcomes(next_point, point, state, action, costs)
 
 
 def main() -> None:

@@ -27,7 +27,8 @@ from multiuav.sim.planners import PlanSolution, plan_outcomes
 from multiuav.sim.reward import rate_cost
 
 __all__ = ["FAILURE_SWITCH_COST", "FAILURE_TRAVEL_COST", "OBJECTIVES", "BandRule",
-           "ExpectedCosts", "PlanObjective", "PlanSolution", "StepOutcomes", "other_band",
+           "ExpectedCosts", "PlanObjective", "PlanSolution", "StepOutcomes", "after_link_outcomes",
+           "other_band",
            "plan_objective", "rate_cost", "switch_band"]
 
 # The only band arithmetic of the simulator: with two bands (indices 0, 1) a switch toggles.
@@ -123,6 +124,20 @@ class StepOutcomes:
             raise NotImplementedError("sampling supports at most two outcomes")
         second = rng.random(len(self.next_state)) < self.prob[:, 1]
         return np.where(second, self.next_state[:, 1], self.next_state[:, 0])
+
+
+def after_link_outcomes(next_point: NDArray, point: NDArray, state: NDArray, action: NDArray,
+                        costs: ExpectedCosts) -> StepOutcomes:
+    """The exact one-step model of a rule that picks the band after the move (the oracle, or
+    any rule whose :attr:`BandRule.statistic` is ``"switch"``): the model state is the band it
+    arrives on, the action the move; at the new point it keeps the band with probability
+    1 − ``costs.switch``, paying the expected rate cost of the band it picks."""
+    state = np.asarray(state)
+    p2 = next_point[point, action]
+    switch = costs.switch[state, p2]
+    return StepOutcomes(p2, costs.rate[state, p2], costs.fail[state, p2], switch,
+                        np.stack([state, 1 - state], axis=1),
+                        np.stack([1.0 - switch, switch], axis=1))
 
 
 class BandRule:

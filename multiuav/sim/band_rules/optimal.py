@@ -18,6 +18,7 @@ from multiuav.sim.band_rules.base import (
     PlanObjective,
     PlanSolution,
     StepOutcomes,
+    after_link_outcomes,
     other_band,
 )
 from multiuav.sim.planners import plan_oracle
@@ -73,9 +74,4 @@ class Optimal(BandRule):
                             sol.residual)
 
     def outcomes(self, next_point, point, state, action, costs) -> StepOutcomes:
-        state = np.asarray(state)
-        p2 = next_point[point, action]
-        switch = costs.switch[state, p2]
-        return StepOutcomes(p2, costs.rate[state, p2], costs.fail[state, p2], switch,
-                            np.stack([state, 1 - state], axis=1),
-                            np.stack([1.0 - switch, switch], axis=1))
+        return after_link_outcomes(next_point, point, state, action, costs)
