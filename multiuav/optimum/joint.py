@@ -130,18 +130,18 @@ def selfish_plan(scenario, starts, destinations, band_policy: str = "smart",
         band_policy: ``smart`` or ``optimal`` (:mod:`multiuav.optimum.joint_oracle`).
         objective: ``reward`` or ``failures`` (:func:`~multiuav.optimum.solve.solve`).
         nodes, cache_dir, use_disk: the step costs' quadrature and disk cache.
-        progress: unused (the plans take seconds); for a uniform signature.
+        progress: a tqdm bar over the one-UAV solves (one per destination, ≈ 10 s each on
+            ``paper-multi``).
         model: a :class:`~multiuav.optimum.joint_model.JointModel` to reuse (its caches).
 
     ``info["alone"]``: each UAV's one-UAV expectations (:func:`alone_expected`).
     """
-    del progress
     started = time.perf_counter()
     scenario, model, start, dest = _setup(scenario, starts, destinations, band_policy,
                                           objective, nodes, cache_dir, use_disk, model)
     if band_policy == "optimal":
-        return oracle_selfish_plan(model, start, dest, started)
-    pts, bds = alone_paths(model, start, dest)
+        return oracle_selfish_plan(model, start, dest, started, progress)
+    pts, bds = alone_paths(model, start, dest, progress)
     alone = _alone_of_paths(model, pts, bds, dest)
     info = {"method": "selfish", "seconds": time.perf_counter() - started, "alone": alone}
     return _make_plan(model, "smart", start, dest, pts, bds, info)

@@ -18,7 +18,7 @@ from multiuav.optimum.joint_model import JointModel
 from multiuav.optimum.solve import plan_capped
 
 __all__ = ["JOINT_FORMAT_VERSION", "JointCacheWarning", "alone_paths", "cache_path",
-           "jsonable"]
+           "clear_memory_cache", "jsonable"]
 
 JOINT_FORMAT_VERSION = 1
 
@@ -41,40 +41,59 @@ def _plan_capped(model: JointModel, dest: int, starts: NDArray):
                        starts)
 
 
-def alone_paths(model: JointModel, starts: NDArray, dests: NDArray
+def alone_paths(model: JointModel, starts: NDArray, dests: NDArray, progress: bool = False
                 ) -> tuple[NDArray, NDArray]:
     """(N, K+1) points and bands of each UAV's one-UAV exact smart optimum (MODEL §14), one
     plan per distinct destination, followed from the start on the initial band. The paths are
-    kept in memory and, with the model's ``use_disk``, on disk per destination
-    (``joint-alone-v<FORMAT>-<key>.npz``; they do not depend on the coupling)."""
+    kept in memory and, with the model's ``cache_plans``, on disk per destination
+    (``joint-alone-v<FORMAT>-<key>.npz``; they do not depend on the coupling); ``progress``:
+    a tqdm bar over the destinations (≈ 10 s each on ``paper-multi``)."""
     k_max = model.max_moves
     n = starts.size
     pts = np.empty((n, k_max + 1), dtype=np.intp)
     bds = np.empty((n, k_max + 1), dtype=np.intp)
     base_key = _alone_key(model)
-    for d in np.unique(dests).tolist():
+    distinct = np.unique(dests).tolist()
+    bar = None
+    if progress:
+        import sys
+
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(distinct), desc="one-UAV optimum per destination", unit="plan",
+                   file=sys.stderr)
+    for d in distinct:
         uavs = np.flatnonzero(dests == d)
         key = f"{base_key}-{d}"
         known = _ALONE.get(key)
         path = cache_path(model.cache_dir, hashlib.sha256(key.encode()).hexdigest(), "alone")
-        if known is None and model.use_disk:
+        if known is None and model.cache_plans:
             known = _load_alone(path, key, k_max)
         known = known or {}
         todo = [int(s) for s in np.unique(starts[uavs]).tolist() if int(s) not in known]
         if todo:
             p_new, b_new = _follow_alone(model, d, np.array(todo, dtype=np.intp))
             known.update({s: (p_new[i], b_new[i]) for i, s in enumerate(todo)})
-            if model.use_disk:
+            if model.cache_plans:
                 _save_alone(path, key, known)
         _ALONE[key] = known
         while len(_ALONE) > 256:
             _ALONE.pop(next(iter(_ALONE)))
         for u in uavs.tolist():
             pts[u], bds[u] = known[int(starts[u])]
+        if bar is not None:
+            bar.update()
+    if bar is not None:
+        bar.close()
     return pts, bds
 
 
 _ALONE: dict[str, dict[int, tuple[NDArray, NDArray]]] = {}
+
+
+def clear_memory_cache() -> None:
+    """Forget the one-UAV paths kept in this process (disk files are kept)."""
+    _ALONE.clear()
 
 
 def _alone_key(model: JointModel) -> str:

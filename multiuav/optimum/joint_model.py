@@ -104,7 +104,8 @@ class JointModel:
             ``failures`` (P(failure) + 1e-3 per move + 1e-3 per switch).
         nodes: quadrature nodes (:mod:`multiuav.optimum.costs`).
         cache_dir, use_disk: the disk cache of the one-UAV step costs
-            (:func:`~multiuav.optimum.solve.get_step_costs`) and of the one-UAV plans.
+            (:func:`~multiuav.optimum.solve.get_step_costs`) and, with ``cache_plans``, of the
+            one-UAV plans (:func:`~multiuav.optimum.joint_alone.alone_paths`).
 
     Attributes: ``links`` (:class:`~multiuav.sim.problem.LinkTables`), ``lattice``,
     ``problem`` (the simulator's), ``full_buffer``, ``fading``, ``max_moves`` (K),
@@ -114,7 +115,7 @@ class JointModel:
     """
 
     def __init__(self, scenario: Scenario, objective: str = "reward", nodes: int = DEFAULT_NODES,
-                 cache_dir=None, use_disk: bool = True) -> None:
+                 cache_dir=None, use_disk: bool = True, cache_plans: bool = True) -> None:
         from multiuav.optimum.solve import get_step_costs
 
         if objective not in OBJECTIVES:
@@ -127,6 +128,7 @@ class JointModel:
         self.objective = objective
         self.nodes = nodes
         self.cache_dir, self.use_disk = cache_dir, use_disk
+        self.cache_plans = use_disk and cache_plans
         sim = Simulator(scenario, 1, "smart", cache_dir=cache_dir)
         self.links = sim.links
         self.lattice = sim.lattice

@@ -406,19 +406,20 @@ def _search(model, start, dest, pts, options, others_absent=False):
                        "best_responses": moves}
 
 
-def _alone_oracle_paths(model, start, dest, options):
+def _alone_oracle_paths(model, start, dest, options, progress=False):
     """Each UAV's best open-loop path alone (the search with no others, from its one-UAV
     smart path)."""
-    pts, _ = alone_paths(model, start, dest)
+    pts, _ = alone_paths(model, start, dest, progress)
     opts = {**options, "team": False}
     pts, _, info = _search(model, start, dest, pts, opts, others_absent=True)
     return pts, info
 
 
-def oracle_selfish_plan(model: JointModel, start, dest, started: float):
+def oracle_selfish_plan(model: JointModel, start, dest, started: float,
+                        progress: bool = False):
     """:func:`~multiuav.optimum.joint.selfish_plan` for ``optimal``."""
     opts = {"n_rounds": 10, "tol": 1e-6, "radius": 2, "slack": 4, "team": False}
-    pts, info = _alone_oracle_paths(model, start, dest, opts)
+    pts, info = _alone_oracle_paths(model, start, dest, opts, progress)
     alone = [evaluate_oracle(model, pts[u:u + 1], dest[u:u + 1]) for u in range(dest.size)]
     alone = {k: np.concatenate([a[k] for a in alone]) for k in alone[0] if k != "band_prob"}
     info = {"method": "selfish", "alone": alone, "alone_search": info,
@@ -429,8 +430,7 @@ def oracle_selfish_plan(model: JointModel, start, dest, started: float):
 def oracle_coordinated(model: JointModel, start, dest, options, progress):
     """:func:`~multiuav.optimum.joint.coordinated_plan` for ``optimal``: (points, bands,
     info); ``bands`` holds the most likely band of each step (information only)."""
-    del progress
-    pts, alone_info = _alone_oracle_paths(model, start, dest, options)
+    pts, alone_info = _alone_oracle_paths(model, start, dest, options, progress)
     selfish = float(evaluate_oracle(model, pts, dest)["cost"].sum())
     pts, _, info = _search(model, start, dest, pts, options)
     e = evaluate_oracle(model, pts, dest)

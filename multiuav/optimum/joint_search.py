@@ -182,7 +182,7 @@ def _orders(starts, n, selfish_costs, seed):
 def coordinate(model, start, dest, options, progress):
     """The coordinated smart plan: (points, bands, info) (``coordinated_plan``'s)."""
     n = start.size
-    self_pts, self_bds = alone_paths(model, start, dest)
+    self_pts, self_bds = alone_paths(model, start, dest, progress)
     selfish = evaluate_joint(model, JointPaths(self_pts, self_bds, dest))
     orders = _orders(options["restarts"], n, selfish["cost"], options["seed"])
     bar = None

@@ -264,3 +264,21 @@ def test_plans_are_cached_on_disk_and_a_corrupt_file_is_recomputed(tmp_path):
     with pytest.warns(JointCacheWarning, match="unusable"):
         redone = coordinated_plan(scenario, STARTS, DESTS, **kw)
     assert not redone.info["cached"] and redone.team_cost == first.team_cost
+
+
+def test_the_command_reports_the_three_yardsticks(capsys):
+    import json
+
+    from eval.joint import main
+
+    code = main(["--scenario", "tiny", "--overrides", '{"episode": {"destination_m": null}}',
+                 "--n-uavs", "2", "--flights", "3", "--coupling", "full_buffer", "--json",
+                 "--no-disk", "--no-progress", "--n-boot", "50"])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    methods = out["couplings"]["full_buffer"]["methods"]
+    assert set(methods) == {"alone", "selfish", "coordinated"}
+    assert methods["coordinated"]["team_cost"] <= methods["selfish"]["team_cost"] + 1e-12
+    assert methods["alone"]["team_cost"] <= methods["coordinated"]["team_cost"] + 1e-12
+    lo, hi = methods["coordinated"]["flown_failure_pct_ci"]
+    assert lo <= methods["coordinated"]["flown_failure_pct"] <= hi
