@@ -61,9 +61,13 @@ from multiuav.optimum.joint_oracle import oracle_coordinated, oracle_plan, oracl
 from multiuav.optimum.joint_search import coordinate
 from multiuav.optimum.solve import OBJECTIVES
 from multiuav.scenarios import get_scenario
+from multiuav.sim.band_rules import OPTIMAL
+from multiuav.sim.lattice import ActionCodec
 
 __all__ = ["JOINT_FORMAT_VERSION", "JOINT_POLICIES", "JointCacheWarning", "JointPlan",
            "alone_expected", "coordinated_plan", "selfish_plan"]
+
+_SMART_ACTIONS = ActionCodec(2)  # the smart action layout: move + 6 · switch
 
 #: Band policies of the joint yardsticks (``optimal``: :mod:`multiuav.optimum.joint_oracle`).
 JOINT_POLICIES = ("smart", "optimal")
@@ -139,7 +143,7 @@ def selfish_plan(scenario, starts, destinations, band_policy: str = "smart",
     started = time.perf_counter()
     scenario, model, start, dest = _setup(scenario, starts, destinations, band_policy,
                                           objective, nodes, cache_dir, use_disk, model)
-    if band_policy == "optimal":
+    if band_policy == OPTIMAL:
         return oracle_selfish_plan(model, start, dest, started, progress)
     pts, bds = alone_paths(model, start, dest, progress)
     alone = _alone_of_paths(model, pts, bds, dest)
@@ -153,8 +157,8 @@ def _make_plan(model: JointModel, band_policy: str, start, dest, pts, bds, info,
     if expected is None:
         expected = evaluate_joint(model, paths)
     actions = path_actions(paths, model.lattice.next_point, model.max_moves)
-    if band_policy == "optimal":
-        actions = np.where(actions >= 0, actions % 6, -1)
+    if band_policy == OPTIMAL:  # its actions are the moves only
+        actions = np.where(actions >= 0, _SMART_ACTIONS.move(actions), -1)
     return JointPlan(model.scenario, band_policy, model.objective, start, dest, pts, bds,
                      actions, expected, float(expected["cost"].sum()), info)
 
@@ -230,7 +234,7 @@ def coordinated_plan(scenario, starts, destinations, band_policy: str = "smart",
             pts, bds, info = loaded
             info.update(cached=True, seconds=time.perf_counter() - started)
             return _finish(model, band_policy, start, dest, pts, bds, info)
-    if band_policy == "optimal":
+    if band_policy == OPTIMAL:
         pts, bds, info = oracle_coordinated(model, start, dest, options, progress)
     else:
         pts, bds, info = coordinate(model, start, dest, options, progress)
@@ -241,7 +245,7 @@ def coordinated_plan(scenario, starts, destinations, band_policy: str = "smart",
 
 
 def _finish(model, band_policy, start, dest, pts, bds, info) -> JointPlan:
-    if band_policy == "optimal":
+    if band_policy == OPTIMAL:
         return oracle_plan(model, start, dest, pts, info)
     return _make_plan(model, band_policy, start, dest, pts, bds, info)
 

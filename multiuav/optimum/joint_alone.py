@@ -16,9 +16,12 @@ from numpy.typing import NDArray
 from multiuav.fileio import atomic_write
 from multiuav.optimum.joint_model import JointModel
 from multiuav.optimum.solve import plan_capped
+from multiuav.sim.lattice import ActionCodec
 
 __all__ = ["JOINT_FORMAT_VERSION", "JointCacheWarning", "alone_paths", "cache_path",
            "clear_memory_cache", "jsonable"]
+
+_SMART_ACTIONS = ActionCodec(2)  # the smart action layout: move + 6 · switch
 
 JOINT_FORMAT_VERSION = 1
 
@@ -120,8 +123,9 @@ def _follow_alone(model: JointModel, d: int, starts: NDArray) -> tuple[NDArray, 
     for t in range(k_max):
         a = (action[action.shape[0] - 1 - t, b, p] if timed else action[b, p]).astype(np.intp)
         a = np.where(done, 0, a)
-        b = np.where(done, b, b ^ (a >= 6))
-        p = np.where(done, p, nxt[p, a % 6])
+        move, switch = _SMART_ACTIONS.decode(a)
+        b = np.where(done, b, b ^ switch)
+        p = np.where(done, p, nxt[p, move])
         pts[:, t + 1], bds[:, t + 1] = p, b
         done |= p == d
     return pts, bds

@@ -70,6 +70,7 @@ from multiuav.optimum.solve import FAILURE_SWITCH_COST, FAILURE_TRAVEL_COST
 from multiuav.scenarios import get_scenario
 from multiuav.sim.core import Simulator
 from multiuav.sim.coupling import evaluate
+from multiuav.sim.lattice import ActionCodec
 
 __all__ = [
     "JOINT_OBJECTIVES",
@@ -84,6 +85,8 @@ __all__ = [
     "joint_tables",
     "path_costs",
 ]
+
+_SMART_ACTIONS = ActionCodec(2)  # the smart action layout: move + 6 · switch
 
 #: Overrides of the ``tiny`` preset that give the 9 × 9 × 1 lattice (module docstring).
 JOINT_OVERRIDES: dict = {
@@ -397,7 +400,7 @@ def brute_force_2uav(scenario: Scenario, start_pair, horizon: int,
     else:
         move_cost, switch_cost = scenario.reward.time, scenario.reward.switch
     seqs = np.array(list(itertools.product(range(N_ACTIONS), repeat=horizon)), dtype=np.int64)
-    move, switch = seqs % 6, seqs >= 6
+    move, switch = _SMART_ACTIONS.decode(seqs)
 
     def roll(start, band):
         """Per UAV sequence: points, bands (n, H+1), flying per step, fixed cost."""

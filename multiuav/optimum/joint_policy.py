@@ -28,6 +28,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from multiuav.envs.codec import ObservationCodec
+from multiuav.sim.band_rules import SMART
 
 __all__ = ["JOINT_FEATURES", "FixedEpisodes", "JointPlanPolicy"]
 
@@ -62,7 +63,7 @@ class JointPlanPolicy:
         self._span = np.maximum(shape - 1, 1)
         self._strides = np.array([shape[1] * shape[2], shape[2], 1])
         self._k = int(scenario.episode.max_moves)
-        self._smart = plans[0].band_policy == "smart"
+        self._smart = plans[0].band_policy == SMART
         # (t, point, destination[, band]) -> [(plan, uav), ...] for every flying UAV-step
         index: dict[tuple, list] = {}
         for i, plan in enumerate(plans):
