@@ -26,18 +26,22 @@ and the DP's cost of its paths; where one exceeds 1e-12 the first such paths are
 env (``multiuav.parallel_env``) to say which model the env agrees with (``env_check``).
 ``--pairs N`` takes every (666 / N)-th pair only. ``--json`` prints one JSON object.
 
-Measured (all 666 pairs; share of pairs optimal, mean / max relative gap; the DP takes
-0.1–0.2 s per case, the whole report about 5 min on one core):
+Measured (all 666 pairs; share of pairs optimal, mean / max *absolute* gap — for ``failures``
+about the expected extra failure steps; the DP takes 0.1–0.2 s per case, the whole report about
+5 min on one core). ``coordinated`` with its pair moves (joint re-plans of two UAVs in a window),
+2026-12-20:
 
-=================== ================= ================= ================= =================
-method              network_band,     network_band,     full_buffer,      full_buffer,
-                    failures          reward            failures          reward
-=================== ================= ================= ================= =================
-coordinated         .363, .31 / 58.7  .369, .041 / .22  .821, 2.21 / 40.0 .821, .009 / .19
-selfish             .000, 128 / 800   .047, .33 / 1.21  .209, 112 / 545   .209, .15 / .68
-best_response_own   .293, 19.4 / 200  .210, .085 / .48  .632, 11.5 / 121  .607, .022 / .27
-best_response_team  .284, .59 / 50.1  .222, .076 / .37  .668, 1.25 / 40.0 .596, .026 / .30
-=================== ================= ================= ================= =================
+=================== ===================== ===================== =====================
+network_band,       network_band,         full_buffer,          full_buffer,
+failures            reward                failures              reward
+=================== ===================== ===================== =====================
+.955, .0001 / .006  .965, .008 / .68      .946, .042 / 1.00     .925, .033 / 1.18
+=================== ===================== ===================== =====================
+
+Before the pair moves coordinated reached the optimum in .363 / .369 / .821 / .821 of the
+pairs; selfish .000 / .047 / .209 / .209; plain best response on the UAV's own cost .293 /
+.210 / .632 / .607 and on the team cost .284 / .222 / .668 / .596 (relative gaps in the
+report).
 
 (Most ``failures`` optima are travel costs only, 0.015–0.03, so one extra failure step is a
 relative gap of 30–70; the absolute gaps are in the report.) evaluate_joint agrees with the DP
