@@ -56,7 +56,7 @@ reproduce-dyna: $(STAMP)
 	$(PY) -m eval.optimum_claims --runs $(DYNA_RUNS) > $(DYNA_RUNS)/claims.json
 	@echo "written: $(DYNA_RUNS)/against_optimum.txt, $(DYNA_RUNS)/claims.json"
 
-# The multi-UAV study (issue 6): N = 1..16, transfer, neighbour features, both couplings.
+# The multi-UAV study: N = 1..16, transfer, neighbour features, both couplings.
 study: $(STAMP)
 	$(PY) -m eval.multi --full
 

@@ -1,4 +1,4 @@
-"""The multi-UAV study: ``python -m eval.multi [--quick | --full]`` (MODEL §8, issue 6).
+"""The multi-UAV study: ``python -m eval.multi [--quick | --full]`` (MODEL §8).
 
 On ``paper-multi`` (the paper city, a random start *and* destination per UAV) at threshold T3:
 

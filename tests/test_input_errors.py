@@ -1,4 +1,4 @@
-"""Bad input gets a clear error naming it (issue 12, point 10), and settings that validate
+"""Bad input gets a clear error naming it and settings that validate
 never crash a run later (point 5)."""
 
 from __future__ import annotations

@@ -220,7 +220,7 @@ def test_index_of_rejects_off_lattice_points(tmp_path):
         radio_map.index_of([[10.0, 20.0, 130.0]])
 
 
-# --------------------------------------------------------------------------- reliability (issue 12)
+# --------------------------------------------------------------------------- reliability
 
 
 def test_unwritable_cache_warns_once_and_runs_from_memory(tmp_path):

@@ -1,4 +1,4 @@
-"""Nothing lost under kill -9, Ctrl-C, a second process or a corrupt checkpoint (issue 12).
+"""Nothing lost under kill -9, Ctrl-C, a second process or a corrupt checkpoint.
 
 The fault-injection test kills a real ``python -m train`` with SIGKILL at named points of its
 checkpoint writes (``MULTIUAV_CHECKPOINT_FAULT``), resumes it, and compares the final model
