@@ -2,9 +2,10 @@
 
 ``tests/data/rollout_fingerprint.json`` holds the sha256 of 200-step ParallelEnv rollouts on
 ``tiny`` (observations, rewards, terminations, truncations and infos, resets included; see
-``benchmarks/fingerprint.py``), recorded before the refactor that made every view step one simulator core. A change of
-the physics, the step order, a band rule, the observation or the infos changes a digest: if it
-is meant, regenerate the file with ``python benchmarks/fingerprint.py`` and say why.
+``benchmarks/fingerprint.py``), recorded before the refactor that made every view step one
+simulator core. A change of the physics, the step order, a band rule, the observation or the
+infos changes a digest: if it is meant, regenerate the file with
+``python benchmarks/fingerprint.py`` and say why.
 """
 
 from __future__ import annotations
