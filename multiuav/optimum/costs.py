@@ -117,32 +117,19 @@ def _tilted(gamma: NDArray, signal: NDArray, interferer: NDArray, noise: float,
     return log_l, log_s, mu
 
 
-def _cdf_pdf(gamma: NDArray, signal, interferer, noise, m_signal, m_interferer,
-             pdf: bool) -> NDArray:
-    """P(SINR < γ) (``pdf=False``) or the density of ln SINR at ln γ, γ · dP/dγ (``pdf=True``)
-    for thresholds gamma (Q, n) > 0; Nakagami m_signal on the serving link, m_interferer on the
-    others (MODEL §6): P(SINR ≥ γ) = L(s) Σ_{k<m_0} s^k μ_k / k!, and
-    γ dP(SINR < γ)/dγ = L(s) s^{m_0} μ_{m_0} / (m_0 − 1)!."""
+def _cdf(gamma: NDArray, signal, interferer, noise, m_signal, m_interferer) -> NDArray:
+    """P(SINR < γ) for thresholds gamma (Q, n) > 0; Nakagami m_signal on the serving link,
+    m_interferer on the others (MODEL §6): P(SINR ≥ γ) = L(s) Σ_{k<m_0} s^k μ_k / k!."""
     k_max = int(np.max(m_signal))
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         log_l, log_s, mu = _tilted(gamma, signal, interferer, noise, m_signal, m_interferer,
-                                   k_max if pdf else k_max - 1)
-        if pdf:
-            m0 = np.broadcast_to(m_signal, log_s.shape)
-            log_mu = np.log(np.choose(m0, mu[: k_max + 1], mode="clip")) if k_max > 1 else (
-                np.log(mu[1]))
-            out = np.exp(log_l + m0 * log_s + log_mu - _lgamma(m0))
-        else:
-            terms = log_l.copy()[None].repeat(k_max, axis=0)
-            for k in range(1, k_max):
-                terms[k] += np.where(k < m_signal, k * log_s + np.log(mu[k]) - math.lgamma(k + 1),
-                                     -np.inf)
-            out = 1.0 - np.exp(np.logaddexp.reduce(terms, axis=0))
-    return np.nan_to_num(out, nan=1.0 if not pdf else 0.0)
-
-
-def _lgamma(m: NDArray) -> NDArray:
-    return np.vectorize(math.lgamma, otypes=[float])(m) if np.ndim(m) else math.lgamma(m)
+                                   k_max - 1)
+        terms = log_l.copy()[None].repeat(k_max, axis=0)
+        for k in range(1, k_max):
+            terms[k] += np.where(k < m_signal, k * log_s + np.log(mu[k]) - math.lgamma(k + 1),
+                                 -np.inf)
+        out = 1.0 - np.exp(np.logaddexp.reduce(terms, axis=0))
+    return np.nan_to_num(out, nan=1.0)
 
 
 def sinr_cdf(gamma, signal, interferer, noise: float, m_signal, m_interferer) -> NDArray:
@@ -156,8 +143,8 @@ def sinr_cdf(gamma, signal, interferer, noise: float, m_signal, m_interferer) ->
     """
     gamma = np.asarray(gamma, dtype=float)
     positive = np.maximum(gamma, 1e-300)
-    return np.where(gamma > 0, _cdf_pdf(positive, signal, interferer, noise,
-                                        np.asarray(m_signal), m_interferer, False), 0.0)
+    return np.where(gamma > 0, _cdf(positive, signal, interferer, noise, np.asarray(m_signal),
+                                    m_interferer), 0.0)
 
 
 def _gauss_legendre(lo: NDArray, hi: NDArray, n: int) -> tuple[NDArray, NDArray]:
@@ -211,18 +198,9 @@ def step_costs(scenario, radio_map=None, nodes: int = DEFAULT_NODES, progress: b
     if not scenario.channel.fading:
         sinr = signal / (sim.noise_mw[:, None] + interferer.sum(axis=-1))
         return _deterministic(np.log2(1.0 + sinr) / ratio[:, None], cap)
-    ln_g1 = np.log(np.expm1(np.log(2.0) * ratio))  # ln γ at u = 1 (the threshold), (2,)
-    ln_ga = np.log(np.expm1(np.log(2.0) * ratio / cap))  # at u = 1 / c_max
-
-    def u_of(ln_gamma, b):
-        return np.log1p(np.exp(ln_gamma)) / np.log(2.0) / ratio[b]
-
-    def ln_gamma_of(u, b):
-        return np.log(np.expm1(np.log(2.0) * ratio[b] * u))
-
     du_of_cell = np.arange(sim.radio_map.n_cells) // sim.n_sectors
-    out = {k: np.empty((2, n_points)) for k in ("p_fail", "c_rate", "pass_cost", "keep",
-                                                "oracle")}
+    fields = ("p_fail", "c_rate", "pass_cost", "oracle_keep", "oracle_rate_cost")
+    out = {k: np.empty((2, n_points)) for k in fields}
     chunk = max(256, _CHUNK_ELEMENTS // (nodes * sim.radio_map.n_cells))
     starts = range(0, n_points, chunk)
     if progress:
@@ -242,47 +220,11 @@ def step_costs(scenario, radio_map=None, nodes: int = DEFAULT_NODES, progress: b
                 los_cell, sim.m_los[b], sim.m_nlos[b]).astype(float)
             links.append((signal[b, lo:hi], interferer[b, lo:hi], sim.noise_mw[b], m_sig,
                           m_int))
-
-        def cdf(b, ln_gamma, links=links):
-            return _cdf_pdf(np.exp(np.atleast_2d(ln_gamma)), *links[b], pdf=False)
-
-        def pdf(b, ln_gamma, links=links):
-            return _cdf_pdf(np.exp(ln_gamma), *links[b], pdf=True)
-
-        g1, ga, pass_cost, fail_b, win_b, win_cost_b, win_a = ([None, None] for _ in range(7))
-        for b in range(2):
-            o = 1 - b
-            q_lo, q_hi = _quantiles(lambda v, b=b: cdf(b, v), n)
-            g1[b] = cdf(b, np.full((1, n), ln_g1[b]))[0]
-            ga[b] = cdf(b, np.full((1, n), ln_ga[b]))[0]
-            # passing steps: ln γ ≥ ln γ1, cost 1/u (≤ 1 ≤ c_max)
-            v, w = _gauss_legendre(np.maximum(q_lo, ln_g1[b]), np.maximum(q_hi, ln_g1[b]), nodes)
-            pass_cost[b] = (w * pdf(b, v) / u_of(v, b)).sum(axis=0)
-            # failing steps with 1/c_max ≤ u < 1 (cost 1/u), and the oracle's both-fail terms
-            v, w = _gauss_legendre(np.clip(q_lo, ln_ga[b], ln_g1[b]),
-                                   np.clip(q_hi, ln_ga[b], ln_g1[b]), nodes)
-            dens = w * pdf(b, v)
-            u = u_of(v, b)
-            other_below = cdf(o, ln_gamma_of(u, o))  # G_o(u)
-            fail_b[b] = (dens / u).sum(axis=0)
-            win_b[b] = (dens * other_below).sum(axis=0)  # P(X_o < X_b, 1/c ≤ X_b < 1)
-            win_cost_b[b] = (dens * other_below / u).sum(axis=0)
-            if b == 0:  # u < 1/c_max (cost c_max): P(X_o < X_b < 1/c); band 1 by symmetry
-                v, w = _gauss_legendre(np.minimum(q_lo, ln_ga[b]), np.minimum(q_hi, ln_ga[b]),
-                                       nodes)
-                win_a[b] = (w * pdf(b, v) * cdf(o, ln_gamma_of(u_of(v, b), o))).sum(axis=0)
-        win_a[1] = ga[0] * ga[1] - win_a[0]  # ∫ G_1 dG_0 + ∫ G_0 dG_1 = G_0 G_1 on [0, 1/c]
-        for b in range(2):
-            o = 1 - b
-            win = win_a[b] + win_b[b]
-            out["p_fail"][b, lo:hi] = g1[b]
-            out["pass_cost"][b, lo:hi] = pass_cost[b]
-            out["c_rate"][b, lo:hi] = pass_cost[b] + cap * ga[b] + fail_b[b]
-            out["keep"][b, lo:hi] = np.clip((1.0 - g1[b]) + win, 0.0, 1.0)
-            out["oracle"][b, lo:hi] = (pass_cost[b] + g1[b] * pass_cost[o] + cap * win_a[b]
-                                       + win_cost_b[b] + cap * win_a[o] + win_cost_b[o])
-    return StepCosts(out["p_fail"], out["c_rate"], out["pass_cost"], out["keep"],
-                     out["oracle"])
+        # the quadrature of every link, both bands and the oracle's terms (_link_terms)
+        got = _link_terms(links, np.broadcast_to(ratio[:, None], (2, n)), cap, nodes, True)
+        for key in fields:
+            out[key][:, lo:hi] = got[key]
+    return StepCosts(**out)
 
 
 def _quantiles(cdf, n: int) -> tuple[NDArray, NDArray]:
@@ -381,7 +323,7 @@ def _link_terms(links, ratio: NDArray, cap: float, nodes: int, oracle: bool) -> 
         return np.log(np.expm1(ln2 * ratio[b] * u))
 
     def cdf(b, ln_gamma):
-        return _cdf_pdf(np.exp(np.atleast_2d(ln_gamma)), *links[b], pdf=False)
+        return _cdf(np.exp(np.atleast_2d(ln_gamma)), *links[b])
 
     def pdf(b, ln_gamma):
         return _ln_sinr_density(np.exp(ln_gamma), *links[b])
@@ -414,7 +356,7 @@ def _link_terms(links, ratio: NDArray, cap: float, nodes: int, oracle: bool) -> 
         keep, chosen = [], []
         for b in range(2):
             o = 1 - b
-            keep.append(np.clip((1.0 - g1[b]) + win_a[b] + win_b[b], 0.0, 1.0))
+            keep.append(np.clip((1.0 - g1[b]) + (win_a[b] + win_b[b]), 0.0, 1.0))
             chosen.append(pass_cost[b] + g1[b] * pass_cost[o] + cap * win_a[b] + win_cost_b[b]
                           + cap * win_a[o] + win_cost_b[o])
         out["oracle_keep"], out["oracle_rate_cost"] = np.stack(keep), np.stack(chosen)
@@ -424,8 +366,7 @@ def _link_terms(links, ratio: NDArray, cap: float, nodes: int, oracle: bool) -> 
 def _ln_sinr_density(gamma: NDArray, signal, interferer, noise, m_signal, m_interferer
                      ) -> NDArray:
     """The density of ln SINR at ln γ, γ · dP(SINR < γ)/dγ = L(s) s^{m_0} μ_{m_0} / (m_0 − 1)!
-    (:func:`_cdf_pdf` with ``pdf=True``, the same operations, with lgamma(m_0) looked up per
-    integer m_0 instead of evaluated per node)."""
+    (Q, n), the lgamma of each integer m_0 looked up."""
     m_signal = np.asarray(m_signal)
     k_max = int(np.max(m_signal))
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
