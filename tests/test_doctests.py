@@ -8,7 +8,7 @@ import importlib
 import pytest
 
 MODULES = ["multiuav", "multiuav.scenarios", "multiuav.envs.parallel", "train.bridge",
-           "multiuav.optimum"]
+           "multiuav.optimum", "multiuav.sim.problem", "multiuav.optimum.reference"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -18,7 +18,7 @@ definition.
 >>> ref = single_uav_reference(tiny, [(200.0, 200.0, 60.0)], [(320.0, 320.0, 70.0)],
 ...                            use_disk=False, progress=False)
 >>> ref.arrival.tolist(), ref.steps.tolist()
-([1.0], [65.0])
+([1.0], [27.0])
 """
 
 from __future__ import annotations

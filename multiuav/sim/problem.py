@@ -18,7 +18,7 @@ exact optima and their evaluation, the scripted policies and the learners. Nothi
 >>> from multiuav.sim.problem import DecisionProblem
 >>> problem = DecisionProblem(multiuav.get_scenario("tiny"), "smart")
 >>> problem.actions.n, problem.lattice.shape, problem.max_moves
-(12, (41, 41, 7), 60)
+(12, (41, 41, 3), 60)
 >>> move, switch = problem.actions.decode(problem.actions.all())
 >>> int(move[7]), bool(switch[7])
 (1, True)
