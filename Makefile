@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv test run reproduce reproduce-dyna study maps lint imports bench docs clean-cache
+.PHONY: venv test run reproduce reproduce-dyna study study-joint maps lint imports bench docs clean-cache
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -56,9 +56,30 @@ reproduce-dyna: $(STAMP)
 	$(PY) -m eval.optimum_claims --runs $(DYNA_RUNS) > $(DYNA_RUNS)/claims.json
 	@echo "written: $(DYNA_RUNS)/against_optimum.txt, $(DYNA_RUNS)/claims.json"
 
-# The multi-UAV study: N = 1..16, transfer, neighbour features, both couplings.
+# The multi-UAV study: N = 1..16, transfer, neighbour features, both couplings; then the
+# learners beside the N-UAV yardsticks (study-joint).
 study: $(STAMP)
 	$(PY) -m eval.multi --full
+	$(MAKE) study-joint
+
+# The N-UAV learners on `paper` (its destination, random starts) at N = 1, 2, 4, 8, 16: the CU
+# learner (train.cu, about 10-15 min a run on one core) and the pure parameter-shared DDQN
+# (python -m train, resumable), then both beside the yardsticks alone / selfish / reactive /
+# coordinated under both couplings (eval.multi_joint; the plans are cached on disk, the
+# coordinated plans of N = 16 take about 10 min each). A finished CU run (its
+# radio_map_estimate.npz is written last) is kept; an unfinished one is started again.
+JOINT_N    ?= 1 2 4 8 16
+CU_RUNS    ?= results/cu
+DDQN_RUNS  ?= results/ddqn-paper
+study-joint: $(STAMP)
+	@for n in $(JOINT_N); do \
+	  run=$(CU_RUNS)/cu_paper_smart_n$$n; \
+	  if [ -f $$run/radio_map_estimate.npz ]; then echo "$$run: done"; else \
+	    rm -rf $$run; \
+	    $(PY) -m train.cu --config cu/paper_smart_n$$n --runs-dir $(CU_RUNS) || exit 1; fi; \
+	  $(PY) -m train --config paper_smart_n$$n --runs-dir $(DDQN_RUNS) --resume || exit 1; \
+	done
+	$(PY) -m eval.multi_joint --n $(JOINT_N) --runs $(CU_RUNS) $(DDQN_RUNS) --out results/multi-joint
 
 maps: $(STAMP)
 	$(PY) -m multiuav.maps --scenario paper --height 100 --out results/maps

@@ -122,6 +122,9 @@ class TrainConfig:
     single lattice cells (README "Training")."""
     fourier_frequencies: int = 10
     """Octaves of the ``fourier`` encoding (2^k π, k < n); 10 resolves the 1/200 lattice step."""
+    fourier_features: list[str] | None = None
+    """The observation features the ``fourier`` encoding covers (default: all); the others
+    enter the network as they are (e.g. the cell loads: counts, smooth in their value)."""
     eval_every: int = 25_000
     """Slot-steps between greedy evaluations (and checkpoints)."""
     n_eval_episodes: int = 50
@@ -215,6 +218,11 @@ class TrainConfig:
                                                      for v in self.obs_features):
             raise ValueError(f"train config obs_features must list feature names, got "
                              f"{self.obs_features!r}")
+        if self.fourier_features is not None and (
+                isinstance(self.fourier_features, str) or not self.fourier_features
+                or not all(isinstance(v, str) for v in self.fourier_features)):
+            raise ValueError(f"train config fourier_features must list observation feature "
+                             f"names (or be null: all), got {self.fourier_features!r}")
 
     # ------------------------------------------------------------------ (de)serialisation
     def to_dict(self) -> dict[str, Any]:

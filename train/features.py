@@ -20,17 +20,30 @@ __all__ = ["FourierFeatures", "LatticeOneHot"]
 
 
 class FourierFeatures(BaseFeaturesExtractor):
-    def __init__(self, observation_space: gym.spaces.Box, n_frequencies: int = 8) -> None:
+    """[x, sin(2^k π x_e), cos(2^k π x_e)]: every input as it is, and the Fourier features of
+    the inputs ``encoded`` (indices; default all). Counts such as the cell loads are smooth
+    in their value and better left out of the encoding."""
+
+    def __init__(self, observation_space: gym.spaces.Box, n_frequencies: int = 8,
+                 encoded: list[int] | None = None) -> None:
         if not isinstance(n_frequencies, int) or n_frequencies < 0:
             raise ValueError(f"n_frequencies must be an integer >= 0, got {n_frequencies!r}")
         n_inputs = int(np.prod(observation_space.shape))
-        super().__init__(observation_space, features_dim=n_inputs * (1 + 2 * n_frequencies))
+        index = list(range(n_inputs)) if encoded is None else [int(i) for i in encoded]
+        if not index or min(index) < 0 or max(index) >= n_inputs or len(set(index)) < len(index):
+            raise ValueError(f"encoded must be distinct input indices in [0, {n_inputs}), got "
+                             f"{encoded!r}")
+        super().__init__(observation_space,
+                         features_dim=n_inputs + 2 * len(index) * n_frequencies)
         scales = np.pi * 2.0 ** np.arange(n_frequencies)
         self.register_buffer("scales", th.as_tensor(scales, dtype=th.float32))
+        self.register_buffer("index", th.as_tensor(index, dtype=th.long))
+        self._all = encoded is None
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         x = observations.flatten(1)
-        angles = x[..., None] * self.scales  # (B, D, F)
+        chosen = x if self._all else x[:, self.index]
+        angles = chosen[..., None] * self.scales  # (B, D, F)
         return th.cat([x, th.sin(angles).flatten(1), th.cos(angles).flatten(1)], dim=1)
 
 

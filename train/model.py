@@ -45,11 +45,25 @@ def policy_kwargs(config: TrainConfig, q_policy: bool = False) -> dict:
     if config.input_encoding == "fourier" and config.fourier_frequencies:
         kwargs["features_extractor_class"] = FourierFeatures
         kwargs["features_extractor_kwargs"] = {"n_frequencies": config.fourier_frequencies}
+        if config.fourier_features is not None:
+            kwargs["features_extractor_kwargs"]["encoded"] = _encoded_inputs(config)
     elif config.input_encoding == "onehot":
         shape = multiuav.get_scenario(config.scenario, config.scenario_overrides).area.shape
         kwargs["features_extractor_class"] = LatticeOneHot
         kwargs["features_extractor_kwargs"] = {"lattice_shape": tuple(shape)}
     return kwargs
+
+
+def _encoded_inputs(config: TrainConfig) -> list[int]:
+    """The observation indices of ``config.fourier_features``."""
+    env = multiuav.parallel_env(**env_kwargs(config))
+    slices = env.obs_codec.slices
+    env.close()
+    unknown = [f for f in config.fourier_features if f not in slices]
+    if unknown or not config.fourier_features:
+        raise ValueError(f"train config fourier_features must name observed features "
+                         f"{sorted(slices)}; got {config.fourier_features!r}")
+    return [i for f in config.fourier_features for i in range(slices[f].start, slices[f].stop)]
 
 
 def build_model(config: TrainConfig, venv, q_policy: bool = False) -> DoubleDQN:

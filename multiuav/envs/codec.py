@@ -19,7 +19,18 @@ feature        size meaning                                                 boun
 ``time``       1    moves left / K                                          [0, 1]
 ``neighbours`` 5·n  per nearest other flying UAV: Δx / x_max, Δy / y_max,   [−1, 1] ×3,
                     Δh / (h_max − h_min), its band, 1 (0 when absent)       {0,1} ×2
+``load``       2·C  per band b and cell j (b-major): the other flying UAVs  [0, 1]
+               + 2  of the episode that cell j serves on band b, over N − 1
+                    (the cell loads the CU broadcasts); then per band b the
+                    others that the cell serving the UAV's point on b serves
+                    (either band), over N − 1 (all 0 for N = 1)
 ============== ==== ======================================================= ==========
+
+``load`` tells a UAV what its time share would be in every cell (1 + the UAVs there, either
+band; the last two entries: in the cells that would serve it where it is) and, under
+``network_band``, which cells are active on which band (MODEL §8); it needs the serving-cell
+table (``serving_cell``, the simulator's ``links.serving_cell``) and the fleet size
+(``n_uavs``).
 """
 
 from __future__ import annotations
@@ -35,7 +46,7 @@ from multiuav.sim.band_rules import band_rule
 __all__ = ["FEATURES", "ActionCodec", "ObservationCodec", "default_features"]
 
 FEATURES: tuple[str, ...] = ("position", "band", "pending", "destination", "offset", "rate",
-                             "time", "neighbours")
+                             "time", "neighbours", "load")
 RATE_RATIO_CAP = 4.0
 
 
@@ -62,7 +73,8 @@ class ActionCodec(lattice.ActionCodec):
 class ObservationCodec:
     """Builds the shared Box once and encodes the simulator state into it."""
 
-    def __init__(self, scenario: Scenario, features: tuple[str, ...], n_neighbours: int) -> None:
+    def __init__(self, scenario: Scenario, features: tuple[str, ...], n_neighbours: int,
+                 serving_cell: NDArray | None = None, n_uavs: int = 1) -> None:
         if not features:
             raise ValueError(f"obs_features must name at least one feature of {FEATURES} "
                              "(None gives the paper's state)")
@@ -76,6 +88,11 @@ class ObservationCodec:
         self.features = tuple(f for f in FEATURES if f in features)  # canonical order
         self.uses_rate = "rate" in self.features
         self.n_neighbours = n_neighbours if "neighbours" in features else 0
+        self.n_cells = int(scenario.network.n_cells)
+        self._serving = None if serving_cell is None else np.asarray(serving_cell)
+        self.n_uavs = int(n_uavs)
+        dims = scenario.area.shape
+        self._strides = np.array([dims[1] * dims[2], dims[2], 1])
         shape = np.array(scenario.area.shape, dtype=float) - 1.0
         self._scale = 1.0 / np.maximum(shape, 1.0)  # lattice index -> [0, 1]
         self._max_moves = scenario.episode.max_moves
@@ -84,7 +101,8 @@ class ObservationCodec:
         start = 0
         for f in self.features:
             size = {"position": 3, "band": 1, "pending": 1, "destination": 3, "offset": 3,
-                    "rate": 1, "time": 1, "neighbours": 5 * self.n_neighbours}[f]
+                    "rate": 1, "time": 1, "neighbours": 5 * self.n_neighbours,
+                    "load": 2 * self.n_cells + 2}[f]
             self.slices[f] = slice(start, start + size)
             start += size
             lo = -1.0 if f in ("neighbours", "offset") else 0.0
@@ -102,7 +120,7 @@ class ObservationCodec:
         self.size = self.space.shape[0]
 
     def encode(self, pos, dest, band, rate_ratio, t, flying, n_episodes: int = 1,
-               pending=None) -> NDArray:
+               pending=None, load=None) -> NDArray:
         """(N, size) float32 observations of every slot.
 
         Args: pos, dest (N, 3) lattice indices; band (N,); rate_ratio (N,) R / R_TH (only
@@ -110,7 +128,9 @@ class ObservationCodec:
         bool (neighbours are flying UAVs only); n_episodes: the N slots are that many
         episodes of N / n_episodes slots (neighbours are looked for within each episode);
         pending (N,) bool, the switches pending for the next step (only read with the
-        ``pending`` feature; None = nothing pending).
+        ``pending`` feature; None = nothing pending); load (N, 2, C): the load counts of
+        :meth:`load_counts` as given (learners encoding stored states) instead of counted
+        from the slots.
         """
         n = len(pos)
         if self.features == ("position", "band"):  # the paper's smart state: the hot path
@@ -138,9 +158,44 @@ class ObservationCodec:
                     parts.append(np.full((n, 1), max(self._max_moves - t, 0) / self._max_moves))
                 else:
                     parts.append((np.maximum(self._max_moves - t, 0) / self._max_moves)[:, None])
-            else:
+            elif f == "neighbours":
                 parts.append(self._neighbours(pos, band, flying, n_episodes))
+            else:
+                point = pos @ self._strides
+                counts = self.load_counts(point, band, flying, n_episodes) if load is None \
+                    else np.asarray(load).reshape(n, 2, self.n_cells)
+                parts.append(self.load_features(point, counts))
         return np.concatenate(parts, axis=1).astype(np.float32)
+
+    def _table(self) -> NDArray:
+        if self._serving is None:
+            raise ValueError("the load feature needs the serving-cell table: "
+                             "ObservationCodec(..., serving_cell=sim.links.serving_cell)")
+        return self._serving
+
+    def load_counts(self, point, band, flying, n_episodes: int = 1) -> NDArray:
+        """(N, 2, C) int: per slot, the other flying UAVs of its episode that each cell serves
+        on each band (flat lattice ``point``, ``band``, ``flying`` (N,); the N slots are
+        ``n_episodes`` episodes of N / n_episodes UAVs)."""
+        serving = self._table()
+        n_slots, c = len(point), self.n_cells
+        n = n_slots // n_episodes
+        band = np.asarray(band, dtype=np.intp)
+        key = band * c + serving[band, point]  # (N,) the slot's (band, cell)
+        mine = np.zeros((n_slots, 2 * c), dtype=np.int64)
+        mine[np.arange(n_slots), key] = np.asarray(flying, dtype=np.int64)
+        per_episode = mine.reshape(n_episodes, n, 2 * c).sum(axis=1, keepdims=True)
+        return (per_episode - mine.reshape(n_episodes, n, 2 * c)).reshape(n_slots, 2, c)
+
+    def load_features(self, point, counts) -> NDArray:
+        """(N, 2·C + 2) the ``load`` feature from :meth:`load_counts` (module docstring)."""
+        serving = self._table()
+        counts = np.asarray(counts, dtype=np.float64)
+        rows = np.arange(len(point))
+        here = np.stack([counts[rows, 0, serving[b, point]] + counts[rows, 1, serving[b, point]]
+                         for b in (0, 1)], axis=1)
+        scale = 1.0 / max(self.n_uavs - 1, 1)
+        return np.concatenate([counts.reshape(len(point), -1), here], axis=1) * scale
 
     def _neighbours(self, pos, band, flying, n_episodes: int = 1) -> NDArray:
         n_slots, k = len(pos), self.n_neighbours

@@ -222,7 +222,9 @@ class MultiUAVParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         features = obs_features if obs_features is not None else default_features(
             self.scenario, band_policy)
-        self.obs_codec = ObservationCodec(self.scenario, tuple(features), n_neighbours)
+        self.obs_codec = ObservationCodec(self.scenario, tuple(features), n_neighbours,
+                                          serving_cell=self.sim.links.serving_cell,
+                                          n_uavs=self.n_uavs)
         self.action_codec = ActionCodec(band_policy)
         self._observation_space = self.obs_codec.space
         self._action_space = self.action_codec.space

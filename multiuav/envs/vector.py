@@ -138,7 +138,9 @@ class MultiUAVVectorEnv:
         self._slot = {agent: i for i, agent in enumerate(self.possible_agents)}
         features = obs_features if obs_features is not None else default_features(
             self.scenario, band_policy)
-        self.obs_codec = ObservationCodec(self.scenario, tuple(features), n_neighbours)
+        self.obs_codec = ObservationCodec(self.scenario, tuple(features), n_neighbours,
+                                          serving_cell=self.sim.links.serving_cell,
+                                          n_uavs=self.n_uavs)
         self.action_codec = ActionCodec(band_policy)
         self.single_observation_space = self.obs_codec.space
         self.single_action_space = self.action_codec.space

@@ -17,7 +17,8 @@
 * :mod:`multiuav.optimum.joint` — yardsticks for N UAVs (MODEL §15): :func:`evaluate_joint`
   (the exact expectations of a fixed joint plan in the coupled model), :func:`selfish_plan`
   (every UAV on its one-UAV optimum, together), :func:`coordinated_plan` (a joint plan on the
-  team cost), :class:`JointPlanPolicy` to fly them.
+  team cost), :func:`reactive_plan` (each UAV on the cell loads it sees now, a diagnostic),
+  :class:`JointPlanPolicy` to fly them.
 
 >>> import multiuav
 >>> from multiuav.optimum import OptimumPolicy, OPTIMUM_FEATURES, solve
@@ -37,6 +38,7 @@ from multiuav.optimum.joint import (
     JointPlan,
     alone_expected,
     coordinated_plan,
+    reactive_plan,
     selfish_plan,
 )
 from multiuav.optimum.joint_model import JointModel, JointPaths, evaluate_joint
@@ -58,4 +60,5 @@ __all__ = ["JOINT_FEATURES", "OBJECTIVES", "OPTIMUM_FEATURES", "OPTIMUM_POLICIES
            "JointPlanPolicy", "Optimum", "OptimumPolicy", "OracleSolution", "SingleUavReference",
            "SmartSolution", "StepCosts", "alone_expected", "coordinated_plan", "evaluate_joint",
            "evaluate_table", "get_step_costs", "plan_blind", "plan_oracle", "plan_smart",
-           "policy_table", "selfish_plan", "single_uav_reference", "solve", "step_costs"]
+           "policy_table", "reactive_plan", "selfish_plan", "single_uav_reference", "solve",
+           "step_costs"]

@@ -58,6 +58,7 @@ from multiuav.optimum.joint_model import (
     path_actions,
 )
 from multiuav.optimum.joint_oracle import oracle_coordinated, oracle_plan, oracle_selfish_plan
+from multiuav.optimum.joint_reactive import reactive
 from multiuav.optimum.joint_search import coordinate
 from multiuav.optimum.solve import OBJECTIVES
 from multiuav.scenarios import get_scenario
@@ -65,7 +66,7 @@ from multiuav.sim.band_rules import OPTIMAL
 from multiuav.sim.lattice import ActionCodec
 
 __all__ = ["JOINT_FORMAT_VERSION", "JOINT_POLICIES", "JointCacheWarning", "JointPlan",
-           "alone_expected", "coordinated_plan", "selfish_plan"]
+           "alone_expected", "coordinated_plan", "reactive_plan", "selfish_plan"]
 
 _SMART_ACTIONS = ActionCodec(2)  # the smart action layout: move + 6 · switch
 
@@ -149,6 +150,18 @@ def selfish_plan(scenario, starts, destinations, band_policy: str = "smart",
     alone = _alone_of_paths(model, pts, bds, dest)
     info = {"method": "selfish", "seconds": time.perf_counter() - started, "alone": alone}
     return _make_plan(model, "smart", start, dest, pts, bds, info)
+
+
+def reactive_plan(scenario, starts, destinations, objective: str = "reward",
+                  nodes: int = DEFAULT_NODES, cache_dir=None, use_disk: bool = True,
+                  model: JointModel | None = None) -> JointPlan:
+    """Every UAV decides on what it sees now, all at once (``smart``;
+    :mod:`multiuav.optimum.joint_reactive`): the exact expected step cost with the others at
+    their current cells and bands, plus its one-UAV cost to go. A diagnostic of what a
+    decentralised rule on the cell loads reaches with a perfect map; evaluated exactly."""
+    scenario, model, start, dest = _setup(scenario, starts, destinations, "smart", objective,
+                                          nodes, cache_dir, use_disk, model)
+    return reactive(model, start, dest)
 
 
 def _make_plan(model: JointModel, band_policy: str, start, dest, pts, bds, info,

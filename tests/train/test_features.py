@@ -59,3 +59,27 @@ def test_input_encodings_build(tmp_path):
         assert ("features_extractor_class" in kwargs) == (encoding != "raw")
     with pytest.raises(ValueError, match="input_encoding"):
         TrainConfig(input_encoding="magic")
+
+
+def test_fourier_features_of_chosen_inputs_leave_the_others_as_they_are():
+    space = spaces.Box(0.0, 1.0, shape=(3,), dtype=np.float32)
+    ext = FourierFeatures(space, n_frequencies=2, encoded=[0])
+    assert ext.features_dim == 3 + 2 * 2
+    out = ext(th.tensor([[0.25, 0.5, 1.0]]))[0].numpy()
+    np.testing.assert_allclose(out[:3], [0.25, 0.5, 1.0])
+    np.testing.assert_allclose(out[3:5], np.sin(0.25 * np.pi * np.array([1, 2])), atol=1e-6)
+    np.testing.assert_allclose(out[5:], np.cos(0.25 * np.pi * np.array([1, 2])), atol=1e-6)
+    for bad in ([], [3], [0, 0]):
+        with pytest.raises(ValueError, match="encoded"):
+            FourierFeatures(space, n_frequencies=2, encoded=bad)
+
+
+def test_fourier_features_config_names_observed_features():
+    from train.config import TrainConfig
+    from train.model import policy_kwargs
+
+    config = TrainConfig(scenario="tiny", n_uavs=2, obs_features=["position", "band", "load"],
+                         fourier_features=["position"])
+    assert policy_kwargs(config)["features_extractor_kwargs"]["encoded"] == [0, 1, 2]
+    with pytest.raises(ValueError, match="fourier_features"):
+        policy_kwargs(config.replace(fourier_features=["destination"]))

@@ -1,0 +1,295 @@
+"""The many-UAV study at the yardsticks: learned policies beside what N UAVs can reach together.
+
+    python -m eval.multi_joint --runs results/cu results/ddqn-paper --out results/multi-joint
+
+For each N and coupling (``network_band``, ``full_buffer``), on the study's evaluation episodes
+(:func:`eval.multi_reference.draw_episodes`: ``multiuav.parallel_env(<scenario>, n_uavs=N)``
+reset with the seeds 2 000 000 + i):
+
+* the yardsticks of MODEL §15, exact in expectation for ``smart``: ``alone`` (each UAV's
+  one-UAV optimum, the others ignored), ``selfish`` (every UAV on it, together) and
+  ``coordinated`` (the joint plan on the team cost, :func:`multiuav.optimum.coordinated_plan`;
+  plans cached on disk);
+* every trained run found under ``--runs`` (a run directory: ``config.json`` + ``model.zip``)
+  with that scenario and N, flown greedily on the same episodes in the env with that coupling
+  (``method``: ``cu`` for the CU learner, ``ddqn`` for the pure parameter-shared DDQN);
+* ``reactive`` (:func:`multiuav.optimum.reactive_plan`): every UAV on the cell loads it sees
+  now, with the exact map — the decentralised rule the CU learner's targets are, without the
+  learning;
+* ``alone`` for the ``blind`` rule (the one-UAV exact optimum of blind, each UAV alone).
+
+Writes ``summary.md`` (the table ``| scenario | coupling | N | method | learned % failures |
+coordinated % failures | alone % failures | ratio | arrival |``, ratio = learned /
+coordinated; the value of coordination, selfish − coordinated, and of band switching, smart −
+blind at ``alone``, with 95 % bootstrap CIs over the episodes), ``rows.json`` (every number,
+per episode) and ``failures_vs_n.png`` (% failures against N, the yardsticks as lines, the
+learned policies as points with their CIs) into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+import multiuav
+from eval.multi_reference import draw_episodes
+from eval.tasks import EVAL_SEED_BASE
+from multiuav.evaluation import rollout
+from multiuav.fileio import atomic_write_text, save_figure
+from multiuav.optimum import (
+    JointModel,
+    coordinated_plan,
+    reactive_plan,
+    selfish_plan,
+    single_uav_reference,
+)
+
+__all__ = ["DEFAULT_EPISODES", "main", "study", "summary_markdown"]
+
+COUPLINGS = ("network_band", "full_buffer")
+TABLE_HEADER = ("| scenario | coupling | N | method | learned % failures | coordinated % failures "
+                "| alone % failures | ratio | arrival |")
+#: Evaluation episodes per N (the coordinated plan costs minutes at N = 16).
+DEFAULT_EPISODES = {1: 8, 2: 8, 4: 8, 8: 4, 16: 2}
+
+
+def _pct(failures, steps) -> float:
+    return float(100.0 * np.sum(failures) / max(np.sum(steps), 1e-12))
+
+
+def _boot(rng, per_episode: list[tuple[float, float]], n_boot: int) -> tuple[float, float]:
+    """95 % percentile interval of the pooled % of (failures, steps) pairs, episodes resampled.
+    """
+    arr = np.asarray(per_episode, dtype=float)
+    if len(arr) < 2:
+        return float("nan"), float("nan")
+    idx = rng.integers(len(arr), size=(n_boot, len(arr)))
+    vals = 100.0 * arr[idx, 0].sum(1) / arr[idx, 1].sum(1)
+    return float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))
+
+
+def _diff_boot(rng, a: list, b: list, n_boot: int) -> tuple[float, float, float]:
+    """Pooled % of a minus pooled % of b over the same episodes, with a paired bootstrap CI."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    point = _pct(a[:, 0], a[:, 1]) - _pct(b[:, 0], b[:, 1])
+    if len(a) < 2:
+        return point, float("nan"), float("nan")
+    idx = rng.integers(len(a), size=(n_boot, len(a)))
+    vals = (100.0 * a[idx, 0].sum(1) / a[idx, 1].sum(1)
+            - 100.0 * b[idx, 0].sum(1) / b[idx, 1].sum(1))
+    return point, float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))
+
+
+def _runs(paths: Sequence[str]) -> list[Path]:
+    found = []
+    for p in map(Path, paths):
+        if (p / "config.json").is_file() and (p / "model.zip").is_file():
+            found.append(p)
+        elif p.is_dir():
+            found += sorted(d for d in p.iterdir() if (d / "config.json").is_file()
+                            and (d / "model.zip").is_file())
+        else:
+            raise ValueError(f"{p}: no run directory (config.json + model.zip) or folder of "
+                             "them")
+    return found
+
+
+def _fly_run(run: Path, coupling: str, seeds: Sequence[int]) -> dict:
+    from train.config import TrainConfig
+    from train.envs import env_kwargs
+    from train.policy import TrainedPolicy
+
+    tc = TrainConfig.from_dict(json.loads((run / "config.json").read_text()))
+    kwargs = env_kwargs(tc)
+    network = {**kwargs.get("network", {}), "coupling": coupling}
+    kwargs = {**kwargs, "network": network}
+    policy = TrainedPolicy.load(run)
+    records, _ = rollout(policy, lambda: multiuav.parallel_env(**kwargs), seeds, run.name)
+    per = {}
+    for r in records:
+        f, s, a = per.get(r.episode_seed, (0.0, 0.0, 0.0))
+        per[r.episode_seed] = (f + r.failures, s + r.steps, a + float(r.arrived))
+    n = tc.n_uavs
+    return {"method": "cu" if (run / "cu.json").is_file() else "ddqn", "run": str(run),
+            "per_episode": [(per[s][0], per[s][1]) for s in seeds],
+            "arrival": float(sum(per[s][2] for s in seeds) / (n * len(seeds)))}
+
+
+def _run_facts(run: Path) -> tuple[str, int]:
+    cfg = json.loads((run / "config.json").read_text())
+    return cfg.get("scenario", "paper"), int(cfg.get("n_uavs", 1))
+
+
+def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
+          episodes: dict[int, int] | None = None, runs: Sequence[str] = (),
+          couplings: Sequence[str] = COUPLINGS, threshold: str = "T3", n_boot: int = 2000,
+          cache_dir=None, progress: bool = True, log=print) -> dict:
+    """Every number of the module docstring as a dict (``rows``: one per coupling, N and
+    method; ``values``: the value of coordination and of band switching per coupling and N)."""
+    episodes = {**DEFAULT_EPISODES, **(episodes or {})}
+    run_dirs = _runs(runs)
+    rng = np.random.default_rng(0)
+    rows, values = [], []
+    for coupling in couplings:
+        for n in n_values:
+            e = episodes.get(n, 2)
+            seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + e))
+            sc, uavs = draw_episodes(scenario, n, seeds, "smart", threshold,
+                                     {"network": {"coupling": coupling}}, cache_dir)
+            model = JointModel(sc, "reward", cache_dir=cache_dir)
+            yard = {"alone": [], "selfish": [], "reactive": [], "coordinated": [],
+                    "blind alone": []}
+            info = []
+            for seed in seeds:
+                mine = [u for u in uavs if u["episode_seed"] == seed]
+                starts = [u["start_m"] for u in mine]
+                dests = [u["destination_m"] for u in mine]
+                selfish = selfish_plan(sc, starts, dests, model=model, cache_dir=cache_dir)
+                coord = coordinated_plan(sc, starts, dests, model=model, cache_dir=cache_dir,
+                                         progress=progress)
+                react = reactive_plan(sc, starts, dests, model=model, cache_dir=cache_dir)
+                alone = selfish.info["alone"]
+                blind = single_uav_reference(sc, starts, dests, "blind", cache_dir=cache_dir,
+                                             progress=False)
+                for name, ex in (("alone", alone), ("selfish", selfish.expected),
+                                 ("reactive", react.expected), ("coordinated", coord.expected)):
+                    yard[name].append((float(ex["failures"].sum()), float(ex["steps"].sum())))
+                yard["blind alone"].append((float(blind.failures.sum()),
+                                            float(blind.steps.sum())))
+                info.append({"episode_seed": seed, "stopped": coord.info.get("stopped"),
+                             "rounds": coord.info.get("rounds"),
+                             "seconds": coord.info.get("seconds")})
+            pct = {k: _pct(*np.asarray(v).T) for k, v in yard.items()}
+            base = {"scenario": scenario, "coupling": coupling, "n_uavs": n, "episodes": e,
+                    "yardsticks": pct, "yardstick_episodes": yard, "coordinated_info": info}
+            for name in ("alone", "selfish", "reactive", "coordinated"):
+                rows.append({**base, "method": name, "learned_pct": pct[name],
+                             "learned_ci": _boot(rng, yard[name], n_boot), "arrival": 1.0,
+                             "kind": "yardstick"})
+            for run in run_dirs:
+                if _run_facts(run) != (scenario, n):
+                    continue
+                flown = _fly_run(run, coupling, seeds)
+                got = _pct(*np.asarray(flown["per_episode"]).T)
+                rows.append({**base, "method": flown["method"], "run": flown["run"],
+                             "learned_pct": got, "learned_ci": _boot(rng, flown["per_episode"],
+                                                                     n_boot),
+                             "arrival": flown["arrival"], "kind": "learned",
+                             "learned_episodes": flown["per_episode"]})
+            values.append({"coupling": coupling, "n_uavs": n, "episodes": e,
+                           "coordination": _diff_boot(rng, yard["selfish"], yard["coordinated"],
+                                                      n_boot),
+                           "band_switching": _diff_boot(rng, yard["alone"], yard["blind alone"],
+                                                        n_boot)})
+            log(f"{coupling} N={n}: " + ", ".join(f"{k} {v:.2f}" for k, v in pct.items())
+                + "".join(f", {r['method']} {r['learned_pct']:.2f}" for r in rows
+                          if r["coupling"] == coupling and r["n_uavs"] == n
+                          and r["kind"] == "learned"))
+    return {"scenario": scenario, "threshold": threshold, "rows": rows, "values": values}
+
+
+def summary_markdown(result: dict) -> str:
+    """The study's tables (module docstring) as Markdown."""
+    lines = [TABLE_HEADER, "|---|---|---|---|---|---|---|---|---|"]
+    for r in result["rows"]:
+        coord = r["yardsticks"]["coordinated"]
+        lo, hi = r["learned_ci"]
+        ci = "" if np.isnan(lo) else f" [{lo:.1f}, {hi:.1f}]"
+        ratio = r["learned_pct"] / coord if coord > 0 else float("nan")
+        lines.append(f"| {r['scenario']} | {r['coupling']} | {r['n_uavs']} | {r['method']} | "
+                     f"{r['learned_pct']:.2f}{ci} | {coord:.2f} | "
+                     f"{r['yardsticks']['alone']:.2f} | {ratio:.2f} | {r['arrival']:.3f} |")
+    lines += ["", "| coupling | N | episodes | coordination: selfish − coordinated (points) | "
+              "band switching: smart − blind, alone (points) |", "|---|---|---|---|---|"]
+    for v in result["values"]:
+        c, s = v["coordination"], v["band_switching"]
+        lines.append(f"| {v['coupling']} | {v['n_uavs']} | {v['episodes']} | "
+                     f"{c[0]:+.2f} [{c[1]:+.2f}, {c[2]:+.2f}] | "
+                     f"{s[0]:+.2f} [{s[1]:+.2f}, {s[2]:+.2f}] |")
+    return "\n".join(lines) + "\n"
+
+
+def figure(result: dict, path: Path) -> None:
+    """% failures against N per coupling: yardsticks as lines, learned runs as points."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    couplings = sorted({r["coupling"] for r in result["rows"]}, key=COUPLINGS.index)
+    fig, axes = plt.subplots(1, len(couplings), figsize=(5.5 * len(couplings), 4),
+                             squeeze=False)
+    for ax, coupling in zip(axes[0], couplings, strict=True):
+        rows = [r for r in result["rows"] if r["coupling"] == coupling]
+        for name, style in (("alone", ":"), ("selfish", "--"), ("reactive", "-."),
+                            ("coordinated", "-")):
+            pts = sorted((r["n_uavs"], r["learned_pct"]) for r in rows if r["method"] == name)
+            ax.plot(*zip(*pts, strict=True), style, color="k" if name == "coordinated"
+                    else "grey", label=name)
+        for i, method in enumerate(sorted({r["method"] for r in rows if r["kind"] == "learned"})):
+            pts = sorted((r["n_uavs"], r["learned_pct"], *r["learned_ci"]) for r in rows
+                         if r["method"] == method)
+            n, y, lo, hi = (np.array(c, dtype=float) for c in zip(*pts, strict=True))
+            err = np.vstack([y - np.where(np.isnan(lo), y, lo), np.where(np.isnan(hi), y, hi) - y])
+            ax.errorbar(n * (1.04 + 0.04 * i), y, yerr=err, fmt="o", capsize=3,
+                        label=f"learned: {method}")
+        ax.set_xscale("log", base=2)
+        ax.set_xlabel("N (UAVs)")
+        ax.set_ylabel("% radio failures")
+        ax.set_title(f"{result['scenario']} {result['threshold']}, {coupling}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eval.multi_joint",
+                                     description=__doc__.split("\n")[0])
+    parser.add_argument("--scenario", default="paper")
+    parser.add_argument("--threshold", default="T3")
+    parser.add_argument("--n", type=int, nargs="+", default=[1, 2, 4, 8, 16])
+    parser.add_argument("--episodes", type=int, nargs="+", default=None,
+                        help="episodes per N, one per --n value (default: "
+                             f"{DEFAULT_EPISODES})")
+    parser.add_argument("--coupling", nargs="+", choices=COUPLINGS, default=list(COUPLINGS))
+    parser.add_argument("--runs", nargs="*", default=[],
+                        help="run directories, or folders of them, to fly beside the yardsticks")
+    parser.add_argument("--out", default="results/multi-joint")
+    parser.add_argument("--cache-dir", default=None)
+    parser.add_argument("--n-boot", type=int, default=2000)
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    if any(n < 1 for n in args.n):
+        parser.error("--n values must be >= 1")
+    episodes = None
+    if args.episodes is not None:
+        if len(args.episodes) != len(args.n) or min(args.episodes) < 1:
+            parser.error("--episodes needs one count >= 1 per --n value")
+        episodes = dict(zip(args.n, args.episodes, strict=True))
+    try:
+        result = study(args.scenario, args.n, episodes, args.runs, args.coupling,
+                       args.threshold, args.n_boot, args.cache_dir, not args.no_progress,
+                       log=lambda s: print(s, file=sys.stderr, flush=True))
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "rows.json", json.dumps(result, indent=1, default=float) + "\n")
+    md = summary_markdown(result)
+    atomic_write_text(out / "summary.md", md)
+    figure(result, out / "failures_vs_n.png")
+    print(md)
+    print(f"written: {out / 'summary.md'}, {out / 'rows.json'}, {out / 'failures_vs_n.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

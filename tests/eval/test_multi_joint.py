@@ -1,0 +1,57 @@
+"""``python -m eval.multi_joint``: learned runs beside the N-UAV yardsticks."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from eval.multi_joint import TABLE_HEADER, main, study, summary_markdown
+from train.cu import CUConfig, train_cu
+
+
+@pytest.fixture(scope="module")
+def cu_run(tmp_path_factory):
+    runs = tmp_path_factory.mktemp("runs")
+    config = CUConfig.from_file("cu/tiny_smart_n3").replace(
+        name="cu_tiny_n2", measurements=2000, n_flights=32, eval_every=2000,
+        replan_every=1000, updates_per_step=1, polish_updates=2,
+        ddqn={"n_uavs": 2, "n_eval_episodes": 2, "batch_size": 32})
+    return train_cu(config, runs_dir=runs, progress=False)
+
+
+def test_study_puts_the_learned_run_beside_the_yardsticks(cu_run):
+    result = study("tiny", (1, 2), {1: 2, 2: 3}, [str(cu_run.parent)], n_boot=200,
+                   progress=False, log=lambda s: None)
+    rows = result["rows"]
+    cu = [r for r in rows if r["method"] == "cu"]
+    assert [(r["coupling"], r["n_uavs"]) for r in cu] == [("network_band", 2), ("full_buffer", 2)]
+    for r in rows:
+        y = r["yardsticks"]
+        assert y["coordinated"] <= y["selfish"] + 1e-9 or r["n_uavs"] == 1
+        if r["n_uavs"] == 1:  # one UAV: every yardstick is its one-UAV optimum
+            assert y["alone"] == pytest.approx(y["coordinated"]) == pytest.approx(y["reactive"])
+    assert 0.0 <= cu[0]["arrival"] <= 1.0 and len(cu[0]["learned_episodes"]) == 3
+    md = summary_markdown(result)
+    assert md.splitlines()[0] == TABLE_HEADER
+    assert md.count("| tiny | ") == len(rows)
+    assert "coordination: selfish − coordinated" in md
+
+
+def test_command_writes_the_table_the_rows_and_the_figure(cu_run, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["--scenario", "tiny", "--n", "2", "--episodes", "2", "--runs", str(cu_run),
+                 "--coupling", "full_buffer", "--out", str(out), "--n-boot", "100",
+                 "--no-progress"]) == 0
+    assert (out / "failures_vs_n.png").stat().st_size > 0
+    rows = json.loads((out / "rows.json").read_text())["rows"]
+    assert {r["method"] for r in rows} == {"alone", "selfish", "reactive", "coordinated", "cu"}
+    assert TABLE_HEADER in capsys.readouterr().out
+
+
+def test_command_refuses_bad_input(tmp_path, capsys):
+    assert main(["--scenario", "tiny", "--n", "2", "--runs", str(tmp_path / "none"),
+                 "--out", str(tmp_path)]) == 2
+    assert "no run directory" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["--n", "2", "4", "--episodes", "3"])

@@ -1,0 +1,212 @@
+"""The CU learner (train/cu/): the cell-load feature it sees, the CU's share-resolved radio
+map, its targets (for one UAV the one-UAV learner's), and whole runs."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+import multiuav
+from train.cu import CU_FEATURES, CUConfig, train_cu
+from train.cu.maps import SharedRadioMap
+from train.cu.model import CUModel
+from train.dyna import DynaConfig
+from train.dyna.model import LearnedModel
+from train.dyna.radio_map import RadioMapEstimate
+
+# ---------------------------------------------------------------- the load feature
+
+def test_load_feature_counts_the_other_flying_uavs_per_band_and_cell():
+    env = multiuav.parallel_env("tiny", n_uavs=3, obs_features=list(CU_FEATURES))
+    obs, _ = env.reset(seed=4)
+    s = env.state
+    cells = env.sim.links.serving_cell[s.band, s.point]
+    c = env.scenario.network.n_cells
+    table = env.sim.links.serving_cell
+    for u, agent in enumerate(env.possible_agents):
+        load = obs[agent][4:] * 2  # N - 1 = 2 others
+        expect = np.zeros((2, c))
+        for v in range(3):
+            if v != u:
+                expect[s.band[v], cells[v]] += 1
+        np.testing.assert_allclose(load[:2 * c].reshape(2, c), expect, atol=1e-6)
+        here = [expect[:, table[b, s.point[u]]].sum() for b in (0, 1)]
+        np.testing.assert_allclose(load[2 * c:], here, atol=1e-6)
+    counts = env.obs_codec.load_counts(s.point, s.band, s.flying)
+    stored = env.obs_codec.encode(s.pos, s.dest, s.band, None, 0, s.flying, load=counts)
+    np.testing.assert_array_equal(stored, np.stack([obs[a] for a in env.possible_agents]))
+
+
+def test_load_feature_is_zero_for_one_uav_and_leaves_out_arrived_uavs():
+    env = multiuav.parallel_env("tiny", n_uavs=1, obs_features=list(CU_FEATURES))
+    obs, _ = env.reset(seed=0)
+    assert not obs["uav_0"][4:].any()
+    codec = multiuav.parallel_env("tiny", n_uavs=2, obs_features=list(CU_FEATURES)).obs_codec
+    point, band = np.array([5, 9]), np.array([0, 1])
+    counts = codec.load_counts(point, band, np.array([True, False]))
+    assert not counts[0].any() and counts[1].sum() == 1  # the arrived UAV is nobody's load
+
+
+def test_load_feature_needs_the_serving_table():
+    from multiuav.envs.codec import ObservationCodec
+
+    codec = ObservationCodec(multiuav.get_scenario("tiny"), ("position", "load"), 0)
+    with pytest.raises(ValueError, match="serving-cell table"):
+        codec.encode(np.zeros((2, 3), dtype=int), np.zeros((2, 3), dtype=int), np.zeros(2, int),
+                     None, 0, np.ones(2, bool))
+
+
+# ---------------------------------------------------------------- the CU's map
+
+def test_shared_map_takes_the_time_share_out():
+    maps = SharedRadioMap((2, 2, 1), cost_cap=10.0, levels=3)
+    th = np.array([1.0, 4.0])
+    # a UAV sharing with one other (n = 2) measures 1.4: its full-time rate is 2.8
+    maps.update(np.array([0]), np.array([1]), np.array([1.4]), np.array([2]), th)
+    got = maps.fail_sum[:, 0, 1]
+    np.testing.assert_array_equal(got, [0.0, 0.0, 1.0])  # 2.8 >= 1, 2.8 >= 2, 2.8 < 3
+    np.testing.assert_allclose(maps.cost_sum[:, 0, 1], [1 / 2.8, 2 / 2.8, 3 / 2.8])
+    # the experienced map keeps what was measured: 1.4 >= 1 on sub-6, cost 1 / 1.4
+    assert maps.experienced.fail_sum[0, 1] == 0.0
+    assert maps.experienced.cost_sum[0, 1] == pytest.approx(1 / 1.4)
+    assert maps.level(1).cost(prior_weight=0.0)[0, 1] == pytest.approx(1 / 2.8)
+    with pytest.raises(ValueError, match="share level"):
+        maps.level(4)
+    with pytest.raises(ValueError, match="levels"):
+        SharedRadioMap((2, 2, 1), 10.0, 0)
+
+
+def test_shared_map_levels_are_the_full_buffer_costs_at_every_share(tmp_path):
+    # full_buffer, no fading: the rate of n sharers is the one-UAV rate / n exactly
+    sc = multiuav.get_scenario("tiny", {"channel": {"fading": False},
+                                        "network": {"coupling": "full_buffer"}})
+    from multiuav.optimum import JointModel
+
+    jm = JointModel(sc, cache_dir=tmp_path)
+    p = np.arange(0, jm.lattice.n_points, 7)
+    band = p % 2
+    maps = SharedRadioMap(sc.area.shape, sc.reward.rate_cost_cap, 3)
+    _, cr1 = jm.step_terms(band, p, np.full(p.size, 1))
+    rate1 = jm.links.threshold_bps[band] / np.where(cr1 < jm.cap, cr1, np.nan)
+    ok = np.isfinite(rate1)
+    maps.update(band[ok], p[ok], rate1[ok] / 2, np.full(ok.sum(), 2), jm.links.threshold_bps)
+    for m in (1, 2, 3):
+        pf, cr = jm.step_terms(band[ok], p[ok], np.full(ok.sum(), m))
+        np.testing.assert_allclose(maps.level_costs(0.0, 0.0, 5)[m - 1][band[ok], p[ok]], cr,
+                                   rtol=1e-9)
+        np.testing.assert_array_equal(
+            maps.level_costs(0.0, 0.0, 5, failures=True)[m - 1][band[ok], p[ok]], pf)
+
+
+# ---------------------------------------------------------------- targets
+
+def test_targets_of_one_uav_are_the_one_uav_learners():
+    sc = multiuav.get_scenario("tiny")
+    sim = multiuav.sim.core.Simulator(sc, 1, "smart")
+    problem = sim.problem
+    config = CUConfig.from_file("cu/tiny_smart_n3")
+    rng = np.random.default_rng(0)
+    maps = SharedRadioMap(sc.area.shape, sc.reward.rate_cost_cap, 1)
+    p = rng.integers(problem.lattice.n_points, size=4000)
+    b = rng.integers(2, size=4000)
+    rate = rng.exponential(2e6, size=4000)
+    maps.update(b, p, rate, np.ones(4000, dtype=int), np.asarray(sim.threshold_bps))
+    cu = CUModel(problem, config, sc.reward, sc.network.n_cells)
+    cu.replan(maps)
+    dyna = LearnedModel(problem, DynaConfig.from_file("dyna/tiny_smart").replace(
+        prior_weight=config.prior_weight, optimism=config.optimism,
+        prior_block=config.prior_block), sc.reward)
+    radio = RadioMapEstimate(sc.area.shape, sc.reward.rate_cost_cap)
+    th = np.asarray(sim.threshold_bps)[b]
+    radio.update(b, p, np.minimum(th / rate, sc.reward.rate_cost_cap), rate < th)
+    dyna.replan(radio)
+    q = rng.integers(problem.lattice.n_points, size=50)
+    band = rng.integers(2, size=50)
+    load = np.zeros((50, 2, sc.network.n_cells), dtype=np.int64)
+    np.testing.assert_allclose(cu.targets(np.asarray(sim.links.serving_cell), q, band, load),
+                               dyna.targets(q, band), rtol=1e-12)
+
+
+def test_targets_charge_a_crowded_cell_its_share_level():
+    sc = multiuav.get_scenario("tiny")
+    sim = multiuav.sim.core.Simulator(sc, 3, "smart")
+    maps = SharedRadioMap(sc.area.shape, sc.reward.rate_cost_cap, 3)
+    p = np.arange(sim.lattice.n_points)
+    th = np.asarray(sim.threshold_bps)
+    for band in (0, 1):  # full-time rate 2.5 R_TH everywhere: level 3 fails, cost 1.2
+        maps.update(np.full(p.size, band), p, np.full(p.size, 2.5 * th[band]),
+                    np.ones(p.size, dtype=int), th)
+    cu = CUModel(sim.problem, CUConfig.from_file("cu/tiny_smart_n3").replace(prior_weight=0.0),
+                 sc.reward, sc.network.n_cells)
+    cu.replan(maps)
+    serving = np.asarray(sim.links.serving_cell)
+    point, band = np.array([40]), np.array([0])
+    free = cu.targets(serving, point, band, np.zeros((1, 2, sc.network.n_cells), dtype=int))
+    crowded = np.zeros((1, 2, sc.network.n_cells), dtype=int)
+    nxt = sim.lattice.next_point[40, 0]  # action 0: +x, keep sub-6
+    crowded[0, 1, serving[0, nxt]] = 2  # two others there, on mmWave: a share of 3
+    got = cu.targets(serving, point, band, crowded)
+    w = sc.reward.rate
+    assert got[0, 0] == pytest.approx(free[0, 0] - w * (1.2 - 0.4))
+    assert cu.share_of(serving, np.array([0]), np.array([nxt]), crowded)[0] == 3
+
+
+# ---------------------------------------------------------------- configs and runs
+
+def test_cu_config_checks_its_fields():
+    config = CUConfig.from_file("cu/tiny_smart_n3")
+    for change, match in ((dict(continuation="both"), "continuation"),
+                          (dict(flight_eps=1.5), "flight_eps"),
+                          (dict(n_flights=0), "n_flights"),
+                          (dict(polish_updates=-1), "polish_updates"),
+                          (dict(ddqn={"gamma": 0.9}), "gamma")):
+        with pytest.raises(ValueError, match=match):
+            config.replace(**change)
+    with pytest.raises(ValueError, match="unknown cu config field"):
+        CUConfig.from_dict({"measurements": 10, "bogus": 1})
+    with pytest.raises(ValueError, match="no cu config"):
+        CUConfig.from_file("cu/nope")
+
+
+def test_train_cu_refuses_what_it_cannot_learn(tmp_path):
+    config = CUConfig.from_file("cu/tiny_smart_n3")
+    with pytest.raises(ValueError, match="smart rule"):
+        train_cu(config.replace(ddqn={"band_policy": "blind"}), tmp_path, progress=False)
+    with pytest.raises(ValueError, match="network sees"):
+        train_cu(config.replace(ddqn={"obs_features": ["position", "band"]}), tmp_path,
+                 progress=False)
+    with pytest.raises(ValueError, match="fixed destination"):
+        train_cu(config.replace(ddqn={"scenario": "paper-multi"}, name="pm"), tmp_path,
+                 progress=False)
+
+
+QUICK_CU = {"measurements": 3000, "n_flights": 32, "eval_every": 1500, "replan_every": 1000,
+            "updates_per_step": 1, "polish_updates": 4}
+
+
+def _rows(path):
+    with open(path) as fh:
+        return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")}
+                for r in csv.DictReader(fh)]
+
+
+def test_train_cu_runs_is_deterministic_and_logs_arrival(tmp_path):
+    config = CUConfig.from_file("cu/tiny_smart_n3").replace(
+        **QUICK_CU, ddqn={"n_eval_episodes": 3, "batch_size": 32})
+    runs = [train_cu(config.replace(name=n), runs_dir=tmp_path, progress=False)
+            for n in ("a", "b")]
+    rows = [_rows(r / "eval.csv") for r in runs]
+    assert rows[0] == rows[1] and len(rows[0]) == 3  # two evaluations + the polished one
+    assert all(0.0 <= float(r["arrival_rate"]) <= 1.0 for r in rows[0])
+    assert [float(r["polished"]) for r in rows[0]] == [0.0, 0.0, 1.0]
+    data = np.load(runs[0] / "radio_map_estimate.npz")
+    assert data["count"].sum() >= QUICK_CU["measurements"]  # every UAV's measurements
+    assert data["cost_sum"].shape[0] == 3  # a share level per UAV of the fleet
+    from train.policy import TrainedPolicy
+
+    policy = TrainedPolicy.load(runs[0])
+    assert policy.config.n_uavs == 3
+    with pytest.raises(ValueError, match="already holds a run"):
+        train_cu(config.replace(name="a"), runs_dir=tmp_path, progress=False)

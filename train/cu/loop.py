@@ -1,0 +1,266 @@
+"""The CU learner's run: N-UAV flights, the CU's map, plans, Double DQN fits, evaluations.
+
+:func:`train_cu` alternates, all seeded from ``ddqn.seed`` (same seed, same run):
+
+1. **Flights**: B episodes of N UAVs each, in the simulator's fresh-fading batch (the env's own
+   step, MODEL §6–§10 with the N-UAV coupling of §8), every UAV acting ε-greedily on the
+   shared network (on the plan before the first fit). Every UAV's measurement of every step
+   goes to the CU's :class:`~train.cu.maps.SharedRadioMap`, its time share taken out.
+2. **Planning** every ``replan_every`` slot-steps: the one-UAV plan on the map (the cost to go)
+   and the share-level costs (:class:`~train.cu.model.CUModel`).
+3. **Double DQN fits** (:meth:`train.double_dqn.DoubleDQN.fit_q_values`): states sampled from
+   the recent flight states (point, band, cell loads) get the model return of each action, and
+   the one network regresses them; ``polish_updates`` more on the final maps. With ``ema_tau``
+   the run's policy is a Polyak average of the trained network.
+
+What is evaluated is the network, every UAV acting on its own observation (position, band,
+cell loads): greedy, in the coupled env on the evaluation seeds (``eval.csv``, with the
+arrival at every evaluation).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from multiuav.evaluation import evaluate_greedy_batched
+from multiuav.fileio import atomic_write, atomic_write_text
+from multiuav.sim.core import Simulator
+from train.checkpoint import write_eval_csv
+from train.cu.config import CUConfig
+from train.cu.maps import SharedRadioMap
+from train.cu.model import CUModel
+from train.envs import env_kwargs, make_env_fn
+
+__all__ = ["CU_FEATURES", "train_cu"]
+
+#: What the shared network sees: its position, band and the cell loads.
+CU_FEATURES = ("position", "band", "load")
+
+
+class _States:
+    """Recent (point, band, cell-load counts) of the flights: a ring buffer."""
+
+    def __init__(self, size: int, n_cells: int) -> None:
+        self.size, self.full, self.head = size, False, 0
+        self.point = np.zeros(size, dtype=np.intp)
+        self.band = np.zeros(size, dtype=np.int64)
+        self.load = np.zeros((size, 2, n_cells), dtype=np.int16)
+
+    def add(self, point, band, load) -> None:
+        n = len(point)
+        idx = (self.head + np.arange(n)) % self.size
+        self.point[idx], self.band[idx], self.load[idx] = point, band, load
+        self.full = self.full or self.head + n >= self.size
+        self.head = (self.head + n) % self.size
+
+    def sample(self, rng: np.random.Generator, n: int):
+        idx = rng.integers(self.size if self.full else self.head, size=n)
+        return self.point[idx], self.band[idx], self.load[idx]
+
+
+def train_cu(config: CUConfig, runs_dir: str = "runs",  # noqa: C901 - the run loop
+             progress: bool = True) -> Path:
+    """Run ``config``; return the run directory (``cu.json``, ``config.json`` — the DDQN part
+    as a TrainConfig —, ``eval.csv``, ``model.zip`` — the run's network, loadable by
+    ``train.policy.TrainedPolicy`` —, and ``radio_map_estimate.npz``, the CU's map, written
+    last)."""
+    import torch as th
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.utils import polyak_update
+
+    from train.bridge import make_vec_env
+    from train.model import build_model
+
+    tc = config.train_config()
+    if tc.band_policy != "smart":
+        raise ValueError(f"the CU learner learns the smart rule (ddqn.band_policy 'smart'); "
+                         f"got {tc.band_policy!r}")
+    features = tuple(tc.obs_features or ())
+    if set(features) != set(CU_FEATURES):
+        raise ValueError(f"the CU learner's network sees {list(CU_FEATURES)} "
+                         f"(ddqn.obs_features); got {list(features)}")
+    th.set_num_threads(tc.torch_threads)
+    run_dir = Path(runs_dir) / config.name
+    if run_dir.exists() and any(run_dir.glob("*.zip")):
+        raise ValueError(f"run directory {run_dir} already holds a run; choose another --name")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(run_dir / "cu.json", json.dumps(config.to_dict(), indent=1))
+    atomic_write_text(run_dir / "config.json", json.dumps(tc.to_dict(), indent=1))
+    env_fn = make_env_fn(tc)
+    eval_kwargs = env_kwargs(tc)
+    env = env_fn()
+    scenario = env.scenario
+    codec = env.obs_codec
+    atomic_write_text(run_dir / "scenario.json", scenario.to_json())
+    n_uavs, b = tc.n_uavs, config.n_flights
+    venv = make_vec_env(env_fn, n_copies=1, seed=tc.seed)  # spaces for SB3 only
+    model = build_model(tc, venv, q_policy=config.normalise_q)
+    model.set_logger(configure(str(run_dir), ["csv"]))
+
+    sim = Simulator(scenario, n_uavs, "smart", radio_map=env.sim.radio_map)
+    problem = sim.problem
+    serving = np.asarray(sim.links.serving_cell)
+    n_cells = int(scenario.network.n_cells)
+    seeds_flights, seeds_fading = np.random.SeedSequence([tc.seed, 1]).spawn(2)
+    flight_rng = np.random.default_rng(seeds_flights)
+    state = sim.batch_state(b, fading_rng=np.random.default_rng(seeds_fading))
+    sim.restart_episodes(state, np.arange(b), flight_rng)
+    rng = np.random.default_rng([tc.seed, 2])
+    maps = SharedRadioMap(scenario.area.shape, scenario.reward.rate_cost_cap, n_uavs)
+    cu = CUModel(problem, config, scenario.reward, n_cells)
+    states = _States(config.state_buffer, n_cells)
+    threshold = np.asarray(sim.threshold_bps, dtype=float)
+    lattice = problem.lattice
+
+    def encode_states(point, band, load):
+        pos = lattice.coords[point]
+        return codec.encode(pos, pos, band, None, 0, np.ones(len(point), dtype=bool),
+                            load=load)
+
+    def greedy_obs(obs, net=None):
+        net = model.q_net if net is None else net
+        with th.no_grad():
+            return net._predict(th.as_tensor(obs)).numpy()
+
+    def set_output_scale():
+        starts = state.point[state.flying]
+        returns = cu.continuation.plan_return[problem.initial_band, starts]
+        offset, scale = float(returns.mean()), float(max(returns.std(), 1e-3))
+        model.policy.set_output_scale(offset, scale)
+        atomic_write_text(run_dir / "config.json", json.dumps(
+            tc.replace(q_offset=offset, q_scale=scale).to_dict(), indent=1))
+
+    losses: list[float] = []
+
+    def learn(n_updates: int = config.updates_per_step):
+        for k in range(n_updates):
+            point, band, load = states.sample(rng, tc.batch_size)
+            obs = th.as_tensor(encode_states(point, band, load))
+            targets = th.as_tensor(cu.targets(serving, point, band, load.astype(np.int64)),
+                                   dtype=th.float32)
+            losses.append(model.fit_q_values(obs, targets, prepare=k == 0,
+                                             advantage_weight=config.advantage_weight,
+                                             margin_weight=config.margin_weight,
+                                             margin=config.margin))
+            if config.ema_tau:
+                polyak_update(model.q_net.parameters(), model.q_net_target.parameters(),
+                              max(config.ema_tau, 1.0 / model._n_updates))
+
+    @contextmanager
+    def run_policy():
+        if not config.ema_tau:
+            yield
+            return
+        online = {k: v.clone() for k, v in model.q_net.state_dict().items()}
+        model.q_net.load_state_dict(model.q_net_target.state_dict())
+        try:
+            yield
+        finally:
+            model.q_net.load_state_dict(online)
+
+    seeds = range(tc.eval_seed_base, tc.eval_seed_base + tc.n_eval_episodes)
+
+    def evaluate_row(done_steps: int) -> dict:
+        with run_policy():
+            result = evaluate_greedy_batched(model, eval_kwargs, seeds)
+        row = {"timesteps": done_steps, **result.as_dict()}
+        row["seen_fraction"] = float((maps.count > 0).mean())
+        row["gradient_steps"] = float(model._n_updates)
+        row["loss"] = float(np.mean(losses)) if losses else float("nan")
+        row["polished"] = float(polished)
+        losses.clear()
+        row["wall_s"] = time.perf_counter() - started
+        row["cpu_s"] = time.process_time() - cpu_started
+        return row
+
+    slots = b * n_uavs
+    n_steps = -(-config.measurements // slots)
+    first_learning_step = -(-config.replan_every // slots)
+    total_updates = (max(n_steps - first_learning_step + 1, 0) * config.updates_per_step
+                     + config.polish_updates)
+
+    def save_progress() -> None:
+        write_eval_csv(run_dir / "eval.csv", history)
+        with run_policy():
+            atomic_write(run_dir / "model.zip", model.save)
+
+    history: list[dict] = []
+    polished = False
+    started, cpu_started = time.perf_counter(), time.process_time()
+    cu.replan(maps)
+    done_steps, next_replan, next_eval = 0, config.replan_every, config.eval_every
+    learning = False
+    bar = tqdm(total=config.measurements, desc=config.name, unit="step", dynamic_ncols=True,
+               disable=not progress)
+    all_rows = np.arange(b)
+    n_actions = problem.actions.n
+    while done_steps < config.measurements:
+        flying = state.flying
+        load = codec.load_counts(state.point, state.band, flying, b)
+        if learning:
+            obs = codec.encode(state.pos, state.dest, state.band, None, state.t, flying, b)
+            chosen = greedy_obs(obs)
+        else:
+            chosen = cu.plan[state.band, state.point]
+        explore = rng.random(slots) < config.flight_eps
+        actions = np.where(explore, rng.integers(n_actions, size=slots), chosen)
+        live = np.flatnonzero(flying)
+        states.add(state.point[live], state.band[live], load[live])
+        move, switch = problem.actions.decode(actions)
+        result = sim.step_batch(state, move, switch)
+        acted = np.flatnonzero(result.acted)
+        band_now = state.band[acted]
+        share = state.link.share[acted, band_now]
+        maps.update(band_now, state.point[acted], result.rate_bps[acted],
+                    np.rint(1.0 / share).astype(np.int64), threshold)
+        done_steps += acted.size
+        model._current_progress_remaining = max(1.0 - model._n_updates / max(total_updates, 1),
+                                                0.0)
+        finished = all_rows[~state.flying.reshape(b, n_uavs).any(axis=1)]
+        if finished.size:
+            sim.restart_episodes(state, finished, flight_rng)
+        if done_steps >= next_replan:
+            next_replan += config.replan_every
+            cu.replan(maps)
+            if not learning:
+                learning = True
+                if config.normalise_q:
+                    set_output_scale()
+        if learning:
+            learn()
+        if done_steps >= next_eval or done_steps >= config.measurements:
+            next_eval += config.eval_every
+            history.append(evaluate_row(done_steps))
+            save_progress()
+            bar.set_postfix(arrival=f"{history[-1]['arrival_rate']:.2f}",
+                            fail=f"{history[-1]['failure_pct']:.1f}%")
+        bar.n = min(done_steps, config.measurements)
+        bar.refresh()
+    bar.close()
+    if config.polish_updates and learning:
+        cu.replan(maps)
+        for start in range(0, config.polish_updates, config.updates_per_step):
+            model._current_progress_remaining = max(
+                1.0 - model._n_updates / max(total_updates, 1), 0.0)
+            learn(min(config.updates_per_step, config.polish_updates - start))
+        polished = True
+        history.append(evaluate_row(done_steps))
+        save_progress()
+
+    def save_map(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, count=maps.count, cost_sum=maps.cost_sum, failures_sum=maps.fail_sum,
+                     experienced_count=maps.experienced.count,
+                     experienced_cost_sum=maps.experienced.cost_sum,
+                     experienced_failures_sum=maps.experienced.fail_sum)
+
+    atomic_write(run_dir / "radio_map_estimate.npz", save_map)
+    venv.close()
+    env.close()
+    return run_dir
