@@ -63,7 +63,8 @@ study: $(STAMP)
 	$(MAKE) study-joint
 
 # The N-UAV learners on `paper` (its destination, random starts) at N = 1, 2, 4, 8, 16: the CU
-# learner (train.cu, about 10-15 min a run on one core) and the pure parameter-shared DDQN
+# learner (train.cu, about 7-14 min a run on one core; trained under network_band and, for
+# N > 1, under full_buffer: for one UAV the couplings are the same) and the pure parameter-shared DDQN
 # (python -m train, resumable), then both beside the yardsticks alone / selfish / reactive /
 # coordinated under both couplings (eval.multi_joint; the plans are cached on disk, the
 # coordinated plans of N = 16 take about 10 min each). A finished CU run (its
@@ -72,11 +73,13 @@ JOINT_N    ?= 1 2 4 8 16
 CU_RUNS    ?= results/cu
 DDQN_RUNS  ?= results/ddqn-paper
 study-joint: $(STAMP)
-	@for n in $(JOINT_N); do \
-	  run=$(CU_RUNS)/cu_paper_smart_n$$n; \
+	@for n in $(JOINT_N); do for c in "" _full_buffer; do \
+	  run=$(CU_RUNS)/cu_paper_smart_n$$n$$c; \
+	  [ -f train/configs/cu/paper_smart_n$$n$$c.json ] || continue; \
 	  if [ -f $$run/radio_map_estimate.npz ]; then echo "$$run: done"; else \
 	    rm -rf $$run; \
-	    $(PY) -m train.cu --config cu/paper_smart_n$$n --runs-dir $(CU_RUNS) || exit 1; fi; \
+	    $(PY) -m train.cu --config cu/paper_smart_n$$n$$c --runs-dir $(CU_RUNS) || exit 1; fi; \
+	  done; \
 	  $(PY) -m train --config paper_smart_n$$n --runs-dir $(DDQN_RUNS) --resume || exit 1; \
 	done
 	$(PY) -m eval.multi_joint --n $(JOINT_N) --runs $(CU_RUNS) $(DDQN_RUNS) --out results/multi-joint

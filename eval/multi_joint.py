@@ -12,10 +12,14 @@ reset with the seeds 2 000 000 + i):
   plans cached on disk);
 * every trained run found under ``--runs`` (a run directory: ``config.json`` + ``model.zip``)
   with that scenario and N, flown greedily on the same episodes in the env with that coupling
-  (``method``: ``cu`` for the CU learner, ``ddqn`` for the pure parameter-shared DDQN);
+  (``method``: ``cu`` for the CU learner, ``ddqn`` for the pure parameter-shared DDQN, with
+  ", trained full_buffer" for a run trained under that coupling; the default is
+  ``network_band``);
 * ``reactive`` (:func:`multiuav.optimum.reactive_plan`): every UAV on the cell loads it sees
   now, with the exact map — the decentralised rule the CU learner's targets are, without the
   learning;
+* for a CU run also ``cu rule``: the run's final targets as a rule without the network, on the
+  exact model (:mod:`train.cu.diagnostic`);
 * ``alone`` for the ``blind`` rule (the one-UAV exact optimum of blind, each UAV alone).
 
 Writes ``summary.md`` (the table ``| scenario | coupling | N | method | learned % failures |
@@ -115,14 +119,48 @@ def _fly_run(run: Path, coupling: str, seeds: Sequence[int]) -> dict:
         f, s, a = per.get(r.episode_seed, (0.0, 0.0, 0.0))
         per[r.episode_seed] = (f + r.failures, s + r.steps, a + float(r.arrived))
     n = tc.n_uavs
-    return {"method": "cu" if (run / "cu.json").is_file() else "ddqn", "run": str(run),
+    return {"method": _label(run), "run": str(run),
             "per_episode": [(per[s][0], per[s][1]) for s in seeds],
             "arrival": float(sum(per[s][2] for s in seeds) / (n * len(seeds)))}
+
+
+def _cu_rule(run: Path, model, uavs, seeds, rng, n_boot: int) -> dict:
+    """The CU run's rule without its network, exact (:mod:`train.cu.diagnostic`)."""
+    from train.cu.diagnostic import load_rule, rule_plan
+
+    cu = load_rule(run, model)
+    per = []
+    for seed in seeds:
+        start = model.flat_points([u["start_m"] for u in uavs if u["episode_seed"] == seed],
+                                  "starts")
+        ex = rule_plan(model, cu, start).expected
+        per.append((float(ex["failures"].sum()), float(ex["steps"].sum()), ex["arrival"]))
+    pairs = [(f, s) for f, s, _ in per]
+    return {"method": _label(run).replace("cu", "cu rule", 1), "run": str(run),
+            "learned_pct": _pct(*np.asarray(pairs).T),
+            "learned_ci": _boot(rng, pairs, n_boot), "kind": "diagnostic",
+            "arrival": float(np.mean(np.concatenate([a for _, _, a in per])))}
 
 
 def _run_facts(run: Path) -> tuple[str, int]:
     cfg = json.loads((run / "config.json").read_text())
     return cfg.get("scenario", "paper"), int(cfg.get("n_uavs", 1))
+
+
+def _trained_coupling(run: Path) -> str:
+    """The coupling a run was trained under (its scenario.json, else its config)."""
+    path = run / "scenario.json"
+    if path.is_file():
+        return json.loads(path.read_text()).get("network", {}).get("coupling", "network_band")
+    cfg = json.loads((run / "config.json").read_text())
+    return cfg.get("scenario_overrides", {}).get("network", {}).get("coupling", "network_band")
+
+
+def _label(run: Path) -> str:
+    """``cu`` / ``ddqn``, with the training coupling where it is not ``network_band``."""
+    name = "cu" if (run / "cu.json").is_file() else "ddqn"
+    coupling = _trained_coupling(run)
+    return name if coupling == "network_band" else f"{name}, trained {coupling}"
 
 
 def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
@@ -174,6 +212,8 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
             for run in run_dirs:
                 if _run_facts(run) != (scenario, n):
                     continue
+                if (run / "cu.json").is_file():
+                    rows.append({**base, **_cu_rule(run, model, uavs, seeds, rng, n_boot)})
                 flown = _fly_run(run, coupling, seeds)
                 got = _pct(*np.asarray(flown["per_episode"]).T)
                 rows.append({**base, "method": flown["method"], "run": flown["run"],
@@ -189,7 +229,7 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
             log(f"{coupling} N={n}: " + ", ".join(f"{k} {v:.2f}" for k, v in pct.items())
                 + "".join(f", {r['method']} {r['learned_pct']:.2f}" for r in rows
                           if r["coupling"] == coupling and r["n_uavs"] == n
-                          and r["kind"] == "learned"))
+                          and r["kind"] != "yardstick"))
     return {"scenario": scenario, "threshold": threshold, "rows": rows, "values": values}
 
 

@@ -14,7 +14,7 @@ from typing import Any
 
 from multiuav.seeding import TRAINING_SEED_MIN
 
-__all__ = ["CONFIG_DIR", "TrainConfig", "parse_set"]
+__all__ = ["CONFIG_DIR", "LearnerConfig", "TrainConfig", "learner_main", "parse_set"]
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 
@@ -265,3 +265,70 @@ def parse_set(items: list[str]) -> dict:
         except json.JSONDecodeError:
             changes[key] = value
     return changes
+
+
+class LearnerConfig:
+    """What the model-based learners' configs share (a frozen dataclass with ``name`` and a
+    ``ddqn`` dict of :class:`TrainConfig` fields; ``KIND`` names it in errors and is the
+    subfolder of ``train/configs/`` of its shipped configs)."""
+
+    KIND = "learner"
+
+    def train_config(self) -> TrainConfig:
+        """The DDQN settings as a TrainConfig (its ``name`` is this run's)."""
+        return TrainConfig.from_dict({**self.ddqn, "name": self.name})
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict):
+        return from_known_fields(cls, data, cls.KIND)
+
+    @classmethod
+    def from_file(cls, path: str | Path):
+        path = Path(path)
+        for candidate in (path, CONFIG_DIR / path, CONFIG_DIR / f"{path}.json"):
+            if candidate.is_file():
+                path = candidate
+                break
+        else:
+            shipped = sorted(f"{cls.KIND}/{p.stem}" for p in (CONFIG_DIR / cls.KIND).glob("*.json"))
+            raise ValueError(f"no {cls.KIND} config {str(path)!r} (configs: {shipped})")
+        try:
+            return cls.from_dict(json.loads(path.read_text()))
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{cls.KIND} config {str(path)!r} is not valid JSON: {exc}") from None
+
+    def replace(self, **changes):
+        ddqn = {**self.ddqn, **changes.pop("ddqn", {})}
+        return type(self).from_dict({**self.to_dict(), **changes, "ddqn": ddqn})
+
+
+def learner_main(argv, prog: str, description: str, default_config: str, config_cls,
+                 train_fn) -> int:
+    """The CLI of a model-based learner (``python -m train.dyna``, ``python -m train.cu``):
+    ``--config``, ``--set key=value`` (``ddqn.FIELD=VALUE`` for the DDQN part), ``--name``,
+    ``--runs-dir``, ``--no-progress``; exit 2 with ``error: ...`` on bad input."""
+    import argparse
+    import sys
+
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    add_run_arguments(parser, default_config,
+                      f"a JSON file or the name of one in train/configs/ ({config_cls.KIND}/...)",
+                      "override a field (JSON value); ddqn.FIELD=VALUE for the DDQN part")
+    args = parser.parse_args(argv)
+    try:
+        config = config_cls.from_file(args.config)
+        changes = parse_set(args.set)
+        ddqn = {k.removeprefix("ddqn."): v for k, v in changes.items() if k.startswith("ddqn.")}
+        changes = {k: v for k, v in changes.items() if not k.startswith("ddqn.")}
+        if args.name:
+            changes["name"] = args.name
+        config = config.replace(**changes, ddqn=ddqn)
+        run_dir = train_fn(config, runs_dir=args.runs_dir, progress=not args.no_progress)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"run written to {run_dir}")
+    return 0

@@ -15,10 +15,14 @@ independent coin per slot, drawn from a :class:`numpy.random.Generator` owned by
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import numpy as np
 import torch as th
 from stable_baselines3 import DQN
 from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 __all__ = ["DoubleDQN"]
@@ -107,6 +111,27 @@ class DoubleDQN(DQN):
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", np.mean(losses))
+
+    def polyak_average(self, tau: float) -> None:
+        """Fold the online network into the Polyak average kept in the target network (which
+        the model-based learners do not otherwise use): a running mean until 1 / tau updates,
+        then θ̄ ← τ θ + (1 − τ) θ̄."""
+        polyak_update(self.q_net.parameters(), self.q_net_target.parameters(),
+                      max(tau, 1.0 / max(self._n_updates, 1)))
+
+    @contextmanager
+    def averaged(self, enabled: bool = True) -> Iterator[None]:
+        """Within the block the online network holds the Polyak average (what a run with
+        averaging evaluates and saves); restored afterwards. ``enabled=False``: no change."""
+        if not enabled:
+            yield
+            return
+        online = {k: v.clone() for k, v in self.q_net.state_dict().items()}
+        self.q_net.load_state_dict(self.q_net_target.state_dict())
+        try:
+            yield
+        finally:
+            self.q_net.load_state_dict(online)
 
     def fit_q_values(self, observations: th.Tensor, targets: th.Tensor,
                      prepare: bool = True, advantage_weight: float = 1.0,

@@ -45,7 +45,8 @@ def test_command_writes_the_table_the_rows_and_the_figure(cu_run, tmp_path, caps
                  "--no-progress"]) == 0
     assert (out / "failures_vs_n.png").stat().st_size > 0
     rows = json.loads((out / "rows.json").read_text())["rows"]
-    assert {r["method"] for r in rows} == {"alone", "selfish", "reactive", "coordinated", "cu"}
+    assert {r["method"] for r in rows} == {"alone", "selfish", "reactive", "coordinated", "cu",
+                                           "cu rule"}
     assert TABLE_HEADER in capsys.readouterr().out
 
 

@@ -210,3 +210,43 @@ def test_train_cu_runs_is_deterministic_and_logs_arrival(tmp_path):
     assert policy.config.n_uavs == 3
     with pytest.raises(ValueError, match="already holds a run"):
         train_cu(config.replace(name="a"), runs_dir=tmp_path, progress=False)
+
+
+def test_the_runs_rule_without_its_network_is_flown_exactly(tmp_path):
+    from multiuav.optimum import JointModel
+    from train.cu.diagnostic import load_rule, rule_plan
+
+    config = CUConfig.from_file("cu/tiny_smart_n3").replace(
+        **QUICK_CU, ddqn={"n_eval_episodes": 2, "batch_size": 32})
+    run = train_cu(config.replace(name="r"), runs_dir=tmp_path, progress=False)
+    sc = multiuav.get_scenario("tiny", {"channel": {"fading": False}})
+    model = JointModel(sc, use_disk=False)
+    cu = load_rule(run, model)
+    env = multiuav.parallel_env(sc, n_uavs=3, obs_features=list(CU_FEATURES))
+    env.reset(seed=5)
+    start = env.state.point.copy()
+    plan = rule_plan(model, cu, start)
+    # flown in the env without fading, the rule's actions give the exact numbers
+    from tests.optimum.test_joint import _fly
+
+    flown = _fly(plan, [1])
+    np.testing.assert_array_equal(flown["failures"][:, 0], plan.expected["failures"])
+    (run / "radio_map_estimate.npz").write_bytes(b"not a map")
+    with pytest.raises(ValueError, match="not a CU map"):
+        load_rule(run, model)
+
+
+def test_every_shipped_cu_config_loads_and_builds_its_env():
+    from train.cu import CU_CONFIG_DIR
+    from train.envs import make_env_fn
+
+    names = sorted(p.stem for p in CU_CONFIG_DIR.glob("*.json"))
+    assert {f"paper_smart_n{n}" for n in (1, 2, 4, 8, 16)} <= set(names)
+    for name in names:
+        config = CUConfig.from_file(f"cu/{name}")
+        tc = config.train_config()
+        assert set(tc.obs_features) == set(CU_FEATURES) and tc.band_policy == "smart"
+        env = make_env_fn(tc)()
+        assert env.n_uavs == tc.n_uavs
+        if name.endswith("_full_buffer"):
+            assert env.scenario.network.coupling == "full_buffer"

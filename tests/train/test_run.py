@@ -56,8 +56,10 @@ def test_every_shipped_config_loads():
     from train.config import CONFIG_DIR
 
     names = sorted(p.stem for p in CONFIG_DIR.glob("*.json"))
-    paper = [n for n in names if n.startswith("paper_")]
+    paper = [n for n in names if n.startswith("paper_") and n[-2:] in ("T1", "T2", "T3")]
     assert len(paper) == 9  # smart / blind / optimal × T1 / T2 / T3
+    fleets = [n for n in names if n.startswith("paper_smart_n")]
+    assert sorted(int(n.rsplit("n", 1)[1]) for n in fleets) == [1, 2, 4, 8, 16]
     for name in names:
         config = TrainConfig.from_file(name)
         assert config.name == name

@@ -3,11 +3,9 @@
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import dataclass, field
 
-from train.config import CONFIG_DIR, TrainConfig, from_known_fields
+from train.config import CONFIG_DIR, LearnerConfig
 
 __all__ = ["CONTINUATIONS", "CU_CONFIG_DIR", "CUConfig"]
 
@@ -17,10 +15,12 @@ CONTINUATIONS = ("experienced", "alone")
 
 
 @dataclass(frozen=True)
-class CUConfig:
+class CUConfig(LearnerConfig):
     """Settings of one run of the CU learner (:mod:`train.cu`); ``ddqn`` holds
     :class:`~train.config.TrainConfig` fields (scenario, threshold, ``n_uavs``, ``obs_features``,
     seed, network, learning rate, batch, evaluation seeds)."""
+
+    KIND = "cu"
 
     name: str = "cu_paper_smart_n4"
     ddqn: dict = field(default_factory=dict)
@@ -85,33 +85,3 @@ class CUConfig:
         if tc.gamma != 1:
             raise ValueError("cu config needs ddqn.gamma = 1: the model return of an action is "
                              "its first step plus the plan's undiscounted return")
-
-    def train_config(self) -> TrainConfig:
-        """The DDQN settings as a TrainConfig (its ``name`` is this run's)."""
-        return TrainConfig.from_dict({**self.ddqn, "name": self.name})
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> CUConfig:
-        return from_known_fields(cls, data, "cu")
-
-    @classmethod
-    def from_file(cls, path: str | Path) -> CUConfig:
-        path = Path(path)
-        for candidate in (path, CONFIG_DIR / path, CONFIG_DIR / f"{path}.json"):
-            if candidate.is_file():
-                path = candidate
-                break
-        else:
-            raise ValueError(f"no cu config {str(path)!r} (configs: "
-                             f"{sorted('cu/' + p.stem for p in CU_CONFIG_DIR.glob('*.json'))})")
-        try:
-            return cls.from_dict(json.loads(path.read_text()))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"cu config {str(path)!r} is not valid JSON: {exc}") from None
-
-    def replace(self, **changes) -> CUConfig:
-        ddqn = {**self.ddqn, **changes.pop("ddqn", {})}
-        return CUConfig.from_dict({**self.to_dict(), **changes, "ddqn": ddqn})

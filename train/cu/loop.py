@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import json
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -72,7 +71,6 @@ def train_cu(config: CUConfig, runs_dir: str = "runs",  # noqa: C901 - the run l
     last)."""
     import torch as th
     from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.utils import polyak_update
 
     from train.bridge import make_vec_env
     from train.model import build_model
@@ -149,20 +147,11 @@ def train_cu(config: CUConfig, runs_dir: str = "runs",  # noqa: C901 - the run l
                                              margin_weight=config.margin_weight,
                                              margin=config.margin))
             if config.ema_tau:
-                polyak_update(model.q_net.parameters(), model.q_net_target.parameters(),
-                              max(config.ema_tau, 1.0 / model._n_updates))
+                model.polyak_average(config.ema_tau)
 
-    @contextmanager
     def run_policy():
-        if not config.ema_tau:
-            yield
-            return
-        online = {k: v.clone() for k, v in model.q_net.state_dict().items()}
-        model.q_net.load_state_dict(model.q_net_target.state_dict())
-        try:
-            yield
-        finally:
-            model.q_net.load_state_dict(online)
+        # the network the run reports and saves: the Polyak average where ema_tau is set
+        return model.averaged(bool(config.ema_tau))
 
     seeds = range(tc.eval_seed_base, tc.eval_seed_base + tc.n_eval_episodes)
 

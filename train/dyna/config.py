@@ -3,11 +3,9 @@
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import dataclass, field
 
-from train.config import CONFIG_DIR, TrainConfig, from_known_fields
+from train.config import CONFIG_DIR, LearnerConfig
 
 __all__ = ["DYNA_CONFIG_DIR", "DynaConfig"]
 
@@ -15,10 +13,12 @@ DYNA_CONFIG_DIR = CONFIG_DIR / "dyna"
 
 
 @dataclass(frozen=True)
-class DynaConfig:
+class DynaConfig(LearnerConfig):
     """Settings of one Dyna run; ``ddqn`` holds :class:`~train.config.TrainConfig` fields
     (scenario, threshold, seed, network, learning rate, γ, batch, reward shaping, evaluation
     seeds); the other fields are the model-based part."""
+
+    KIND = "dyna"
 
     name: str = "dyna_paper_smart_T3"
     """Run name: the run directory is ``<runs_dir>/<name>``."""
@@ -131,33 +131,3 @@ class DynaConfig:
                              f"got {self.margin_weight!r}, {self.margin!r}")
         if not 0 <= self.ema_tau <= 1:
             raise ValueError(f"dyna config ema_tau must be in [0, 1], got {self.ema_tau!r}")
-
-    def train_config(self) -> TrainConfig:
-        """The DDQN settings as a TrainConfig (its ``name`` is this run's)."""
-        return TrainConfig.from_dict({**self.ddqn, "name": self.name})
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> DynaConfig:
-        return from_known_fields(cls, data, "dyna")
-
-    @classmethod
-    def from_file(cls, path: str | Path) -> DynaConfig:
-        path = Path(path)
-        for candidate in (path, CONFIG_DIR / path, CONFIG_DIR / f"{path}.json"):
-            if candidate.is_file():
-                path = candidate
-                break
-        else:
-            raise ValueError(f"no dyna config {str(path)!r} (configs: "
-                             f"{sorted('dyna/' + p.stem for p in DYNA_CONFIG_DIR.glob('*.json'))})")
-        try:
-            return cls.from_dict(json.loads(path.read_text()))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"dyna config {str(path)!r} is not valid JSON: {exc}") from None
-
-    def replace(self, **changes) -> DynaConfig:
-        ddqn = {**self.ddqn, **changes.pop("ddqn", {})}
-        return DynaConfig.from_dict({**self.to_dict(), **changes, "ddqn": ddqn})

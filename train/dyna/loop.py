@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -76,7 +75,6 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
     # torch and SB3 are the train extra: this module imports without them
     import torch as th
     from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.utils import polyak_update
 
     from train.bridge import make_vec_env
     from train.model import build_model
@@ -158,21 +156,11 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
                                              margin_weight=config.margin_weight,
                                              margin=config.margin))
             if config.ema_tau:  # a running mean until 1 / ema_tau updates, then the EMA
-                polyak_update(model.q_net.parameters(), model.q_net_target.parameters(),
-                              max(config.ema_tau, 1.0 / model._n_updates))
+                model.polyak_average(config.ema_tau)
 
-    @contextmanager
     def run_policy():
         # the network the run reports and saves: the Polyak average where ema_tau is set
-        if not config.ema_tau:
-            yield
-            return
-        online = {k: v.clone() for k, v in model.q_net.state_dict().items()}
-        model.q_net.load_state_dict(model.q_net_target.state_dict())
-        try:
-            yield
-        finally:
-            model.q_net.load_state_dict(online)
+        return model.averaged(bool(config.ema_tau))
 
     def evaluate_row(done_steps: int) -> dict:
         with run_policy():

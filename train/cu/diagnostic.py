@@ -1,0 +1,85 @@
+"""The CU learner's own rule without its network: every UAV takes the best action of the run's
+final targets (:meth:`train.cu.model.CUModel.targets` on the saved map), all at once, on the
+exact model — the CU learner's analogue of the one-UAV learner's ``plan_*`` columns.
+
+Beside the network and :func:`multiuav.optimum.reactive_plan` (the same rule on the exact map
+with the one-UAV continuation) it splits the learner's gap: network − rule is what the network's
+fit loses, rule − reactive what the learned map loses.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from multiuav.envs.codec import ObservationCodec
+from multiuav.optimum.joint_model import (
+    JointModel,
+    JointPaths,
+    JointPlan,
+    evaluate_joint,
+    path_actions,
+)
+from train.cu.config import CUConfig
+from train.cu.loop import CU_FEATURES
+from train.cu.maps import SharedRadioMap
+from train.cu.model import CUModel
+
+__all__ = ["load_rule", "rule_plan"]
+
+
+def load_rule(run_dir: str | Path, model: JointModel) -> CUModel:
+    """The run's :class:`CUModel` replanned on its saved map (``radio_map_estimate.npz``),
+    for the scenario of ``model`` (its coupling may differ from the run's)."""
+    run_dir = Path(run_dir)
+    config = CUConfig.from_dict(json.loads((run_dir / "cu.json").read_text()))
+    n = config.train_config().n_uavs
+    sc = model.scenario
+    try:
+        data = np.load(run_dir / "radio_map_estimate.npz")
+        maps = SharedRadioMap(sc.area.shape, sc.reward.rate_cost_cap, n)
+        maps.count[:], maps.cost_sum[:], maps.fail_sum[:] = (
+            data["count"], data["cost_sum"], data["failures_sum"])
+        ex = maps.experienced
+        ex.count[:], ex.cost_sum[:], ex.fail_sum[:] = (
+            data["experienced_count"], data["experienced_cost_sum"],
+            data["experienced_failures_sum"])
+    except (OSError, KeyError, ValueError) as exc:
+        raise ValueError(f"{run_dir / 'radio_map_estimate.npz'}: not a CU map of this "
+                         f"scenario and fleet ({exc})") from None
+    cu = CUModel(model.problem, config, sc.reward, sc.network.n_cells)
+    cu.replan(maps)
+    return cu
+
+
+def rule_plan(model: JointModel, cu: CUModel, start: np.ndarray) -> JointPlan:
+    """The joint paths of the rule from flat ``start`` (N,) to the problem's destination,
+    evaluated exactly in ``model`` (deterministic: smart decisions on points and bands)."""
+    serving = np.asarray(model.links.serving_cell)
+    codec = ObservationCodec(model.scenario, CU_FEATURES, 0, serving, start.size)
+    dest = int(model.problem.dest_point)
+    p = start.astype(np.intp).copy()
+    b = np.full(p.size, model.initial_band, dtype=np.intp)
+    flying = p != dest
+    pts, bds = [p.copy()], [b.copy()]
+    for _ in range(model.max_moves):
+        if not flying.any():
+            break
+        counts = codec.load_counts(p, b, flying)
+        move, switch = model.problem.actions.decode(cu.targets(serving, p, b, counts).argmax(1))
+        p = np.where(flying, model.lattice.next_point[p, move], p)
+        b = np.where(flying & switch, 1 - b, b)
+        flying &= p != dest
+        pts.append(p.copy())
+        bds.append(b.copy())
+    while len(pts) < model.max_moves + 1:
+        pts.append(p.copy())
+        bds.append(b.copy())
+    paths = JointPaths(np.array(pts).T, np.array(bds).T, np.full(p.size, dest))
+    expected = evaluate_joint(model, paths)
+    return JointPlan(model.scenario, "smart", model.objective, start, paths.destinations,
+                     paths.points, paths.bands,
+                     path_actions(paths, model.lattice.next_point, model.max_moves), expected,
+                     float(expected["cost"].sum()), {"method": "cu rule"})
