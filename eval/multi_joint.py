@@ -89,14 +89,28 @@ def _diff_boot(rng, a: list, b: list, n_boot: int) -> tuple[float, float, float]
     return point, float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))
 
 
-def _runs(paths: Sequence[str]) -> list[Path]:
+def _is_run(d: Path) -> bool:
+    return (d / "config.json").is_file() and (d / "model.zip").is_file()
+
+
+def _unfinished(d: Path) -> bool:
+    """A CU run writes its map last: without it the run is still training (or was killed)."""
+    return (d / "cu.json").is_file() and not (d / "radio_map_estimate.npz").is_file()
+
+
+def _runs(paths: Sequence[str], log=print) -> list[Path]:
     found = []
     for p in map(Path, paths):
-        if (p / "config.json").is_file() and (p / "model.zip").is_file():
+        if _is_run(p):
+            if _unfinished(p):
+                raise ValueError(f"{p}: the run has not finished (no radio_map_estimate.npz)")
             found.append(p)
         elif p.is_dir():
-            found += sorted(d for d in p.iterdir() if (d / "config.json").is_file()
-                            and (d / "model.zip").is_file())
+            for d in sorted(d for d in p.iterdir() if _is_run(d)):
+                if _unfinished(d):
+                    log(f"{d}: not finished (no radio_map_estimate.npz), left out")
+                else:
+                    found.append(d)
         else:
             raise ValueError(f"{p}: no run directory (config.json + model.zip) or folder of "
                              "them")
@@ -170,7 +184,7 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
     """Every number of the module docstring as a dict (``rows``: one per coupling, N and
     method; ``values``: the value of coordination and of band switching per coupling and N)."""
     episodes = {**DEFAULT_EPISODES, **(episodes or {})}
-    run_dirs = _runs(runs)
+    run_dirs = _runs(runs, log)
     rng = np.random.default_rng(0)
     rows, values = [], []
     for coupling in couplings:
@@ -279,11 +293,13 @@ def figure(result: dict, path: Path) -> None:
             ax.errorbar(n * (1.04 + 0.04 * i), y, yerr=err, fmt="o", capsize=3,
                         label=f"learned: {method}")
         ax.set_xscale("log", base=2)
+        ticks = sorted({r["n_uavs"] for r in rows})
+        ax.set_xticks(ticks, [str(n) for n in ticks])
         ax.set_xlabel("N (UAVs)")
         ax.set_ylabel("% radio failures")
         ax.set_title(f"{result['scenario']} {result['threshold']}, {coupling}")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, framealpha=0.6, loc="upper left")
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)

@@ -56,3 +56,18 @@ def test_command_refuses_bad_input(tmp_path, capsys):
     assert "no run directory" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["--n", "2", "4", "--episodes", "3"])
+
+
+def test_unfinished_cu_runs_are_refused_or_left_out(cu_run, tmp_path):
+    import shutil
+
+    from eval.multi_joint import _runs
+
+    copy = tmp_path / "folder" / "half"
+    shutil.copytree(cu_run, copy)
+    (copy / "radio_map_estimate.npz").unlink()  # the map is written last
+    with pytest.raises(ValueError, match="has not finished"):
+        _runs([str(copy)])
+    said = []
+    assert _runs([str(copy.parent)], said.append) == []
+    assert "not finished" in said[0]
