@@ -26,8 +26,9 @@ Writes ``summary.md`` (the table ``| scenario | coupling | N | method | learned 
 coordinated % failures | alone % failures | ratio | arrival |``, ratio = learned /
 coordinated; the value of coordination, selfish − coordinated, and of band switching, smart −
 blind at ``alone``, with 95 % bootstrap CIs over the episodes), ``rows.json`` (every number,
-per episode) and ``failures_vs_n.png`` (% failures against N, the yardsticks as lines, the
-learned policies as points with their CIs) into ``--out``.
+per episode), ``failures_vs_n.png`` (% failures against N, the yardsticks as lines, the
+learned policies as points with their CIs) and ``learning_curves.png`` (each CU run's greedy %
+failures at every evaluation of its training, against the yardsticks of its N) into ``--out``.
 """
 
 from __future__ import annotations
@@ -305,6 +306,53 @@ def figure(result: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def learning_curves(result: dict, path: Path) -> bool:
+    """Each CU run's greedy % failures during training (its ``eval.csv``: the run's evaluation
+    episodes) against the yardsticks of its N under the coupling it was trained in (the study's
+    episodes): one panel per N. False (nothing written) without CU runs."""
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = sorted({(r["n_uavs"], r["run"]) for r in result["rows"] if r["kind"] == "learned"
+                   and (Path(r["run"]) / "cu.json").is_file()})
+    if not runs:
+        return False
+    ns = sorted({n for n, _ in runs})
+    fig, axes = plt.subplots(1, len(ns), figsize=(3.6 * len(ns), 3.4), squeeze=False)
+    for ax, n in zip(axes[0], ns, strict=True):
+        for _, run in (x for x in runs if x[0] == n):
+            run = Path(run)
+            coupling = _trained_coupling(run)
+            with open(run / "eval.csv") as fh:
+                rows = list(csv.DictReader(fh))
+            steps = [float(r["timesteps"]) / 1e6 for r in rows]
+            ax.plot(steps, [float(r["failure_pct"]) for r in rows], "o-", ms=3,
+                    label=f"{_label(run)} (flown {coupling})")
+        for name, style in (("selfish", "--"), ("reactive", "-."), ("coordinated", "-")):
+            for coupling, colour in (("network_band", "k"), ("full_buffer", "tab:red")):
+                got = [r["yardsticks"][name] for r in result["rows"] if r["n_uavs"] == n
+                       and r["coupling"] == coupling]
+                if got and any(_trained_coupling(Path(run)) == coupling for m, run in runs
+                               if m == n):
+                    ax.axhline(got[0], ls=style, color=colour, lw=1,
+                               label=f"{name}, {coupling}")
+        ax.set_title(f"N = {n}")
+        ax.set_xlabel("slot-steps (millions)")
+        ax.set_ylabel("% radio failures")
+        ax.grid(alpha=0.3)
+    axes[0][-1].legend(fontsize=6)
+    fig.suptitle("CU learner during training (its evaluation episodes) against the yardsticks "
+                 "(the study's episodes)", fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eval.multi_joint",
                                      description=__doc__.split("\n")[0])
@@ -342,8 +390,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     md = summary_markdown(result)
     atomic_write_text(out / "summary.md", md)
     figure(result, out / "failures_vs_n.png")
+    curves = learning_curves(result, out / "learning_curves.png")
     print(md)
-    print(f"written: {out / 'summary.md'}, {out / 'rows.json'}, {out / 'failures_vs_n.png'}")
+    print(f"written: {out / 'summary.md'}, {out / 'rows.json'}, {out / 'failures_vs_n.png'}"
+          + (f", {out / 'learning_curves.png'}" if curves else ""))
     return 0
 
 

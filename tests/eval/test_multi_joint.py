@@ -44,6 +44,7 @@ def test_command_writes_the_table_the_rows_and_the_figure(cu_run, tmp_path, caps
                  "--coupling", "full_buffer", "--out", str(out), "--n-boot", "100",
                  "--no-progress"]) == 0
     assert (out / "failures_vs_n.png").stat().st_size > 0
+    assert (out / "learning_curves.png").stat().st_size > 0
     rows = json.loads((out / "rows.json").read_text())["rows"]
     assert {r["method"] for r in rows} == {"alone", "selfish", "reactive", "coordinated", "cu",
                                            "cu rule"}
