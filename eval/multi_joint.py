@@ -42,10 +42,13 @@ from pathlib import Path
 import numpy as np
 
 import multiuav
+from eval.metrics import bootstrap_ci, bootstrap_diff
 from eval.multi_reference import draw_episodes
 from eval.tasks import EVAL_SEED_BASE
+from multiuav.config import Scenario
 from multiuav.evaluation import rollout
 from multiuav.fileio import atomic_write_text, save_figure
+from multiuav.metrics import failure_pct
 from multiuav.optimum import (
     JointModel,
     coordinated_plan,
@@ -63,31 +66,30 @@ TABLE_HEADER = ("| scenario | coupling | N | method | learned % failures | coord
 DEFAULT_EPISODES = {1: 8, 2: 8, 4: 8, 8: 4, 16: 2}
 
 
-def _pct(failures, steps) -> float:
-    return float(100.0 * np.sum(failures) / max(np.sum(steps), 1e-12))
+def _pct(pairs) -> float:
+    """Pooled % failures of per-episode (failures, steps) pairs."""
+    arr = np.asarray(pairs, dtype=float).reshape(-1, 2)
+    return failure_pct(arr[:, 0], arr[:, 1])
 
 
-def _boot(rng, per_episode: list[tuple[float, float]], n_boot: int) -> tuple[float, float]:
-    """95 % percentile interval of the pooled % of (failures, steps) pairs, episodes resampled.
-    """
-    arr = np.asarray(per_episode, dtype=float)
-    if len(arr) < 2:
-        return float("nan"), float("nan")
-    idx = rng.integers(len(arr), size=(n_boot, len(arr)))
-    vals = 100.0 * arr[idx, 0].sum(1) / arr[idx, 1].sum(1)
-    return float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))
+def _episodes(pairs, seeds) -> list[dict]:
+    """Per-episode (failures, steps) pairs as the records of :mod:`eval.metrics` (the other
+    fields its ratio sums carry are not measured here: only ``failure_pct`` is read)."""
+    return [{"episode_seed": int(seed), "failures": float(f), "steps": float(n),
+             "switches": np.nan, "arrived": np.nan, "mean_rate_bps": np.nan}
+            for seed, (f, n) in zip(seeds, pairs, strict=True)]
 
 
-def _diff_boot(rng, a: list, b: list, n_boot: int) -> tuple[float, float, float]:
-    """Pooled % of a minus pooled % of b over the same episodes, with a paired bootstrap CI."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    point = _pct(a[:, 0], a[:, 1]) - _pct(b[:, 0], b[:, 1])
-    if len(a) < 2:
-        return point, float("nan"), float("nan")
-    idx = rng.integers(len(a), size=(n_boot, len(a)))
-    vals = (100.0 * a[idx, 0].sum(1) / a[idx, 1].sum(1)
-            - 100.0 * b[idx, 0].sum(1) / b[idx, 1].sum(1))
-    return point, float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))
+def _ci(pairs, seeds, n_boot: int) -> tuple[float, float]:
+    """95 % bootstrap interval of the pooled % failures, episodes resampled."""
+    est = bootstrap_ci(_episodes(pairs, seeds), "failure_pct", n_boot=n_boot)
+    return est.low, est.high
+
+
+def _diff(a, b, seeds, n_boot: int) -> tuple[float, float, float]:
+    """Pooled % of a minus that of b over the same episodes, with the paired bootstrap CI."""
+    est = bootstrap_diff(_episodes(a, seeds), _episodes(b, seeds), "failure_pct", n_boot=n_boot)
+    return est.value, est.low, est.high
 
 
 def _is_run(d: Path) -> bool:
@@ -139,7 +141,7 @@ def _fly_run(run: Path, coupling: str, seeds: Sequence[int]) -> dict:
             "arrival": float(sum(per[s][2] for s in seeds) / (n * len(seeds)))}
 
 
-def _cu_rule(run: Path, model, uavs, seeds, rng, n_boot: int) -> dict:
+def _cu_rule(run: Path, model, uavs, seeds, n_boot: int) -> dict:
     """The CU run's rule without its network, exact (:mod:`train.cu.diagnostic`)."""
     from train.cu.diagnostic import load_rule, rule_plan
 
@@ -151,9 +153,8 @@ def _cu_rule(run: Path, model, uavs, seeds, rng, n_boot: int) -> dict:
         ex = rule_plan(model, cu, start).expected
         per.append((float(ex["failures"].sum()), float(ex["steps"].sum()), ex["arrival"]))
     pairs = [(f, s) for f, s, _ in per]
-    return {"method": _label(run).replace("cu", "cu rule", 1), "run": str(run),
-            "learned_pct": _pct(*np.asarray(pairs).T),
-            "learned_ci": _boot(rng, pairs, n_boot), "kind": "diagnostic",
+    return {"method": _label(run, "cu rule"), "run": str(run), "learned_pct": _pct(pairs),
+            "learned_ci": _ci(pairs, seeds, n_boot), "kind": "diagnostic",
             "arrival": float(np.mean(np.concatenate([a for _, _, a in per])))}
 
 
@@ -163,17 +164,18 @@ def _run_facts(run: Path) -> tuple[str, int]:
 
 
 def _trained_coupling(run: Path) -> str:
-    """The coupling a run was trained under (its scenario.json, else its config)."""
-    path = run / "scenario.json"
-    if path.is_file():
-        return json.loads(path.read_text()).get("network", {}).get("coupling", "network_band")
-    cfg = json.loads((run / "config.json").read_text())
-    return cfg.get("scenario_overrides", {}).get("network", {}).get("coupling", "network_band")
+    """The coupling a run was trained under (its ``scenario.json``, which every trainer
+    writes)."""
+    try:
+        return Scenario.from_json((run / "scenario.json").read_text()).network.coupling
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{run / 'scenario.json'}: unreadable ({exc})") from None
 
 
-def _label(run: Path) -> str:
-    """``cu`` / ``ddqn``, with the training coupling where it is not ``network_band``."""
-    name = "cu" if (run / "cu.json").is_file() else "ddqn"
+def _label(run: Path, cu_name: str = "cu") -> str:
+    """``cu`` (or ``cu_name``) / ``ddqn``, with the training coupling where it is not
+    ``network_band``."""
+    name = cu_name if (run / "cu.json").is_file() else "ddqn"
     coupling = _trained_coupling(run)
     return name if coupling == "network_band" else f"{name}, trained {coupling}"
 
@@ -186,7 +188,6 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
     method; ``values``: the value of coordination and of band switching per coupling and N)."""
     episodes = {**DEFAULT_EPISODES, **(episodes or {})}
     run_dirs = _runs(runs, log)
-    rng = np.random.default_rng(0)
     rows, values = [], []
     for coupling in couplings:
         for n in n_values:
@@ -217,30 +218,30 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
                 info.append({"episode_seed": seed, "stopped": coord.info.get("stopped"),
                              "rounds": coord.info.get("rounds"),
                              "seconds": coord.info.get("seconds")})
-            pct = {k: _pct(*np.asarray(v).T) for k, v in yard.items()}
+            pct = {k: _pct(v) for k, v in yard.items()}
             base = {"scenario": scenario, "coupling": coupling, "n_uavs": n, "episodes": e,
                     "yardsticks": pct, "yardstick_episodes": yard, "coordinated_info": info}
             for name in ("alone", "selfish", "reactive", "coordinated"):
                 rows.append({**base, "method": name, "learned_pct": pct[name],
-                             "learned_ci": _boot(rng, yard[name], n_boot), "arrival": 1.0,
+                             "learned_ci": _ci(yard[name], seeds, n_boot), "arrival": 1.0,
                              "kind": "yardstick"})
             for run in run_dirs:
                 if _run_facts(run) != (scenario, n):
                     continue
                 if (run / "cu.json").is_file():
-                    rows.append({**base, **_cu_rule(run, model, uavs, seeds, rng, n_boot)})
+                    rows.append({**base, **_cu_rule(run, model, uavs, seeds, n_boot)})
                 flown = _fly_run(run, coupling, seeds)
-                got = _pct(*np.asarray(flown["per_episode"]).T)
+                got = _pct(flown["per_episode"])
                 rows.append({**base, "method": flown["method"], "run": flown["run"],
-                             "learned_pct": got, "learned_ci": _boot(rng, flown["per_episode"],
-                                                                     n_boot),
+                             "learned_pct": got,
+                             "learned_ci": _ci(flown["per_episode"], seeds, n_boot),
                              "arrival": flown["arrival"], "kind": "learned",
                              "learned_episodes": flown["per_episode"]})
             values.append({"coupling": coupling, "n_uavs": n, "episodes": e,
-                           "coordination": _diff_boot(rng, yard["selfish"], yard["coordinated"],
-                                                      n_boot),
-                           "band_switching": _diff_boot(rng, yard["alone"], yard["blind alone"],
-                                                        n_boot)})
+                           "coordination": _diff(yard["selfish"], yard["coordinated"], seeds,
+                                                 n_boot),
+                           "band_switching": _diff(yard["alone"], yard["blind alone"], seeds,
+                                                   n_boot)})
             log(f"{coupling} N={n}: " + ", ".join(f"{k} {v:.2f}" for k, v in pct.items())
                 + "".join(f", {r['method']} {r['learned_pct']:.2f}" for r in rows
                           if r["coupling"] == coupling and r["n_uavs"] == n

@@ -55,7 +55,7 @@ from multiuav.optimum.joint_model import (
     JointPaths,
     JointPlan,
     evaluate_joint,
-    path_actions,
+    make_plan,
 )
 from multiuav.optimum.joint_oracle import oracle_coordinated, oracle_plan, oracle_selfish_plan
 from multiuav.optimum.joint_reactive import reactive
@@ -63,12 +63,10 @@ from multiuav.optimum.joint_search import coordinate
 from multiuav.optimum.solve import OBJECTIVES
 from multiuav.scenarios import get_scenario
 from multiuav.sim.band_rules import OPTIMAL
-from multiuav.sim.lattice import ActionCodec
 
 __all__ = ["JOINT_FORMAT_VERSION", "JOINT_POLICIES", "JointCacheWarning", "JointPlan",
            "alone_expected", "coordinated_plan", "reactive_plan", "selfish_plan"]
 
-_SMART_ACTIONS = ActionCodec(2)  # the smart action layout: move + 6 · switch
 
 #: Band policies of the joint yardsticks (``optimal``: :mod:`multiuav.optimum.joint_oracle`).
 JOINT_POLICIES = ("smart", "optimal")
@@ -149,7 +147,7 @@ def selfish_plan(scenario, starts, destinations, band_policy: str = "smart",
     pts, bds = alone_paths(model, start, dest, progress)
     alone = _alone_of_paths(model, pts, bds, dest)
     info = {"method": "selfish", "seconds": time.perf_counter() - started, "alone": alone}
-    return _make_plan(model, "smart", start, dest, pts, bds, info)
+    return make_plan(model, "smart", start, dest, pts, bds, info)
 
 
 def reactive_plan(scenario, starts, destinations, objective: str = "reward",
@@ -162,18 +160,6 @@ def reactive_plan(scenario, starts, destinations, objective: str = "reward",
     scenario, model, start, dest = _setup(scenario, starts, destinations, "smart", objective,
                                           nodes, cache_dir, use_disk, model)
     return reactive(model, start, dest)
-
-
-def _make_plan(model: JointModel, band_policy: str, start, dest, pts, bds, info,
-               expected=None) -> JointPlan:
-    paths = JointPaths(pts, bds, dest)
-    if expected is None:
-        expected = evaluate_joint(model, paths)
-    actions = path_actions(paths, model.lattice.next_point, model.max_moves)
-    if band_policy == OPTIMAL:  # its actions are the moves only
-        actions = np.where(actions >= 0, _SMART_ACTIONS.move(actions), -1)
-    return JointPlan(model.scenario, band_policy, model.objective, start, dest, pts, bds,
-                     actions, expected, float(expected["cost"].sum()), info)
 
 
 # --------------------------------------------------------------------------- coordinated
@@ -260,7 +246,7 @@ def coordinated_plan(scenario, starts, destinations, band_policy: str = "smart",
 def _finish(model, band_policy, start, dest, pts, bds, info) -> JointPlan:
     if band_policy == OPTIMAL:
         return oracle_plan(model, start, dest, pts, info)
-    return _make_plan(model, band_policy, start, dest, pts, bds, info)
+    return make_plan(model, band_policy, start, dest, pts, bds, info)
 
 
 # --------------------------------------------------------------------------- cache

@@ -4,7 +4,6 @@ memory and on disk, and the disk-cache helpers of the joint plans."""
 from __future__ import annotations
 
 import hashlib
-import inspect
 import json
 import warnings
 import zipfile
@@ -14,14 +13,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.fileio import atomic_write
-from multiuav.optimum.joint_model import JointModel
+from multiuav.optimum.joint_model import SMART_ACTIONS, JointModel
 from multiuav.optimum.solve import plan_capped
-from multiuav.sim.lattice import ActionCodec
 
 __all__ = ["JOINT_FORMAT_VERSION", "JointCacheWarning", "alone_paths", "cache_path",
            "clear_memory_cache", "jsonable"]
 
-_SMART_ACTIONS = ActionCodec(2)  # the smart action layout: move + 6 · switch
 
 JOINT_FORMAT_VERSION = 1
 
@@ -32,16 +29,9 @@ class JointCacheWarning(UserWarning):
 
 def _plan_capped(model: JointModel, dest: int, starts: NDArray):
     """The one-UAV K-capped smart optimum to ``dest`` (:func:`~multiuav.optimum.solve.
-    plan_capped`, whichever simulator view it takes)."""
-    params = inspect.signature(plan_capped).parameters
-    if "problem" in params:
-        view = model.problem
-    else:  # older signature: a Simulator
-        from multiuav.sim.core import Simulator
-
-        view = Simulator(model.scenario, 1, "smart")
-    return plan_capped("smart", model.objective, model.scenario, model.base, view, int(dest),
-                       starts)
+    plan_capped`): ``(value, action, info)``."""
+    return plan_capped("smart", model.objective, model.scenario, model.base, model.problem,
+                       int(dest), starts)
 
 
 def alone_paths(model: JointModel, starts: NDArray, dests: NDArray, progress: bool = False
@@ -123,7 +113,7 @@ def _follow_alone(model: JointModel, d: int, starts: NDArray) -> tuple[NDArray, 
     for t in range(k_max):
         a = (action[action.shape[0] - 1 - t, b, p] if timed else action[b, p]).astype(np.intp)
         a = np.where(done, 0, a)
-        move, switch = _SMART_ACTIONS.decode(a)
+        move, switch = SMART_ACTIONS.decode(a)
         b = np.where(done, b, b ^ switch)
         p = np.where(done, p, nxt[p, move])
         pts[:, t + 1], bds[:, t + 1] = p, b

@@ -31,12 +31,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from multiuav.optimum.joint_model import JointModel
-from multiuav.sim.lattice import ActionCodec
+from multiuav.optimum.joint_model import SMART_ACTIONS, JointModel
 
 __all__ = ["BestResponse", "OtherPlans", "best_response"]
 
-_SMART_ACTIONS = ActionCodec(2)  # the smart action layout: move + 6 · switch
 
 
 @dataclass(frozen=True)
@@ -246,7 +244,7 @@ def best_response(model: JointModel, others: OtherPlans, path: NDArray, bands: N
     li, b, steps = start_l, b0, k_max
     for t in range(k_max):
         a = int(actions[t, b, li])
-        move, switch = _SMART_ACTIONS.decode(a)
+        move, switch = SMART_ACTIONS.decode(a)
         b ^= bool(switch)
         li = int(nbr[li, move])
         pts[t + 1], bds[t + 1] = local[li], b

@@ -86,7 +86,6 @@ __all__ = [
     "path_costs",
 ]
 
-_SMART_ACTIONS = ActionCodec(2)  # the smart action layout: move + 6 · switch
 
 #: Overrides of the ``tiny`` preset that give the 9 × 9 × 1 lattice (module docstring).
 JOINT_OVERRIDES: dict = {
@@ -400,7 +399,7 @@ def brute_force_2uav(scenario: Scenario, start_pair, horizon: int,
     else:
         move_cost, switch_cost = scenario.reward.time, scenario.reward.switch
     seqs = np.array(list(itertools.product(range(N_ACTIONS), repeat=horizon)), dtype=np.int64)
-    move, switch = _SMART_ACTIONS.decode(seqs)
+    move, switch = ActionCodec(2).decode(seqs)  # smart: move + 6 · switch
 
     def roll(start, band):
         """Per UAV sequence: points, bands (n, H+1), flying per step, fixed cost."""

@@ -36,9 +36,14 @@ from multiuav.config import BAND_NAMES, Scenario
 from multiuav.optimum.costs import DEFAULT_NODES, _check_supported, link_costs
 from multiuav.optimum.solve import FAILURE_SWITCH_COST, FAILURE_TRAVEL_COST, OBJECTIVES
 from multiuav.sim.core import Simulator
+from multiuav.sim.lattice import ActionCodec
 
 __all__ = ["JointModel", "JointPaths", "JointPlan", "coupling_terms", "evaluate_joint",
-           "path_actions"]
+           "make_plan", "path_actions"]
+
+
+#: The smart action layout (move + 6 · switch) of every joint plan.
+SMART_ACTIONS = ActionCodec(2)
 
 
 @dataclass(frozen=True, eq=False)
@@ -424,6 +429,22 @@ def _pad(arr: NDArray, k_max: int) -> NDArray:
     if arr.shape[1] == k_max + 1:
         return arr
     return np.concatenate([arr, np.repeat(arr[:, -1:], k_max + 1 - arr.shape[1], axis=1)], 1)
+
+
+def make_plan(model: JointModel, band_policy: str, start, dest, pts, bds, info: dict,
+              expected: dict | None = None) -> JointPlan:
+    """The :class:`JointPlan` of paths ``pts`` / ``bds`` ((N, T+1) arrays, column 0 the starts;
+    T < K: the last column is repeated), evaluated exactly unless ``expected`` is given;
+    ``optimal`` plans keep the moves only as their actions."""
+    pts, bds = _pad(np.asarray(pts), model.max_moves), _pad(np.asarray(bds), model.max_moves)
+    paths = JointPaths(pts, bds, np.asarray(dest))
+    if expected is None:
+        expected = evaluate_joint(model, paths)
+    actions = path_actions(paths, model.lattice.next_point, model.max_moves)
+    if band_policy == "optimal":  # its actions are the moves only
+        actions = np.where(actions >= 0, SMART_ACTIONS.move(actions), -1)
+    return JointPlan(model.scenario, band_policy, model.objective, start, paths.destinations,
+                     pts, bds, actions, expected, float(expected["cost"].sum()), info)
 
 
 def path_actions(paths: JointPaths, next_point: NDArray, max_moves: int) -> NDArray:

@@ -22,12 +22,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.optimum.joint_br import OtherPlans, corridor
-from multiuav.optimum.joint_model import JointModel
-from multiuav.sim.lattice import ActionCodec
+from multiuav.optimum.joint_model import SMART_ACTIONS, JointModel
 
 __all__ = ["PairResponse", "pair_response"]
 
-_SMART_ACTIONS = ActionCodec(2)  # the smart action layout: move + 6 · switch
 
 
 @dataclass(frozen=True)
@@ -82,7 +80,7 @@ class _Side:
         pts, bds = self.points[t]
         n_next = self.keys[t + 1].size
         nxt = model.lattice.next_point[pts]  # (S, 6)
-        move, sw = _SMART_ACTIONS.decode(_SMART_ACTIONS.all())
+        move, sw = SMART_ACTIONS.decode(SMART_ACTIONS.all())
         p2 = nxt[:, move]  # (S, 12)
         b2 = bds[:, None] ^ sw[None, :]
         key = p2 * 2 + b2

@@ -25,14 +25,7 @@ import time
 
 import numpy as np
 
-from multiuav.optimum.joint_model import (
-    JointModel,
-    JointPaths,
-    JointPlan,
-    coupling_terms,
-    evaluate_joint,
-    path_actions,
-)
+from multiuav.optimum.joint_model import JointModel, JointPlan, coupling_terms, make_plan
 from multiuav.sim.lattice import N_MOVES
 
 __all__ = ["reactive"]
@@ -101,12 +94,5 @@ def reactive(model: JointModel, start: np.ndarray, dest: np.ndarray) -> JointPla
         flying &= p != dest
         pts.append(p.copy())
         bds.append(b.copy())
-    while len(pts) < k_max + 1:
-        pts.append(p.copy())
-        bds.append(b.copy())
-    paths = JointPaths(np.array(pts).T, np.array(bds).T, dest)
-    expected = evaluate_joint(model, paths)
-    actions = path_actions(paths, nxt, k_max)
     info = {"method": "reactive", "seconds": time.perf_counter() - started}
-    return JointPlan(model.scenario, "smart", model.objective, start, dest, paths.points,
-                     paths.bands, actions, expected, float(expected["cost"].sum()), info)
+    return make_plan(model, "smart", start, dest, np.array(pts).T, np.array(bds).T, info)

@@ -113,7 +113,7 @@ def test_targets_of_one_uav_are_the_one_uav_learners():
     b = rng.integers(2, size=4000)
     rate = rng.exponential(2e6, size=4000)
     maps.update(b, p, rate, np.ones(4000, dtype=int), np.asarray(sim.threshold_bps))
-    cu = CUModel(problem, config, sc.reward, sc.network.n_cells)
+    cu = CUModel(problem, config, sc.reward, sim.links.serving_cell)
     cu.replan(maps)
     dyna = LearnedModel(problem, DynaConfig.from_file("dyna/tiny_smart").replace(
         prior_weight=config.prior_weight, optimism=config.optimism,
@@ -125,7 +125,7 @@ def test_targets_of_one_uav_are_the_one_uav_learners():
     q = rng.integers(problem.lattice.n_points, size=50)
     band = rng.integers(2, size=50)
     load = np.zeros((50, 2, sc.network.n_cells), dtype=np.int64)
-    np.testing.assert_allclose(cu.targets(np.asarray(sim.links.serving_cell), q, band, load),
+    np.testing.assert_allclose(cu.targets(q, band, load),
                                dyna.targets(q, band), rtol=1e-12)
 
 
@@ -139,18 +139,18 @@ def test_targets_charge_a_crowded_cell_its_share_level():
         maps.update(np.full(p.size, band), p, np.full(p.size, 2.5 * th[band]),
                     np.ones(p.size, dtype=int), th)
     cu = CUModel(sim.problem, CUConfig.from_file("cu/tiny_smart_n3").replace(prior_weight=0.0),
-                 sc.reward, sc.network.n_cells)
+                 sc.reward, sim.links.serving_cell)
     cu.replan(maps)
     serving = np.asarray(sim.links.serving_cell)
     point, band = np.array([40]), np.array([0])
-    free = cu.targets(serving, point, band, np.zeros((1, 2, sc.network.n_cells), dtype=int))
+    free = cu.targets(point, band, np.zeros((1, 2, sc.network.n_cells), dtype=int))
     crowded = np.zeros((1, 2, sc.network.n_cells), dtype=int)
     nxt = sim.lattice.next_point[40, 0]  # action 0: +x, keep sub-6
     crowded[0, 1, serving[0, nxt]] = 2  # two others there, on mmWave: a share of 3
-    got = cu.targets(serving, point, band, crowded)
+    got = cu.targets(point, band, crowded)
     w = sc.reward.rate
     assert got[0, 0] == pytest.approx(free[0, 0] - w * (1.2 - 0.4))
-    assert cu.share_of(serving, np.array([0]), np.array([nxt]), crowded)[0] == 3
+    assert cu.share_of(np.array([0]), np.array([nxt]), crowded)[0] == 3
 
 
 # ---------------------------------------------------------------- configs and runs

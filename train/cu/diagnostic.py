@@ -15,13 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from multiuav.envs.codec import ObservationCodec
-from multiuav.optimum.joint_model import (
-    JointModel,
-    JointPaths,
-    JointPlan,
-    evaluate_joint,
-    path_actions,
-)
+from multiuav.optimum.joint_model import JointModel, JointPlan, make_plan
 from train.cu.config import CUConfig
 from train.cu.loop import CU_FEATURES
 from train.cu.maps import SharedRadioMap
@@ -49,7 +43,7 @@ def load_rule(run_dir: str | Path, model: JointModel) -> CUModel:
     except (OSError, KeyError, ValueError) as exc:
         raise ValueError(f"{run_dir / 'radio_map_estimate.npz'}: not a CU map of this "
                          f"scenario and fleet ({exc})") from None
-    cu = CUModel(model.problem, config, sc.reward, sc.network.n_cells)
+    cu = CUModel(model.problem, config, sc.reward, model.links.serving_cell)
     cu.replan(maps)
     return cu
 
@@ -57,8 +51,7 @@ def load_rule(run_dir: str | Path, model: JointModel) -> CUModel:
 def rule_plan(model: JointModel, cu: CUModel, start: np.ndarray) -> JointPlan:
     """The joint paths of the rule from flat ``start`` (N,) to the problem's destination,
     evaluated exactly in ``model`` (deterministic: smart decisions on points and bands)."""
-    serving = np.asarray(model.links.serving_cell)
-    codec = ObservationCodec(model.scenario, CU_FEATURES, 0, serving, start.size)
+    codec = ObservationCodec(model.scenario, CU_FEATURES, 0, model.links.serving_cell, start.size)
     dest = int(model.problem.dest_point)
     p = start.astype(np.intp).copy()
     b = np.full(p.size, model.initial_band, dtype=np.intp)
@@ -68,18 +61,11 @@ def rule_plan(model: JointModel, cu: CUModel, start: np.ndarray) -> JointPlan:
         if not flying.any():
             break
         counts = codec.load_counts(p, b, flying)
-        move, switch = model.problem.actions.decode(cu.targets(serving, p, b, counts).argmax(1))
+        move, switch = model.problem.actions.decode(cu.targets(p, b, counts).argmax(1))
         p = np.where(flying, model.lattice.next_point[p, move], p)
         b = np.where(flying & switch, 1 - b, b)
         flying &= p != dest
         pts.append(p.copy())
         bds.append(b.copy())
-    while len(pts) < model.max_moves + 1:
-        pts.append(p.copy())
-        bds.append(b.copy())
-    paths = JointPaths(np.array(pts).T, np.array(bds).T, np.full(p.size, dest))
-    expected = evaluate_joint(model, paths)
-    return JointPlan(model.scenario, "smart", model.objective, start, paths.destinations,
-                     paths.points, paths.bands,
-                     path_actions(paths, model.lattice.next_point, model.max_moves), expected,
-                     float(expected["cost"].sum()), {"method": "cu rule"})
+    return make_plan(model, "smart", start, np.full(p.size, dest), np.array(pts).T,
+                     np.array(bds).T, {"method": "cu rule"})

@@ -103,7 +103,6 @@ def train_cu(config: CUConfig, runs_dir: str = "runs",  # noqa: C901 - the run l
 
     sim = Simulator(scenario, n_uavs, "smart", radio_map=env.sim.radio_map)
     problem = sim.problem
-    serving = np.asarray(sim.links.serving_cell)
     n_cells = int(scenario.network.n_cells)
     seeds_flights, seeds_fading = np.random.SeedSequence([tc.seed, 1]).spawn(2)
     flight_rng = np.random.default_rng(seeds_flights)
@@ -111,7 +110,7 @@ def train_cu(config: CUConfig, runs_dir: str = "runs",  # noqa: C901 - the run l
     sim.restart_episodes(state, np.arange(b), flight_rng)
     rng = np.random.default_rng([tc.seed, 2])
     maps = SharedRadioMap(scenario.area.shape, scenario.reward.rate_cost_cap, n_uavs)
-    cu = CUModel(problem, config, scenario.reward, n_cells)
+    cu = CUModel(problem, config, scenario.reward, sim.links.serving_cell)
     states = _States(config.state_buffer, n_cells)
     threshold = np.asarray(sim.threshold_bps, dtype=float)
     lattice = problem.lattice
@@ -140,7 +139,7 @@ def train_cu(config: CUConfig, runs_dir: str = "runs",  # noqa: C901 - the run l
         for k in range(n_updates):
             point, band, load = states.sample(rng, tc.batch_size)
             obs = th.as_tensor(encode_states(point, band, load))
-            targets = th.as_tensor(cu.targets(serving, point, band, load.astype(np.int64)),
+            targets = th.as_tensor(cu.targets(point, band, load.astype(np.int64)),
                                    dtype=th.float32)
             losses.append(model.fit_q_values(obs, targets, prepare=k == 0,
                                              advantage_weight=config.advantage_weight,
@@ -193,7 +192,8 @@ def train_cu(config: CUConfig, runs_dir: str = "runs",  # noqa: C901 - the run l
         flying = state.flying
         load = codec.load_counts(state.point, state.band, flying, b)
         if learning:
-            obs = codec.encode(state.pos, state.dest, state.band, None, state.t, flying, b)
+            obs = codec.encode(state.pos, state.dest, state.band, None, state.t, flying, b,
+                               load=load)
             chosen = greedy_obs(obs)
         else:
             chosen = cu.plan[state.band, state.point]

@@ -72,11 +72,8 @@ class SharedRadioMap:
         ``cost(...)`` gives the estimates with the prior."""
         if not 1 <= m <= self.levels:
             raise ValueError(f"share level must be in [1, {self.levels}], got {m!r}")
-        view = RadioMapEstimate.__new__(RadioMapEstimate)
-        view.shape, view.n_points, view.cost_cap = self.shape, self.n_points, self.cost_cap
-        view.count, view.cost_sum, view.fail_sum = (self.count, self.cost_sum[m - 1],
-                                                    self.fail_sum[m - 1])
-        return view
+        return RadioMapEstimate.of_arrays(self.shape, self.cost_cap, self.count,
+                                          self.cost_sum[m - 1], self.fail_sum[m - 1])
 
     def level_costs(self, prior_weight: float, optimism: float, block: int,
                     failures: bool = False) -> NDArray:

@@ -34,13 +34,13 @@ class CUModel:
         problem: the decision problem (a fixed destination).
         config: the run's settings (prior, continuation).
         reward: the scenario's reward config.
-        n_cells: C.
+        serving_cell: (2, P) the serving cell of each band and point (``LinkTables``).
 
     Attributes after :meth:`replan`: ``continuation`` (a :class:`LearnedModel` with the plan,
     ``plan_return``), ``level_cost`` (M, 2, P) the share-level rate costs.
     """
 
-    def __init__(self, problem: DecisionProblem, config: CUConfig, reward, n_cells: int
+    def __init__(self, problem: DecisionProblem, config: CUConfig, reward, serving_cell: NDArray
                  ) -> None:
         if problem.rule.name != "smart":
             raise ValueError(f"the CU learner learns the smart rule; got {problem.rule.name!r}")
@@ -50,7 +50,7 @@ class CUModel:
         self.problem, self.config, self.reward = problem, config, reward
         self.continuation = LearnedModel(problem, config, reward)
         self.n_actions = problem.actions.n
-        self.n_cells = int(n_cells)
+        self.serving = np.asarray(serving_cell)
         self.level_cost: NDArray | None = None
 
     def replan(self, maps: SharedRadioMap) -> None:
@@ -63,16 +63,14 @@ class CUModel:
     def plan(self) -> NDArray:
         return self.continuation.plan
 
-    def share_of(self, serving: NDArray, next_band: NDArray, next_point: NDArray,
-                 load: NDArray) -> NDArray:
+    def share_of(self, next_band: NDArray, next_point: NDArray, load: NDArray) -> NDArray:
         """(n,) 1 + the other UAVs the cell serving (next_band, next_point) serves (either
         band), from ``load`` (n, 2, C) counts."""
-        cell = serving[next_band, next_point]
+        cell = self.serving[next_band, next_point]
         rows = np.arange(len(cell))
         return 1 + load[rows, 0, cell] + load[rows, 1, cell]
 
-    def targets(self, serving: NDArray, point: NDArray, band: NDArray, load: NDArray
-                ) -> NDArray:
+    def targets(self, point: NDArray, band: NDArray, load: NDArray) -> NDArray:
         """(n, n_actions) model return of every action from each (point, band, load counts
         (n, 2, C))."""
         n, a = len(point), self.n_actions
@@ -81,7 +79,7 @@ class CUModel:
         nxt = self.problem.lattice.next_point[np.repeat(point, a), np.tile(move, n)]
         sw = np.tile(switch, n).astype(bool)
         b2 = np.where(sw, 1 - np.repeat(band, a), np.repeat(band, a))
-        share = self.share_of(serving, b2, nxt, np.repeat(load, a, axis=0))
+        share = self.share_of(b2, nxt, np.repeat(load, a, axis=0))
         level = np.minimum(share, self.level_cost.shape[0]) - 1
         rate_cost = self.level_cost[level, b2, nxt]
         model = self.continuation

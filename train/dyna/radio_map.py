@@ -41,6 +41,14 @@ class RadioMapEstimate:
         self.fail_sum += np.bincount(flat, weights=np.asarray(failure, dtype=float),
                                      minlength=size).reshape(2, -1)
 
+    @classmethod
+    def of_arrays(cls, shape: tuple[int, int, int], cost_cap: float, count: NDArray,
+                  cost_sum: NDArray, fail_sum: NDArray) -> RadioMapEstimate:
+        """A map on the given (2, P) arrays (shared, not copied)."""
+        out = cls(shape, cost_cap)
+        out.count, out.cost_sum, out.fail_sum = count, cost_sum, fail_sum
+        return out
+
     def _block_prior(self, total: NDArray, block: int, fallback: NDArray) -> NDArray:
         """(2, P): per band, the measured mean over the block × block × 1 horizontal block
         around each point (the band's overall mean where a block has no measurement)."""
