@@ -36,6 +36,7 @@ from eval.metrics import bootstrap_ci
 from eval.multi_reference import draw_episodes
 from eval.optimum import parse_overrides
 from eval.tasks import EVAL_SEED_BASE
+from multiuav.config import NetworkConfig
 from multiuav.evaluation import rollout
 from multiuav.fileio import atomic_write_text
 from multiuav.optimum import (
@@ -51,7 +52,7 @@ from multiuav.optimum.joint import JOINT_POLICIES
 
 __all__ = ["FLIGHT_SEED_BASE", "joint_report", "main"]
 
-COUPLINGS = ("network_band", "full_buffer")
+COUPLINGS = NetworkConfig.COUPLINGS
 #: First fading seed of the flights of each planned episode.
 FLIGHT_SEED_BASE = 3_000_000
 

@@ -61,6 +61,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import multiuav
+from multiuav.config import NetworkConfig
 from multiuav.optimum.joint_exact import (
     JointOptimum,
     alone_paths,
@@ -74,7 +75,7 @@ from multiuav.sim.problem import Lattice
 
 __all__ = ["env_step_costs", "gap_stats", "joint_gap", "main"]
 
-COUPLINGS = ("network_band", "full_buffer")
+COUPLINGS = NetworkConfig.COUPLINGS
 OBJECTIVES = ("failures", "reward")
 TOL = 1e-9
 

@@ -48,6 +48,7 @@ from eval.metrics import (
     summary_table,
 )
 from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
+from multiuav.config import NetworkConfig
 from multiuav.extras import missing_extra_message
 from multiuav.fileio import atomic_write_text, save_figure
 from multiuav.sim.band_rules import BLIND, OPTIMAL, PAPER_POLICIES, SMART, band_rule
@@ -59,7 +60,7 @@ FEATURE_SETS = {
     "base": ["position", "band", "destination", "offset"],
     "neighbours": ["position", "band", "destination", "offset", "rate", "neighbours"],
 }
-COUPLINGS = ("network_band", "full_buffer")
+COUPLINGS = NetworkConfig.COUPLINGS
 SCRIPTED = (BLIND, OPTIMAL, "sub6", "mmwave")
 
 

@@ -45,7 +45,7 @@ import multiuav
 from eval.metrics import bootstrap_ci, bootstrap_diff
 from eval.multi_reference import draw_episodes
 from eval.tasks import EVAL_SEED_BASE
-from multiuav.config import Scenario
+from multiuav.config import NetworkConfig, Scenario
 from multiuav.evaluation import rollout
 from multiuav.fileio import atomic_write_text, save_figure
 from multiuav.metrics import failure_pct
@@ -59,7 +59,7 @@ from multiuav.optimum import (
 
 __all__ = ["DEFAULT_EPISODES", "main", "study", "summary_markdown"]
 
-COUPLINGS = ("network_band", "full_buffer")
+COUPLINGS = NetworkConfig.COUPLINGS
 TABLE_HEADER = ("| scenario | coupling | N | method | learned % failures | coordinated % failures "
                 "| alone % failures | ratio | arrival |")
 #: Evaluation episodes per N (the coordinated plan costs minutes at N = 16).
