@@ -23,6 +23,7 @@ import multiuav
 from eval.metrics import optimality_gap
 from eval.optimum import EVAL_SEED_BASE, evaluate_optimum
 from multiuav.evaluation import rollout
+from multiuav.fileio import cli_errors
 from multiuav.metrics import failure_pct
 from multiuav.optimum import evaluate_table, policy_table, solve
 from multiuav.sim.band_rules import SMART
@@ -32,10 +33,13 @@ from train.policy import TrainedPolicy
 __all__ = ["against_optimum", "main"]
 
 
-def against_optimum(run_dir, episodes: int = 200, progress: bool = False) -> dict:
-    """One run's comparison (the keys the module docstring lists)."""
+def against_optimum(run_dir, episodes: int = 200, progress: bool = False,
+                    allow_unfinished: bool = False) -> dict:
+    """One run's comparison (the keys the module docstring lists). An unfinished run is
+    refused (:func:`train.rundir.check_finished`) unless ``allow_unfinished``; then the row's
+    ``unfinished`` says why."""
 
-    policy = TrainedPolicy.load(run_dir)
+    policy = TrainedPolicy.load(run_dir, allow_unfinished=allow_unfinished)
     config = policy.config
     if config.n_uavs != 1:
         raise ValueError(f"{run_dir}: the exact optimum is for one UAV, the run has "
@@ -55,6 +59,8 @@ def against_optimum(run_dir, episodes: int = 200, progress: bool = False) -> dic
            "learned_arrival": sum(r.arrived for r in learned) / len(learned),
            "optimum_arrival": sum(r.arrived for r in optimum) / len(optimum)}
     out["ratio"] = out["learned_failure_pct"] / max(out["optimum_failure_pct"], 1e-12)
+    if policy.unfinished:
+        out["unfinished"] = policy.unfinished
     gap = optimality_gap(learned, optimum)
     out["gap_failure_pct"] = {"value": gap.value, "low": gap.low, "high": gap.high}
     features = tuple(config.obs_features or ("position", "band"))
@@ -83,9 +89,12 @@ def _line(row: dict) -> str:
                  f"{row['learned_exact']['failure_pct']:.2f} % (arrival "
                  f"{row['learned_exact']['arrival']:.4f}) vs "
                  f"{row['optimum_exact']['failure_pct']:.2f} % -> {row['exact_ratio']:.2f}")
+    if row.get("unfinished"):
+        text += "  UNFINISHED RUN"
     return text + f"  [{row['run']}]"
 
 
+@cli_errors
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eval.against_optimum",
                                      description=__doc__.split("\n")[0])
@@ -93,12 +102,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=200,
                         help="evaluation episodes (seeds 2 000 000 + i), default 200")
     parser.add_argument("--json", action="store_true", help="one JSON object per line")
+    parser.add_argument("--allow-unfinished", action="store_true",
+                        help="score a run that has not finished (no manifest.json), saying so")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
     for run in args.runs:
         try:
-            row = against_optimum(Path(run), args.episodes)
+            row = against_optimum(Path(run), args.episodes,
+                                  allow_unfinished=args.allow_unfinished)
         except (ValueError, FileNotFoundError) as exc:
             print(f"error: {run}: {exc}", file=sys.stderr)
             return 2

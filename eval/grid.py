@@ -11,9 +11,17 @@ something that produced it changed. Results live in ``<cache_dir>/<key>/`` — `
 (written last: its presence means done; ``file_records`` in it gives each listed file's size and
 sha256) and the listed files — whichever backend computed them. A cached cell whose files are
 missing or do not match their records is recomputed with a warning that names the cell (cells
-cached before the records existed are checked for presence only). A worker holds a lock
-(:class:`multiuav.fileio.FileLock`) on ``<work_dir>/<key>.lock`` while it computes, so two drivers
-sharing a cache never compute one cell in one folder at once.
+cached before the records existed are checked for presence only); so is a ``result.json``
+that does not fit the schema of :func:`record_problem`.
+
+Grids may share a cache. The driver holds a lock (:class:`multiuav.fileio.FileLock`) on
+``<cache_dir>/<key>.lock`` from the moment it takes a cell until the cell is stored (or has
+failed), so two drivers never compute one cell at once: a cell that another process holds is
+set aside, with a message, while the driver goes on with the others, and once that process lets
+go it is taken from the cache (or computed, if the other process failed on it). A cell held for
+longer than ``wait_s`` (default :data:`WAIT_S`, or ``MULTIUAV_GRID_WAIT_S`` seconds) fails with
+a message that names the holder. A worker also holds a lock on ``<work_dir>/<key>.lock`` while it
+computes (a Ray node's scratch folder).
 
 * ``serial``: in this process, one after the other;
 * ``local`` (default): a pool of ``workers`` spawned processes on this machine;
@@ -24,7 +32,9 @@ sharing a cache never compute one cell in one folder at once.
   ``spec["state_dir"]``-style folders of its own; those stay on the node that computed them.)
 
 A cell that raises (or whose worker dies) is retried ``retries`` times (default once) and then
-reported as failed in the returned list and in the summary — never dropped. The progress bar shows
+reported as failed in the returned list and in the summary — never dropped. A cell that fails
+with a file-system error of :data:`FS_ERRNOS` (read-only, no space) is not retried: the driver
+raises that ``OSError``, so the command stops with ``error: <path>: <what>``. The progress bar shows
 done / running / failed / cached. Results do not depend on the backend, the number of workers or
 the order cells finish in: every cell is seeded by its spec alone.
 """
@@ -32,6 +42,7 @@ the order cells finish in: every cell is seeded by its spec alone.
 from __future__ import annotations
 
 import argparse
+import errno
 import hashlib
 import importlib
 import json
@@ -49,9 +60,11 @@ from typing import Any
 import multiuav
 from multiuav.fileio import (
     FileLock,
+    LockedError,
     atomic_write_bytes,
     atomic_write_text,
     check_files,
+    cli_errors,
     remove_stale_temps,
 )
 from multiuav.sim.band_rules import BLIND, OPTIMAL
@@ -64,8 +77,17 @@ __all__ = [
     "GridFailed",
     "cell_key",
     "load_cell",
+    "record_problem",
     "run_grid",
 ]
+
+#: File-system errors that stop a grid at once (retrying cannot help): read-only, no space,
+#: over quota, no permission. The driver raises them as the worker saw them.
+FS_ERRNOS = frozenset({errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM})
+#: Seconds a driver waits for a cell that another process holds (``MULTIUAV_GRID_WAIT_S``).
+WAIT_S = 6 * 3600.0
+#: Seconds between two looks at a held cell.
+POLL_S = 0.5
 
 #: Bumped whenever code changes what a cell computes. 2: ``optimal`` is the failure-aware oracle
 #: (its cached trainings and scripted cells of format 1 were of the max-rate rule), numeric infos.
@@ -134,26 +156,66 @@ class GridFailed(RuntimeError):
 # --------------------------------------------------------------------------- the cache
 
 
+_WARNED: set[tuple[str, str]] = set()  # (cell folder, problem) already reported
+
+
+def record_problem(result, cell: Cell) -> str | None:
+    """What is wrong with the shape of a cell's ``result.json`` (None: it fits the schema): a
+    JSON object whose ``key`` and ``fn`` are the cell's, ``files`` a list of distinct file
+    names and ``file_records`` (when present: cells cached before the records existed have
+    none) one ``{"size": int, "sha256": hex}`` record for each of them, no more, no less."""
+    if not isinstance(result, dict):
+        return f"result.json holds a {type(result).__name__}, not an object"
+    if result.get("key", cell.key) != cell.key or result.get("fn", cell.fn) != cell.fn:
+        return "result.json belongs to another cell (key or fn differ)"
+    files = result.get("files")
+    if not isinstance(files, list) or not all(isinstance(f, str) and f and "/" not in f
+                                              and f not in (".", "..") for f in files):
+        return f"its files entry must be a list of file names, got {files!r}"
+    if len(set(files)) != len(files):
+        return f"its files entry names a file twice: {files!r}"
+    records = result.get("file_records")
+    if records is None:
+        return None
+    if not isinstance(records, dict):
+        return f"its file_records must be a mapping, got {type(records).__name__}"
+    if set(records) != set(files):
+        return (f"its files {sorted(files)} and file_records {sorted(records)} name different "
+                "files")
+    for name, record in records.items():
+        if not (isinstance(record, dict) and isinstance(record.get("size"), int)
+                and isinstance(record.get("sha256"), str) and len(record["sha256"]) == 64):
+            return f"its record of {name} is not {{size, sha256}}: {record!r}"
+    return None
+
+
 def load_cell(cache_dir: str | os.PathLike, cell: Cell) -> dict | None:
-    """The cached result of ``cell`` or None; a corrupt cell folder is reported and ignored."""
+    """The cached result of ``cell`` or None; a corrupt cell folder (a ``result.json`` that
+    does not fit :func:`record_problem`'s schema, or files that do not match their records) is
+    reported, once per process, and ignored (so the cell is recomputed)."""
     directory = Path(cache_dir) / cell.key
     path = directory / RESULT_FILE
     if not path.is_file():
         return None
     try:
         result = json.loads(path.read_text())
+        problem = record_problem(result, cell)
+        if problem is not None:
+            raise ValueError(problem)
         records = result.get("file_records")
         if records is None:  # cached before the records existed
             records = {}
-            missing = [f for f in result.get("files", []) if not (directory / f).is_file()]
+            missing = [f for f in result["files"] if not (directory / f).is_file()]
             if missing:
                 raise ValueError(f"missing files {missing}")
         problems = check_files(directory, records)
         if problems:
             raise ValueError("; ".join(problems))
-    except (OSError, ValueError, TypeError, AttributeError) as exc:
-        print(f"warning: cache cell {cell.label or cell.key} ({directory}) is corrupt ({exc}); "
-              "recomputing it", file=sys.stderr)
+    except (OSError, ValueError) as exc:
+        if (str(directory), str(exc)) not in _WARNED:
+            _WARNED.add((str(directory), str(exc)))
+            print(f"warning: cache cell {cell.label or cell.key} ({directory}) is corrupt "
+                  f"({exc}); recomputing it", file=sys.stderr)
         return None
     return result
 
@@ -204,8 +266,11 @@ def execute_cell(fn: str, spec: dict, work_dir: str) -> dict:
     except BaseException as exc:  # reported to the driver, never swallowed
         if isinstance(exc, KeyboardInterrupt):
             raise
-        return {"ok": False, "result": None, "files": {}, "error": traceback.format_exc(),
-                "wall_s": time.perf_counter() - started}
+        out = {"ok": False, "result": None, "files": {}, "error": traceback.format_exc(),
+               "wall_s": time.perf_counter() - started}
+        if isinstance(exc, OSError) and exc.errno in FS_ERRNOS:
+            out["os_error"] = [exc.errno, exc.strerror, exc.filename]
+        return out
     finally:
         if lock is not None:
             lock.release()
@@ -309,6 +374,14 @@ class _Progress:
         self.counts["running"] += 1
         self._show()
 
+    def taken(self, i: int) -> None:
+        """Cell ``i`` came from the cache after all (another process computed it)."""
+        self.left.discard(i)
+        self.counts["cached"] += 1
+        if self.bar is not None:
+            self.bar.update(1)
+        self._show()
+
     def retry(self, i: int) -> None:
         self.started_at.pop(i, None)
         self.counts["running"] -= 1
@@ -336,6 +409,70 @@ class _Progress:
             self.bar.close()
 
 
+class _Claims:
+    """The cells still to compute and the driver's locks on them (``<cache>/<key>.lock``).
+
+    :meth:`next` gives the next cell this driver may compute (its lock now held), or None when
+    every cell left is held by another process. A cell found in the cache once its lock is
+    held (another driver stored it meanwhile) goes to ``on_cached``; one held by another process
+    for longer than ``wait_s`` to ``on_timeout``."""
+
+    def __init__(self, cache: Path, cells, todo, wait_s: float, on_cached, on_timeout,
+                 say) -> None:
+        self.cache, self.cells, self.wait_s = cache, cells, wait_s
+        self.queue = list(todo)
+        self.locks: dict[int, FileLock] = {}
+        self.waiting_since: dict[int, float] = {}
+        self.on_cached, self.on_timeout, self.say = on_cached, on_timeout, say
+
+    def __bool__(self) -> bool:
+        return bool(self.queue)
+
+    def next(self) -> int | None:
+        for i in list(self.queue):
+            if i in self.locks:  # a retry: this driver holds the cell already
+                self.queue.remove(i)
+                return i
+            cell = self.cells[i]
+            lock = FileLock(self.cache / f"{cell.key}.lock",
+                            f"grid cell {cell.label or cell.key}")
+            try:
+                lock.acquire()
+            except LockedError as exc:
+                now = time.monotonic()
+                since = self.waiting_since.setdefault(i, now)
+                if since == now:
+                    self.say(f"grid: {exc}; computing the other cells meanwhile, then waiting "
+                             f"for it (up to {self.wait_s:g} s)")
+                elif now - since > self.wait_s:
+                    self.queue.remove(i)
+                    self.on_timeout(i, f"waited {self.wait_s:g} s for another process to "
+                                       f"finish the cell: {exc}")
+                continue
+            self.queue.remove(i)
+            cached = load_cell(self.cache, cell)  # stored by another driver meanwhile?
+            if cached is not None:
+                lock.release()
+                self.on_cached(i, cached)
+                continue
+            self.locks[i] = lock
+            return i
+        return None
+
+    def again(self, i: int) -> None:
+        """Queue cell ``i`` (its lock kept) for another attempt, first."""
+        self.queue.insert(0, i)
+
+    def release(self, i: int) -> None:
+        lock = self.locks.pop(i, None)
+        if lock is not None:
+            lock.release()
+
+    def release_all(self) -> None:
+        for i in list(self.locks):
+            self.release(i)
+
+
 def add_grid_arguments(parser, workers_default: int | None = None) -> None:
     """The options every grid driver shares: ``--backend``, ``--workers``, ``--address``,
     ``--no-progress`` (with their help texts)."""
@@ -357,13 +494,23 @@ def run_grid(  # noqa: C901 - the driver loop: cache, submit, retry, collect in 
         cells: Sequence[Cell], cache_dir: str | os.PathLike, backend: str = "local",
         workers: int | None = None, address: str | None = None, retries: int = 1,
         progress: bool = True, desc: str = "grid", work_dir: str | os.PathLike | None = None,
+        wait_s: float | None = None,
 ) -> list[CellResult]:
     """Run every cell not yet in ``cache_dir``; return one :class:`CellResult` per cell, in order.
 
     ``work_dir``: where workers compute (default ``<cache_dir>/work``; a Ray worker on another
     node uses the same path on its own disk). Failed cells come back with ``status="failed"`` and
-    the traceback of their last attempt.
+    the traceback of their last attempt. ``wait_s``: how long a cell that another process holds
+    is waited for (default ``MULTIUAV_GRID_WAIT_S`` or :data:`WAIT_S`).
     """
+    if wait_s is None:
+        try:
+            wait_s = float(os.environ.get("MULTIUAV_GRID_WAIT_S", WAIT_S))
+        except ValueError:
+            raise ValueError("MULTIUAV_GRID_WAIT_S must be a number of seconds, got "
+                             f"{os.environ['MULTIUAV_GRID_WAIT_S']!r}") from None
+    if not wait_s >= 0:
+        raise ValueError(f"wait_s must be >= 0 seconds, got {wait_s!r}")
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
@@ -402,18 +549,38 @@ def run_grid(  # noqa: C901 - the driver loop: cache, submit, retry, collect in 
         attempts[i] += 1
         cell = cells[i]
         if out["ok"]:
-            directory = _store(cache, cell, out)
+            try:
+                directory = _store(cache, cell, out)
+            finally:
+                claims.release(i)
             results[i] = CellResult(cell, "done", load_cell(cache, cell), None, attempts[i],
                                     out["wall_s"], directory)
             bar.finished(i, "done", out["wall_s"])
             return False
+        if out.get("os_error"):  # the disk, not the cell: no retry, the driver stops
+            claims.release(i)
+            raise OSError(*out["os_error"])
         if attempts[i] <= retries:
             print(f"\ngrid: {cell.label or cell.key} failed (attempt {attempts[i]}), retrying:\n"
                   f"{out['error'].strip().splitlines()[-1]}", file=sys.stderr)
+            claims.again(i)
             return True
+        claims.release(i)
         results[i] = CellResult(cell, "failed", None, out["error"], attempts[i], out["wall_s"])
         bar.finished(i, "failed", out["wall_s"])
         return False
+
+    def taken_from_cache(i: int, cached: dict) -> None:
+        results[i] = CellResult(cells[i], "cached", cached, directory=cache / cells[i].key)
+        bar.taken(i)
+
+    def timed_out(i: int, error: str) -> None:
+        results[i] = CellResult(cells[i], "failed", None, error, attempts[i], 0.0)
+        bar.started(i)
+        bar.finished(i, "failed", 0.0)
+
+    claims = _Claims(cache, cells, todo, wait_s, taken_from_cache, timed_out,
+                     lambda text: print(f"\n{text}", file=sys.stderr, flush=True))
 
     def scratch(i: int) -> str:
         # Stable per cell: a retry or a later run continues from what a killed attempt left
@@ -422,12 +589,13 @@ def run_grid(  # noqa: C901 - the driver loop: cache, submit, retry, collect in 
 
     try:
         if todo and (backend == "serial" or (backend == "local" and workers == 1)):
-            _run_serial(cells, todo, settle, scratch, bar)
+            _run_serial(cells, claims, settle, scratch, bar)
         elif todo and backend == "local":
-            _run_local(cells, todo, settle, scratch, bar, workers)
+            _run_local(cells, claims, settle, scratch, bar, workers)
         elif todo:
-            _run_ray(cells, todo, settle, scratch, bar, workers, address)
+            _run_ray(cells, claims, settle, scratch, bar, workers, address)
     finally:
+        claims.release_all()
         bar.close()
     failed = [r for r in results if r is not None and r.status == "failed"]
     if failed:
@@ -438,8 +606,13 @@ def run_grid(  # noqa: C901 - the driver loop: cache, submit, retry, collect in 
     return [r for r in results if r is not None]
 
 
-def _run_serial(cells, todo, settle, scratch, bar) -> None:
-    for i in todo:
+def _run_serial(cells, claims, settle, scratch, bar) -> None:
+    while claims:
+        i = claims.next()
+        if i is None:  # every cell left is held by another process
+            time.sleep(POLL_S)
+            bar.tick()
+            continue
         again = True
         while again:
             bar.started(i)
@@ -447,31 +620,38 @@ def _run_serial(cells, todo, settle, scratch, bar) -> None:
             again = settle(i, out)
             if again:
                 bar.retry(i)
+                claims.queue.remove(i)  # retried here at once, not through the queue
 
 
-def _run_local(cells, todo, settle, scratch, bar, workers) -> None:
+def _run_local(cells, claims, settle, scratch, bar, workers) -> None:
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
     context = multiprocessing.get_context("spawn")  # no fork of a process holding threads
-    queue = list(todo)
-    while queue:
+    while claims:
         # At most `workers` cells in flight, so "running" on the bar means running.
-        with ProcessPoolExecutor(max_workers=min(workers, len(queue)), mp_context=context,
+        with ProcessPoolExecutor(max_workers=min(workers, len(claims.queue)), mp_context=context,
                                  initializer=_die_with_parent) as pool:
             futures: dict = {}
             broken = False
 
             def submit(pool=pool, futures=futures) -> None:
-                while queue and len(futures) < workers:
-                    i = queue.pop(0)
+                while claims and len(futures) < workers:
+                    i = claims.next()
+                    if i is None:
+                        return
                     futures[pool.submit(execute_cell, cells[i].fn, cells[i].spec,
                                         scratch(i))] = i
                     bar.started(i)
 
             submit()
-            while futures:
+            while futures or (claims and not broken):
+                if not futures:  # only cells that another process holds are left
+                    time.sleep(POLL_S)
+                    bar.tick()
+                    submit()
+                    continue
                 finished, _ = wait(futures, timeout=1.0, return_when=FIRST_COMPLETED)
                 bar.tick()
                 for future in finished:
@@ -485,12 +665,11 @@ def _run_local(cells, todo, settle, scratch, bar, workers) -> None:
                                         "out of memory or crashed)"}
                     if settle(i, out):
                         bar.retry(i)
-                        queue.insert(0, i)
                 if not broken:  # a broken pool takes nothing more: a new one is started
                     submit()
 
 
-def _run_ray(cells, todo, settle, scratch, bar, workers, address) -> None:
+def _run_ray(cells, claims, settle, scratch, bar, workers, address) -> None:
     try:
         import ray
     except ImportError:
@@ -507,17 +686,23 @@ def _run_ray(cells, todo, settle, scratch, bar, workers, address) -> None:
     try:
         remote = ray.remote(num_cpus=1, max_retries=0)(execute_cell)
         slots = max(1, int(ray.cluster_resources().get("CPU", workers)))
-        queue = list(todo)
         refs: dict = {}
 
         def submit() -> None:  # at most one cell per cluster CPU in flight
-            while queue and len(refs) < slots:
-                i = queue.pop(0)
+            while claims and len(refs) < slots:
+                i = claims.next()
+                if i is None:
+                    return
                 refs[remote.remote(cells[i].fn, cells[i].spec, scratch(i))] = i
                 bar.started(i)
 
         submit()
-        while refs:
+        while refs or claims:
+            if not refs:  # only cells that another process holds are left
+                time.sleep(POLL_S)
+                bar.tick()
+                submit()
+                continue
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=1.0)
             bar.tick()
             for ref in ready:
@@ -529,7 +714,6 @@ def _run_ray(cells, todo, settle, scratch, bar, workers, address) -> None:
                            "error": f"Ray task failed: {type(exc).__name__}: {exc}"}
                 if settle(i, out):
                     bar.retry(i)
-                    queue.insert(0, i)
             submit()
     finally:
         if started_here:
@@ -549,6 +733,7 @@ def noop_cell(spec: dict, out_dir: Path) -> dict:
     return {"files": [], "value": spec.get("i")}
 
 
+@cli_errors
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m eval.grid",

@@ -38,7 +38,7 @@ from eval.optimum import parse_overrides
 from eval.tasks import EVAL_SEED_BASE
 from multiuav.config import NetworkConfig
 from multiuav.evaluation import rollout
-from multiuav.fileio import atomic_write_text
+from multiuav.fileio import atomic_write_text, cli_errors
 from multiuav.optimum import (
     JOINT_FEATURES,
     OBJECTIVES,
@@ -135,6 +135,7 @@ def joint_report(scenario: str = "paper-multi", n_uavs: int = 4, seeds: Sequence
     return out
 
 
+@cli_errors
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m eval.joint", description=__doc__.split("\n")[0],

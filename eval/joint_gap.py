@@ -62,6 +62,7 @@ from numpy.typing import NDArray
 
 import multiuav
 from multiuav.config import NetworkConfig
+from multiuav.fileio import cli_errors
 from multiuav.optimum.joint_exact import (
     JointOptimum,
     alone_paths,
@@ -241,6 +242,7 @@ def _print(report: dict) -> None:
         print(f"  env check {row}")
 
 
+@cli_errors
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eval.joint_gap", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -47,7 +47,7 @@ from eval.multi_reference import draw_episodes
 from eval.tasks import EVAL_SEED_BASE
 from multiuav.config import NetworkConfig, Scenario
 from multiuav.evaluation import rollout
-from multiuav.fileio import atomic_write_text, save_figure
+from multiuav.fileio import atomic_write_text, cli_errors, save_figure
 from multiuav.metrics import failure_pct
 from multiuav.optimum import (
     JointModel,
@@ -96,24 +96,26 @@ def _is_run(d: Path) -> bool:
     return (d / "config.json").is_file() and (d / "model.zip").is_file()
 
 
-def _unfinished(d: Path) -> bool:
-    """A CU run writes its map last: without it the run is still training (or was killed)."""
-    return (d / "cu.json").is_file() and not (d / "radio_map_estimate.npz").is_file()
+def _runs(paths: Sequence[str], log=print, allow_unfinished: bool = False) -> list[Path]:
+    """The run folders named (or inside the folders named). An unfinished one named itself is
+    an error unless ``allow_unfinished``; one found inside a folder is left out, with a line."""
+    from train.rundir import check_finished, run_problem
 
-
-def _runs(paths: Sequence[str], log=print) -> list[Path]:
     found = []
     for p in map(Path, paths):
         if _is_run(p):
-            if _unfinished(p):
-                raise ValueError(f"{p}: the run has not finished (no radio_map_estimate.npz)")
+            check_finished(p, allow_unfinished)
             found.append(p)
         elif p.is_dir():
             for d in sorted(d for d in p.iterdir() if _is_run(d)):
-                if _unfinished(d):
-                    log(f"{d}: not finished (no radio_map_estimate.npz), left out")
-                else:
+                problem = run_problem(d)
+                if problem is None:
                     found.append(d)
+                elif allow_unfinished:
+                    log(f"warning: {d}: scored UNFINISHED: {problem}")
+                    found.append(d)
+                else:
+                    log(f"{d}: {problem}; left out")
         else:
             raise ValueError(f"{p}: no run directory (config.json + model.zip) or folder of "
                              "them")
@@ -129,14 +131,15 @@ def _fly_run(run: Path, coupling: str, seeds: Sequence[int]) -> dict:
     kwargs = env_kwargs(tc)
     network = {**kwargs.get("network", {}), "coupling": coupling}
     kwargs = {**kwargs, "network": network}
-    policy = TrainedPolicy.load(run)
+    policy = TrainedPolicy.load(run, allow_unfinished=True)  # _runs decided
     records, _ = rollout(policy, lambda: multiuav.parallel_env(**kwargs), seeds, run.name)
     per = {}
     for r in records:
         f, s, a = per.get(r.episode_seed, (0.0, 0.0, 0.0))
         per[r.episode_seed] = (f + r.failures, s + r.steps, a + float(r.arrived))
     n = tc.n_uavs
-    return {"method": _label(run), "run": str(run),
+    label = _label(run) + (" UNFINISHED" if policy.unfinished else "")
+    return {"method": label, "run": str(run),
             "per_episode": [(per[s][0], per[s][1]) for s in seeds],
             "arrival": float(sum(per[s][2] for s in seeds) / (n * len(seeds)))}
 
@@ -183,11 +186,14 @@ def _label(run: Path, cu_name: str = "cu") -> str:
 def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
           episodes: dict[int, int] | None = None, runs: Sequence[str] = (),
           couplings: Sequence[str] = COUPLINGS, threshold: str = "T3", n_boot: int = 2000,
-          cache_dir=None, progress: bool = True, log=print) -> dict:
+          cache_dir=None, progress: bool = True, log=print,
+          allow_unfinished: bool = False) -> dict:
     """Every number of the module docstring as a dict (``rows``: one per coupling, N and
-    method; ``values``: the value of coordination and of band switching per coupling and N)."""
+    method; ``values``: the value of coordination and of band switching per coupling and N).
+    Unfinished runs: see :func:`_runs`; with ``allow_unfinished`` their method says
+    UNFINISHED."""
     episodes = {**DEFAULT_EPISODES, **(episodes or {})}
-    run_dirs = _runs(runs, log)
+    run_dirs = _runs(runs, log, allow_unfinished)
     rows, values = [], []
     for coupling in couplings:
         for n in n_values:
@@ -354,6 +360,7 @@ def learning_curves(result: dict, path: Path) -> bool:
     return True
 
 
+@cli_errors
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eval.multi_joint",
                                      description=__doc__.split("\n")[0])
@@ -370,6 +377,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--cache-dir", default=None)
     parser.add_argument("--n-boot", type=int, default=2000)
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--allow-unfinished", action="store_true",
+                        help="fly runs that have not finished too (their rows say UNFINISHED)")
     args = parser.parse_args(argv)
     if any(n < 1 for n in args.n):
         parser.error("--n values must be >= 1")
@@ -381,7 +390,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         result = study(args.scenario, args.n, episodes, args.runs, args.coupling,
                        args.threshold, args.n_boot, args.cache_dir, not args.no_progress,
-                       log=lambda s: print(s, file=sys.stderr, flush=True))
+                       log=lambda s: print(s, file=sys.stderr, flush=True),
+                       allow_unfinished=args.allow_unfinished)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -32,7 +32,7 @@ import numpy as np
 import multiuav
 from eval.optimum import parse_overrides, summarise_optimum
 from eval.tasks import EVAL_SEED_BASE
-from multiuav.fileio import atomic_write_text
+from multiuav.fileio import atomic_write_text, cli_errors
 from multiuav.metrics import failure_pct
 from multiuav.optimum import OBJECTIVES
 from multiuav.optimum.costs import DEFAULT_NODES
@@ -82,6 +82,7 @@ def reference_summary(reference, n_boot: int = 1000) -> dict:
     return out
 
 
+@cli_errors
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m eval.multi_reference",

@@ -28,6 +28,7 @@ import numpy as np
 import multiuav
 from eval.metrics import bootstrap_ci
 from multiuav.evaluation import rollout
+from multiuav.fileio import cli_errors
 from multiuav.optimum import OBJECTIVES, OPTIMUM_FEATURES, OPTIMUM_POLICIES, OptimumPolicy, solve
 from multiuav.optimum.costs import DEFAULT_NODES
 from multiuav.sim.band_rules import SMART, check_plannable
@@ -105,6 +106,7 @@ def parse_overrides(parser: argparse.ArgumentParser, text: str) -> dict:
     return overrides
 
 
+@cli_errors
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m eval.optimum",

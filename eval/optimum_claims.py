@@ -23,6 +23,7 @@ from eval.metrics import bootstrap_contrast, bootstrap_diff
 from eval.optimum import evaluate_optimum
 from eval.tasks import EVAL_SEED_BASE
 from multiuav.evaluation import rollout
+from multiuav.fileio import cli_errors
 from multiuav.sim.band_rules import BLIND, OPTIMAL, PAPER_POLICIES, SMART
 from train.envs import make_env_fn
 from train.policy import TrainedPolicy
@@ -42,27 +43,35 @@ def claims_at_optimum(scenario: str = "paper", episodes: int = 200) -> dict:
     return claims_of(recs)
 
 
-def claims_of_runs(runs_dir, episodes: int = 200, prefix: str = "dyna_paper_") -> dict:
+def claims_of_runs(runs_dir, episodes: int = 200, prefix: str = "dyna_paper_",
+                   allow_unfinished: bool = False) -> dict:
     """The same differences for the trained runs ``runs_dir/<prefix><policy>_<threshold>``
-    (each one UAV, its final greedy network), flown on the evaluation seeds."""
+    (each one UAV, its final greedy network), flown on the evaluation seeds. Unfinished runs
+    are refused unless ``allow_unfinished`` (then the output's ``unfinished`` lists them)."""
     from pathlib import Path
 
 
     seeds = range(EVAL_SEED_BASE, EVAL_SEED_BASE + episodes)
     recs = {}
+    unfinished = []
     for policy in POLICIES:
         for threshold in THRESHOLDS:
             run = Path(runs_dir) / f"{prefix}{policy}_{threshold}"
             if not (run / "model.zip").is_file():
                 raise ValueError(f"no trained run {str(run)!r} (needs model.zip)")
-            learned = TrainedPolicy.load(run)
+            learned = TrainedPolicy.load(run, allow_unfinished=allow_unfinished)
+            if learned.unfinished:
+                unfinished.append(learned.unfinished)
             if (learned.config.band_policy, learned.config.threshold) != (policy, threshold):
                 raise ValueError(f"{run}: trained {learned.config.band_policy} at "
                                  f"{learned.config.threshold}, expected {policy} at {threshold}")
             recs[policy, threshold], _ = rollout(learned, make_env_fn(learned.config), seeds,
                                                  policy_name=policy)
             print(f"{policy} {threshold} flown", file=sys.stderr, flush=True)
-    return claims_of(recs)
+    out = claims_of(recs)
+    if unfinished:
+        out["unfinished"] = unfinished
+    return out
 
 
 def claims_of(recs: dict) -> dict:
@@ -90,6 +99,7 @@ def claims_of(recs: dict) -> dict:
     return out
 
 
+@cli_errors
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eval.optimum_claims",
                                      description=__doc__.split("\n\n")[0])
@@ -100,11 +110,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="judge the learned runs in this folder instead of the optima")
     parser.add_argument("--prefix", default="dyna_paper_",
                         help="run folder names are <prefix><policy>_<threshold> (with --runs)")
+    parser.add_argument("--allow-unfinished", action="store_true",
+                        help="with --runs: score runs that have not finished, saying so")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
     try:
-        out = (claims_of_runs(args.runs, args.episodes, args.prefix) if args.runs else
+        out = (claims_of_runs(args.runs, args.episodes, args.prefix, args.allow_unfinished)
+               if args.runs else
                claims_at_optimum(args.scenario, args.episodes))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -52,7 +52,7 @@ from eval.metrics import (
 from eval.tasks import EVAL_SEED_BASE, run_cells, run_manifest, write_csv
 from multiuav.config import PAPER_THRESHOLDS
 from multiuav.extras import missing_extra_message
-from multiuav.fileio import atomic_write_text, save_figure
+from multiuav.fileio import atomic_write_text, cli_errors, save_figure
 from multiuav.physics.scene import scene_of
 from multiuav.scenarios import get_scenario
 from multiuav.sim.band_rules import BLIND, OPTIMAL, PAPER_POLICIES, SMART
@@ -446,6 +446,7 @@ def profiles_help() -> str:
                                    else "") if line else line for line in lines)
 
 
+@cli_errors
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m eval.reproduce",

@@ -104,10 +104,16 @@ def _records(episodes, steps, scenario, method: str, eval_name: str, trained_n_u
 
 
 def collect(results, name: str) -> list[dict]:
-    """The rows of file ``name`` (``episodes.csv``, ``steps.csv``) of every successful cell."""
+    """The rows of file ``name`` (``episodes.csv``, ``steps.csv``) of every successful cell;
+    every cell function of this module writes both, so a cell whose record lists no ``name``
+    is an error (a hand-edited ``result.json``), never a cell silently left out."""
     rows = []
     for r in results:
-        if r.ok and name in r.result.get("files", []):
+        if r.ok:
+            if name not in r.result.get("files", []):
+                raise ValueError(f"grid cell {r.cell.label or r.cell.key}: its result.json in "
+                                 f"{r.directory} lists no {name}; remove that folder to "
+                                 "recompute the cell")
             try:
                 rows += read_csv(r.directory / name)
             except (OSError, ValueError, TypeError, csv.Error) as exc:

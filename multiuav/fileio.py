@@ -11,27 +11,45 @@
 * :class:`FileLock`: an exclusive lock on a lock file (``fcntl.flock``) that names its holder's
   pid. The kernel releases it when the holder dies, however it dies, so a lock of a dead process
   never blocks anyone (a stale lock is simply taken over). POSIX only; elsewhere it locks nothing.
+  :meth:`FileLock.wait` polls for a held lock up to a timeout.
+* :func:`save_npz` / :func:`load_npz`: the ``.npz`` caches (radio maps, optima, joint plans) with
+  a JSON ``meta`` entry that holds the sha256 of every array's content; a file whose arrays do
+  not match their digests (a hand edit, disk trouble) is refused with a ValueError, so the cache
+  rebuilds it instead of using it.
+* :func:`cli_errors`: what every command line tool does with a file-system error (read-only,
+  no space, permission): ``error: <path>: <what>`` on stderr and exit status 2.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import json
 import os
 import re
+import sys
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 
 __all__ = [
     "FileLock",
     "LockedError",
+    "array_digest",
     "atomic_write",
     "atomic_write_bytes",
     "atomic_write_text",
     "check_files",
+    "cli_errors",
+    "describe_os_error",
     "file_mode",
     "file_record",
+    "load_npz",
+    "named_os_error",
     "remove_stale_temps",
     "save_figure",
+    "save_npz",
 ]
 
 _TEMP = re.compile(r"\.tmp-(\d+)-[^/]*$")
@@ -54,12 +72,59 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], object]) -> Non
     os.close(fd)
     try:
         os.chmod(tmp, file_mode())
-        write(tmp)
+        with named_os_error(path):
+            write(tmp)
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     finally:
         Path(tmp).unlink(missing_ok=True)
+
+
+class named_os_error:
+    """``with named_os_error(path):`` an OSError raised without a file name inside (a library
+    writing to a file object: SB3's ``save_to_pkl``, ``np.savez``) is raised again naming
+    ``path``, so the error says which file could not be written."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = str(path)
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind, exc, tb) -> bool:
+        if isinstance(exc, OSError) and exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror or str(exc), self.path) from exc
+        return False
+
+
+def describe_os_error(exc: OSError) -> str:
+    """``<path>: <what>`` for a file-system error (the file name, then the system's message)."""
+    what = exc.strerror or str(exc)
+    if exc.filename is None:
+        return f"{what} (the file is not known)"
+    where = str(exc.filename)
+    if exc.filename2 is not None:
+        where += f" -> {exc.filename2}"
+    return f"{where}: {what}"
+
+
+def cli_errors(main: Callable[..., int]) -> Callable[..., int]:
+    """Decorate a command line tool's ``main``: a file-system error (``OSError``: read-only
+    folder, no space left, no permission, a missing input file) is printed as
+    ``error: <path>: <what>`` and the tool returns 2, instead of a traceback."""
+
+    @functools.wraps(main)
+    def wrapped(*args, **kwargs) -> int:
+        try:
+            return main(*args, **kwargs)
+        except OSError as exc:
+            if isinstance(exc, BrokenPipeError | ConnectionError):
+                raise
+            print(f"error: {describe_os_error(exc)}", file=sys.stderr)
+            return 2
+
+    return wrapped
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
@@ -188,6 +253,24 @@ class FileLock:
             fh.close()  # the holder removed the file while we waited: lock the new one
         raise LockedError(f"could not lock {self.path}")
 
+    def wait(self, timeout_s: float, poll_s: float = 0.5,
+             on_wait: Callable[[LockedError], object] | None = None) -> FileLock:
+        """Acquire, waiting while another process holds the lock: ``on_wait(error)`` is called
+        once when the wait begins; after ``timeout_s`` the last :class:`LockedError` is raised,
+        saying how long it waited."""
+        deadline = time.monotonic() + timeout_s
+        waiting = False
+        while True:
+            try:
+                return self.acquire()
+            except LockedError as exc:
+                if time.monotonic() >= deadline:
+                    raise LockedError(f"{exc} (waited {timeout_s:g} s)") from None
+                if not waiting and on_wait is not None:
+                    on_wait(exc)
+                waiting = True
+            time.sleep(min(poll_s, max(deadline - time.monotonic(), 0.0)))
+
     def release(self) -> None:
         if self._fh is not None:
             self.path.unlink(missing_ok=True)
@@ -213,3 +296,57 @@ def save_figure(fig, path: str | os.PathLike, dpi: int = 110) -> None:
         atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, bbox_inches="tight"))
     finally:
         plt.close(fig)
+
+
+def array_digest(array) -> str:
+    """sha256 of an array's dtype, shape and content (C order)."""
+    import numpy as np
+
+    array = np.ascontiguousarray(array)
+    digest = hashlib.sha256(f"{array.dtype.str}{array.shape}".encode())
+    digest.update(memoryview(array).cast("B") if array.size else b"")
+    return digest.hexdigest()
+
+
+def save_npz(path: str | os.PathLike, arrays: dict, meta: dict, compressed: bool = False,
+             default: Callable | None = None) -> None:
+    """Write ``arrays`` and ``meta`` (JSON, with ``"digests"``: every array's
+    :func:`array_digest`) into one ``.npz``, atomically. ``default``: ``json.dumps``'s."""
+    import numpy as np
+
+    meta = {**meta, "digests": {name: array_digest(a) for name, a in arrays.items()}}
+    payload = {"meta": np.array(json.dumps(meta, sort_keys=True, default=default)), **arrays}
+    save = np.savez_compressed if compressed else np.savez
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            save(fh, **payload)
+
+    atomic_write(path, write)
+
+
+def load_npz(path: str | os.PathLike) -> tuple[dict, dict]:
+    """``(meta, arrays)`` of a :func:`save_npz` file. ValueError names what is wrong: not an
+    ``.npz`` (truncated, another format), no ``meta``, no content digests (an older file), or
+    an array whose content does not match its digest. The file is closed whatever happens."""
+    import zipfile
+
+    import numpy as np
+
+    try:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as data:
+            if "meta" not in data.files:
+                raise ValueError("no meta entry")
+            meta = json.loads(str(data["meta"]))
+            arrays = {name: data[name] for name in data.files if name != "meta"}
+    except (EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
+        raise ValueError(f"not a readable .npz ({type(exc).__name__}: {exc})") from None
+    digests = meta.get("digests") if isinstance(meta, dict) else None
+    if not isinstance(digests, dict):
+        raise ValueError("no content digests (written by an older multiuav)")
+    if sorted(digests) != sorted(arrays):
+        raise ValueError(f"arrays {sorted(arrays)} but digests of {sorted(digests)}")
+    for name, array in arrays.items():
+        if digests[name] != array_digest(array):
+            raise ValueError(f"array {name} does not match its content digest")
+    return meta, arrays

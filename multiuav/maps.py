@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.config import BAND_NAMES, Scenario, merge_overrides
-from multiuav.fileio import atomic_write_text, save_figure
+from multiuav.fileio import atomic_write_text, cli_errors, save_figure
 from multiuav.physics.channel import noise_power_dbm
 from multiuav.physics.linkbudget import db_to_linear, linear_to_db
 from multiuav.physics.radiomap import RadioMap, get_radio_map
@@ -191,6 +191,7 @@ def write_maps(scenario: Scenario, height_m: float, out_dir: str | os.PathLike,
     return summary
 
 
+@cli_errors
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m multiuav.maps", description=__doc__.split("Usage::")[0].strip(),

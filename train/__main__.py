@@ -17,11 +17,12 @@ import shlex
 import sys
 
 from multiuav.extras import missing_extra_message
-from multiuav.fileio import LockedError
+from multiuav.fileio import LockedError, cli_errors
 from train.config import CONFIG_DIR, TrainConfig, add_run_arguments, parse_set
 from train.rundir import summary
 
 
+@cli_errors
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m train", description=__doc__.split("\n")[0])
     add_run_arguments(parser, "paper_smart_T3", "a JSON file or the name of one in train/configs/",

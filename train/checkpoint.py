@@ -37,6 +37,7 @@ from multiuav.fileio import (
     check_files,
     file_mode,
     file_record,
+    named_os_error,
     remove_stale_temps,
 )
 
@@ -193,7 +194,8 @@ class RunDir:
             for i, (name, write) in enumerate(writers.items()):
                 if i == len(writers) // 2:
                     _fault("files")
-                write(str(tmp / name))
+                with named_os_error(self.checkpoints / f"{step:012d}" / name):
+                    write(str(tmp / name))  # SB3's writers name no file in their errors
                 with open(tmp / name, "rb") as fh:
                     os.fsync(fh.fileno())
                 os.chmod(tmp / name, file_mode())

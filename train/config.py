@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from multiuav.fileio import cli_errors
 from multiuav.seeding import TRAINING_SEED_MIN
 
 __all__ = ["CONFIG_DIR", "LearnerConfig", "TrainConfig", "learner_main", "parse_set"]
@@ -19,8 +20,17 @@ __all__ = ["CONFIG_DIR", "LearnerConfig", "TrainConfig", "learner_main", "parse_
 CONFIG_DIR = Path(__file__).parent / "configs"
 
 
+def _json_kind(value) -> str:
+    names = {list: "list", str: "string", int: "number", float: "number", bool: "boolean",
+             type(None): "null"}
+    return f"JSON {names.get(type(value), type(value).__name__)}"
+
+
 def from_known_fields(cls, data: dict[str, Any], what: str):
     """``cls(**data)`` for a config dataclass, an unknown key named in a ValueError."""
+    if not isinstance(data, dict):
+        raise ValueError(f"a {what} config must be a JSON object of fields (field: value), "
+                         f"got a {_json_kind(data)}")
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(data) - known)
     if unknown:
@@ -246,6 +256,9 @@ class TrainConfig:
                              f"{sorted(p.stem for p in CONFIG_DIR.glob('*.json'))})") from None
         except json.JSONDecodeError as exc:
             raise ValueError(f"train config {str(path)!r} is not valid JSON: {exc}") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"train config {str(path)!r} must be a JSON object of fields "
+                             f"(field: value), got a {_json_kind(data)}")
         return cls.from_dict(data)
 
     def replace(self, **changes) -> TrainConfig:
@@ -296,15 +309,20 @@ class LearnerConfig:
             shipped = sorted(f"{cls.KIND}/{p.stem}" for p in (CONFIG_DIR / cls.KIND).glob("*.json"))
             raise ValueError(f"no {cls.KIND} config {str(path)!r} (configs: {shipped})")
         try:
-            return cls.from_dict(json.loads(path.read_text()))
+            data = json.loads(path.read_text())
         except json.JSONDecodeError as exc:
             raise ValueError(f"{cls.KIND} config {str(path)!r} is not valid JSON: {exc}") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"{cls.KIND} config {str(path)!r} must be a JSON object of fields "
+                             f"(field: value), got a {_json_kind(data)}")
+        return cls.from_dict(data)
 
     def replace(self, **changes):
         ddqn = {**self.ddqn, **changes.pop("ddqn", {})}
         return type(self).from_dict({**self.to_dict(), **changes, "ddqn": ddqn})
 
 
+@cli_errors
 def learner_main(argv, prog: str, description: str, default_config: str, config_cls,
                  train_fn) -> int:
     """The CLI of a model-based learner (``python -m train.dyna``, ``python -m train.cu``):
@@ -317,6 +335,9 @@ def learner_main(argv, prog: str, description: str, default_config: str, config_
     add_run_arguments(parser, default_config,
                       f"a JSON file or the name of one in train/configs/ ({config_cls.KIND}/...)",
                       "override a field (JSON value); ddqn.FIELD=VALUE for the DDQN part")
+    parser.add_argument("--force", action="store_true",
+                        help="restart an unfinished run in the folder although its config "
+                             "differs (a finished run is never overwritten)")
     args = parser.parse_args(argv)
     try:
         config = config_cls.from_file(args.config)
@@ -326,7 +347,8 @@ def learner_main(argv, prog: str, description: str, default_config: str, config_
         if args.name:
             changes["name"] = args.name
         config = config.replace(**changes, ddqn=ddqn)
-        run_dir = train_fn(config, runs_dir=args.runs_dir, progress=not args.no_progress)
+        run_dir = train_fn(config, runs_dir=args.runs_dir, progress=not args.no_progress,
+                           force=args.force)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -15,8 +15,13 @@ independent coin per slot, drawn from a :class:`numpy.random.Generator` owned by
 
 from __future__ import annotations
 
+import io
+import json
+import os
+import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 import numpy as np
 import torch as th
@@ -25,7 +30,60 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
+from multiuav.fileio import named_os_error
+
 __all__ = ["DoubleDQN"]
+
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # the earliest date a zip entry can hold
+#: Attributes that record a process's history, not the model: SB3's clock for its fps log and
+#: the step at which the last ``learn`` call began (both set again by every ``learn``).
+_PROCESS_FIELDS = ("start_time", "_num_timesteps_at_start")
+
+
+def _canonical_data(text: bytes) -> bytes:
+    """SB3's ``data`` entry in a canonical form: only what ``load`` reads of each serialized
+    value (its pickle, not the repr beside it, which holds memory addresses), each pickle
+    written afresh (the memo of the pickler depends on which objects the process happened to
+    share; deques of episode records are written without memo), keys sorted."""
+    import base64
+    import collections
+    import pickle
+
+    import cloudpickle
+
+    data = json.loads(text)
+    out = {}
+    for key, value in data.items():
+        if isinstance(value, dict) and ":serialized:" in value:
+            obj = cloudpickle.loads(base64.b64decode(value[":serialized:"]))
+            if isinstance(obj, collections.deque):
+                buffer = io.BytesIO()
+                pickler = pickle.Pickler(buffer, protocol=pickle.DEFAULT_PROTOCOL)
+                pickler.fast = True  # no memo: plain records, written the same in any process
+                pickler.dump(obj)
+                blob = buffer.getvalue()
+            else:
+                blob = cloudpickle.dumps(obj)
+            value = {":type:": value.get(":type:"),
+                     ":serialized:": base64.b64encode(blob).decode()}
+        out[key] = value
+    return json.dumps(out, sort_keys=True, indent=4).encode()
+
+
+def _canonical_zip(path: Path) -> None:
+    """Rewrite SB3's zip archive ``path``: every entry dated :data:`_ZIP_DATE`, the ``data``
+    entry in :func:`_canonical_data` form (contents of the other entries, order and compression
+    kept)."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(path) as source, zipfile.ZipFile(buffer, "w") as target:
+        for info in source.infolist():
+            fixed = zipfile.ZipInfo(info.filename, date_time=_ZIP_DATE)
+            fixed.compress_type, fixed.external_attr = info.compress_type, info.external_attr
+            content = source.read(info)
+            target.writestr(fixed, _canonical_data(content) if info.filename == "data"
+                            else content)
+    with named_os_error(path):
+        path.write_bytes(buffer.getvalue())
 
 
 class DoubleDQN(DQN):
@@ -37,6 +95,17 @@ class DoubleDQN(DQN):
     """
 
     _explore_rng: np.random.Generator
+
+    # ------------------------------------------------------------------ saving
+    def save(self, path, exclude=None, include=None) -> None:
+        """SB3's ``save``, written so that two identical runs write byte-identical files (also
+        when one was killed and resumed): no wall-clock time (:data:`_PROCESS_FIELDS` are left
+        out, every zip entry gets one fixed date) and SB3's ``data`` entry in a canonical form
+        (:func:`_canonical_data`). ``load`` reads it as any SB3 file."""
+        super().save(path, exclude=[*(exclude or ()), *_PROCESS_FIELDS], include=include)
+        if isinstance(path, str | os.PathLike):
+            path = Path(path)
+            _canonical_zip(path if path.suffix == ".zip" else path.with_name(path.name + ".zip"))
 
     # ------------------------------------------------------------------ seeding
     def set_random_seed(self, seed: int | None = None) -> None:

@@ -22,6 +22,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from multiuav.fileio import cli_errors
 from train.checkpoint import read_eval_csv
 
 __all__ = ["arrival_holds", "optimum_failure_pct", "plot_learning_curves", "read_eval"]
@@ -106,6 +107,7 @@ def plot_learning_curves(runs: dict[str, dict[str, list[float]]], optimum: float
     return fig
 
 
+@cli_errors
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m train.plot", description=__doc__.split(
         "\n")[0])

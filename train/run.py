@@ -34,7 +34,14 @@ from train.double_dqn import DoubleDQN
 from train.envs import env_kwargs, make_env_fn, make_train_vec_env
 from train.logs import AppendingCSV, run_logger
 from train.model import build_model
-from train.rundir import EVAL_FIELDS, PUBLISHED, prepare_run_folder, run_directory
+from train.rundir import (
+    EVAL_FIELDS,
+    PUBLISHED,
+    TRAIN_FILES,
+    finish_run,
+    prepare_run_folder,
+    run_directory,
+)
 
 __all__ = ["TrainingInterrupted", "train"]
 
@@ -89,6 +96,7 @@ def _train_locked(config, run, scenario_json, resume, progress, force, handle_si
         state = checkpoint.state()
         if state["num_timesteps"] >= config.total_timesteps and state["finished"]:
             run.publish(checkpoint, PUBLISHED)
+            finish_run(run_dir, "train", TRAIN_FILES)
             _say(progress, f"run {run_dir} is finished ({state['num_timesteps']} of "
                            f"{config.total_timesteps} steps); nothing to train")
             return run_dir
@@ -124,6 +132,7 @@ def _train_locked(config, run, scenario_json, resume, progress, force, handle_si
             signal.signal(signal.SIGINT, signal.SIG_IGN)  # the final checkpoint is not cut
         loop.evaluate()
         loop.checkpoint(finished=True)
+        finish_run(run_dir, "train", TRAIN_FILES)
     finally:
         loop.close_bar()
         if handle_sigint:

@@ -8,6 +8,16 @@ evaluation, columns :data:`EVAL_FIELDS`), ``progress.csv`` and TensorBoard event
 (:mod:`train.logs`), ``checkpoints/<step>/`` (:mod:`train.checkpoint`: the two newest complete
 checkpoints; :data:`PUBLISHED` are copied from the newest into the folder) and ``.lock`` while a
 process trains in it (:meth:`train.checkpoint.RunDir.lock`). Every file is written atomically.
+
+**The run-folder protocol**, shared by every learner (``train``, ``train.dyna``, ``train.cu``,
+``train.tabular``): the folder is locked while a process trains in it; ``manifest.json``
+(:data:`RUN_MANIFEST`) is written last, when the run has finished, and records the size and
+sha256 of each of the run's files (:func:`finish_run`); a folder without it holds an
+unfinished run (still training, killed, or written before the manifest existed). Evaluation
+tools refuse an unfinished or altered run (:func:`check_finished`) unless told
+``--allow-unfinished``, and then say so. An unfinished run is resumed (``train --resume``) or
+restarted from the start (the model-based learners, :func:`prepare_learner_folder`) under its
+name; a config that differs from the folder's is refused, with what differs.
 """
 
 from __future__ import annotations
@@ -16,20 +26,29 @@ import json
 import os
 import platform
 import subprocess
+import sys
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import multiuav
-from multiuav.fileio import atomic_write_text
+from multiuav.fileio import (
+    LockedError,
+    atomic_write_text,
+    check_files,
+    file_record,
+    remove_stale_temps,
+)
 from train.checkpoint import Checkpoint, RunDir, read_eval_csv
 from train.config import TrainConfig
 
-__all__ = ["EVAL_FIELDS", "PUBLISHED", "prepare_run_folder", "run_directory", "run_meta",
-           "saved_differences", "summary"]
+__all__ = ["EVAL_FIELDS", "PUBLISHED", "RUN_MANIFEST", "UnfinishedRunError", "check_finished",
+           "finish_run", "prepare_learner_folder", "prepare_run_folder", "run_directory",
+           "run_meta", "run_problem", "saved_differences", "summary", "train_in_folder"]
 
 #: The files of a checkpoint that are copied into the run folder after each checkpoint.
 PUBLISHED = ("model.zip", "best_model.zip", "eval.csv")
@@ -39,6 +58,144 @@ EVAL_FIELDS = ("timesteps", "arrival_rate", "failure_pct", "switches", "mean_ste
 #: What an attempt without a complete checkpoint may have left (a fresh start removes it).
 _STALE = ("progress.csv", "eval.csv", "model.zip", "best_model.zip", "replay_buffer.pkl",
           "meta.json")
+#: The files of a finished ``train`` run that its manifest records.
+TRAIN_FILES = ("config.json", "scenario.json", "model.zip", "best_model.zip", "eval.csv")
+#: Written last into a finished run folder: its files' sizes and sha256.
+RUN_MANIFEST = "manifest.json"
+RUN_MANIFEST_FORMAT = 1
+
+
+class UnfinishedRunError(ValueError):
+    """A run folder whose run has not finished (or whose files changed since) was to be
+    scored; the message names the folder and what is wrong."""
+
+
+def finish_run(run_dir: str | os.PathLike, kind: str, files: tuple[str, ...]) -> None:
+    """Mark the run in ``run_dir`` finished: write :data:`RUN_MANIFEST` (last, atomically)
+    with the size and sha256 of each of ``files`` that exists. ``kind``: the learner."""
+    run_dir = Path(run_dir)
+    records = {name: file_record(run_dir / name) for name in files
+               if (run_dir / name).is_file()}
+    manifest = {"format": RUN_MANIFEST_FORMAT, "kind": kind, "finished": True,
+                "files": records}
+    atomic_write_text(run_dir / RUN_MANIFEST, json.dumps(manifest, indent=1))
+
+
+def run_problem(run_dir: str | os.PathLike) -> str | None:
+    """Why the run in ``run_dir`` cannot be scored as finished, or None: no manifest (not
+    finished), an unreadable one, or files that differ from what it recorded."""
+    run_dir = Path(run_dir)
+    path = run_dir / RUN_MANIFEST
+    if not path.is_file():
+        return (f"the run has not finished (no {RUN_MANIFEST}: it is still training, was "
+                "killed, or was written by an older multiuav)")
+    try:
+        manifest = json.loads(path.read_text())
+        if not isinstance(manifest, dict) or manifest.get("format") != RUN_MANIFEST_FORMAT \
+                or manifest.get("finished") is not True:
+            raise ValueError("not a run manifest of this multiuav")
+        records = manifest["files"]
+        if not isinstance(records, dict) or not all(isinstance(r, dict)
+                                                    for r in records.values()):
+            raise ValueError("its files entry is not a mapping of file records")
+    except (OSError, ValueError, KeyError) as exc:
+        return f"its {RUN_MANIFEST} is unreadable ({exc})"
+    problems = check_files(run_dir, records)
+    if problems:
+        return "its files changed since it finished (" + "; ".join(problems) + ")"
+    return None
+
+
+def check_finished(run_dir: str | os.PathLike, allow_unfinished: bool = False) -> str | None:
+    """Refuse to score an unfinished (or altered) run: :class:`UnfinishedRunError` naming the
+    folder and :func:`run_problem`. With ``allow_unfinished`` return a warning line instead
+    (printed to stderr here; tools put it beside their numbers), or None for a finished run."""
+    problem = run_problem(run_dir)
+    if problem is None:
+        return None
+    if not allow_unfinished:
+        raise UnfinishedRunError(f"{run_dir}: {problem}; finish it, or pass "
+                                 "--allow-unfinished to score it as it is")
+    warning = f"{run_dir}: scored UNFINISHED: {problem}"
+    print(f"warning: {warning}", file=sys.stderr)
+    return warning
+
+
+def _differs(path: Path, want: str) -> str | None:
+    """How the JSON file ``path`` differs from the JSON text ``want`` (None: the same)."""
+    try:
+        saved = json.loads(path.read_text())
+    except OSError as exc:
+        return f"its {path.name} cannot be read ({exc.strerror or exc})"
+    except ValueError as exc:
+        return f"its {path.name} is not valid JSON ({exc})"
+    new = json.loads(want)
+    if saved == new:
+        return None
+    if isinstance(saved, dict) and isinstance(new, dict):
+        keys = sorted(k for k in set(saved) | set(new) if saved.get(k) != new.get(k))
+        return (f"its {path.name} differs from the given config ("
+                + ", ".join(f"{k}: {saved.get(k)!r} -> {new.get(k)!r}" for k in keys) + ")")
+    return f"its {path.name} differs from the given config"
+
+
+def train_in_folder(runs_dir: str | os.PathLike, name: str, kind: str, config_file: str,
+                    config_text: str, outputs: tuple[str, ...], force: bool,
+                    body: Callable[[Path], Path]) -> Path:
+    """Run a model-based learner under the run-folder protocol: lock ``<runs_dir>/<name>``
+    (:class:`~multiuav.fileio.LockedError` becomes a ValueError naming the holder), prepare it
+    (:func:`prepare_learner_folder`, ``config_file`` holding ``config_text``), call
+    ``body(run_dir)``, then :func:`finish_run`. Bad input that ``body`` finds before its first
+    evaluation (a ValueError, no ``eval.csv`` yet) leaves no run behind."""
+    run = RunDir(run_directory(runs_dir, name))
+    try:
+        run.lock()
+    except LockedError as exc:
+        raise ValueError(str(exc)) from None
+    try:
+        prepare_learner_folder(run, {config_file: config_text}, outputs, force)
+        try:
+            run_dir = body(run.path)
+        except ValueError:
+            if not (run.path / "eval.csv").exists():
+                for output in (config_file, *outputs):
+                    (run.path / output).unlink(missing_ok=True)
+            raise
+        finish_run(run_dir, kind, (config_file, *outputs))
+        return run_dir
+    finally:
+        run.release()
+
+
+def prepare_learner_folder(run: RunDir, config_files: dict[str, str],
+                           outputs: tuple[str, ...], force: bool = False) -> bool:
+    """Make the locked run folder of a model-based learner (no checkpoints: a killed run is
+    trained again from the start) ready; return True when an unfinished run was restarted.
+
+    ``config_files``: name → JSON text of the files that define the run (``dyna.json``, ...).
+    A finished run is refused (choose another name); an unfinished one is restarted when its
+    config files equal ``config_files`` (or with ``force``), else refused with what differs.
+    ``outputs``: what a restart removes. Then ``config_files`` are written."""
+    run_dir = run.path
+    if (run_dir / RUN_MANIFEST).is_file():
+        raise ValueError(f"run directory {run_dir} already holds a finished run; choose "
+                         "another --name (or delete the folder to train it again)")
+    defining = [name for name in config_files if (run_dir / name).exists()]
+    started = bool(defining) or any((run_dir / name).exists() for name in outputs)
+    if started:
+        differences = [d for name, text in config_files.items()
+                       if (d := _differs(run_dir / name, text)) is not None]
+        if differences and not force:
+            raise ValueError(f"run directory {run_dir} holds an unfinished run of another "
+                             "config: " + "; ".join(differences) + " (choose another --name, "
+                             "or --force to restart it with this config)")
+        remove_stale_temps(run_dir)
+        for name in outputs:
+            (run_dir / name).unlink(missing_ok=True)
+        print(f"restarting the unfinished run in {run_dir} from the start", file=sys.stderr)
+    for name, text in config_files.items():
+        atomic_write_text(run_dir / name, text)
+    return started
 
 
 def run_directory(runs_dir: str | os.PathLike, name: str) -> Path:
@@ -74,30 +231,34 @@ def run_meta() -> dict[str, Any]:
 
 
 def saved_differences(run_dir: Path, config: TrainConfig, scenario_json: str) -> list[str]:
-    """How the run folder's config, scenario and package version differ from this run's."""
+    """How the run folder's config, scenario and package version differ from this run's. A
+    file that cannot be read or parsed is a difference too (it cannot show the run's
+    settings), so it never turns the check off."""
     out = []
-    try:
-        saved = json.loads((run_dir / "config.json").read_text())
-    except (OSError, ValueError):
-        saved = None
-    if saved is not None and saved != config.to_dict():
-        keys = sorted(k for k in set(saved) | set(config.to_dict())
-                      if saved.get(k) != config.to_dict().get(k))
-        out.append("its config.json differs from the given config ("
-                   + ", ".join(f"{k}: {saved.get(k)!r} -> {config.to_dict().get(k)!r}"
-                               for k in keys) + ")")
-    try:
-        if (run_dir / "scenario.json").read_text() != scenario_json:
-            out.append("its scenario.json differs from the scenario the config gives now "
-                       "(a preset or the scenario code changed)")
-    except OSError:
-        pass
-    try:
-        version = json.loads((run_dir / "meta.json").read_text()).get("multiuav")
-    except (OSError, ValueError):
-        version = multiuav.__version__
-    if version != multiuav.__version__:
-        out.append(f"it was trained with multiuav {version}, this is {multiuav.__version__}")
+    if (run_dir / "config.json").exists():
+        difference = _differs(run_dir / "config.json", json.dumps(config.to_dict()))
+        if difference is not None:
+            out.append(difference)
+    if (run_dir / "scenario.json").exists():
+        difference = _differs(run_dir / "scenario.json", scenario_json)
+        if difference is not None and "differs" in difference:
+            difference = ("its scenario.json differs from the scenario the config gives now "
+                          "(a preset or the scenario code changed)")
+        if difference is not None:
+            out.append(difference)
+    if (run_dir / "meta.json").exists():
+        try:
+            meta = json.loads((run_dir / "meta.json").read_text())
+            version = meta.get("multiuav") if isinstance(meta, dict) else None
+            if version is None:
+                out.append("its meta.json names no multiuav version")
+            elif version != multiuav.__version__:
+                out.append(f"it was trained with multiuav {version}, this is "
+                           f"{multiuav.__version__}")
+        except OSError as exc:
+            out.append(f"its meta.json cannot be read ({exc.strerror or exc})")
+        except ValueError as exc:
+            out.append(f"its meta.json is not valid JSON ({exc})")
     return out
 
 
@@ -133,6 +294,7 @@ def prepare_run_folder(run: RunDir, config: TrainConfig, scenario_json: str, res
             (run_dir / stale).unlink(missing_ok=True)
         for events in run_dir.glob("events.out.tfevents.*"):
             events.unlink()
+    (run_dir / RUN_MANIFEST).unlink(missing_ok=True)  # finished again when training ends
     atomic_write_text(run_dir / "config.json", json.dumps(config.to_dict(), indent=1))
     atomic_write_text(run_dir / "scenario.json", scenario_json)
     if checkpoint is None or force or not (run_dir / "meta.json").exists():

@@ -28,9 +28,11 @@ import numpy as np
 
 import multiuav
 from multiuav.evaluation import evaluate_greedy_batched
+from multiuav.fileio import cli_errors
 from train.checkpoint import write_eval_csv
 from train.dyna import plan_policy
 from train.dyna.flights import Flights
+from train.rundir import train_in_folder
 
 __all__ = ["TabularDoubleQ"]
 
@@ -79,7 +81,28 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
                 eval_episodes: int = 50, eval_seed_base: int = 1_000_000,
                 out: str | Path | None = None) -> list[dict]:
     """Train for ``samples`` flight steps; return the evaluation rows (and write ``eval.csv``
-    into ``out`` when given)."""
+    into ``out`` when given: a run folder under the protocol of :mod:`train.rundir`, locked
+    while it trains, ``tabular.json`` holding the arguments, ``manifest.json`` written last)."""
+    params = {"scenario": scenario, "threshold": threshold, "samples": samples,
+              "n_flights": n_flights, "eps": eps, "gamma": gamma, "alpha_power": alpha_power,
+              "q_init": q_init, "seed": seed, "eval_every": eval_every,
+              "eval_episodes": eval_episodes, "eval_seed_base": eval_seed_base}
+    if out is None:
+        return _run_tabular(params, None)
+    rows: list[dict] = []
+
+    def body(run_dir: Path) -> Path:
+        rows.extend(_run_tabular(params, run_dir))
+        return run_dir
+
+    train_in_folder(Path(out).parent, Path(out).name, "tabular", "tabular.json",
+                    json.dumps(params, indent=1), ("eval.csv",), False, body)
+    return rows
+
+
+def _run_tabular(params: dict, out: Path | None) -> list[dict]:
+    scenario, threshold, samples, n_flights, eps, gamma, alpha_power, q_init, seed, \
+        eval_every, eval_episodes, eval_seed_base = params.values()
     kwargs = {"scenario": scenario, "band_policy": "smart", "threshold": threshold}
     env = multiuav.parallel_env(**kwargs)
     flights = Flights(env.scenario, n_flights, seed=seed, radio_map=env.sim.radio_map)
@@ -112,11 +135,11 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
                          "cpu_s": time.process_time() - cpu_started})
             print(json.dumps(rows[-1]), flush=True)
             if out is not None:
-                Path(out).mkdir(parents=True, exist_ok=True)
-                write_eval_csv(Path(out) / "eval.csv", rows)
+                write_eval_csv(out / "eval.csv", rows)
     return rows
 
 
+@cli_errors
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m train.tabular",
                                      description=__doc__.split("\n")[0])

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from multiuav.fileio import atomic_write
+from multiuav.fileio import load_npz, save_npz
 from multiuav.optimum.costs import DEFAULT_NODES
 from multiuav.optimum.joint_alone import (
     JOINT_FORMAT_VERSION,
@@ -262,26 +262,22 @@ def _key(scenario, band_policy, objective, start, dest, nodes, options) -> str:
 
 
 def _save(path: Path, key: str, pts, bds, info) -> None:
-    meta = json.dumps({"key": key, "info": info}, default=jsonable)
-
-    def write(tmp: str) -> None:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, meta=np.array(meta), points=pts, bands=bds)
-
-    atomic_write(path, write)
+    save_npz(path, {"points": pts, "bands": bds}, {"key": key, "info": info}, compressed=True,
+             default=jsonable)
 
 
 def _load(path: Path, key: str, n: int, k_max: int):
     if not path.exists():
         return None
     try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            pts, bds = data["points"], data["bands"]
+        meta, data = load_npz(path)
+        pts, bds = data["points"], data["bands"]
         if meta.get("key") != key:
             raise ValueError("the file's key does not match")
         if pts.shape != (n, k_max + 1) or bds.shape != pts.shape:
             raise ValueError(f"arrays of shape {pts.shape}, expected {(n, k_max + 1)}")
+        if pts.size and (pts.min() < 0 or bds.min() < 0 or bds.max() > 1):
+            raise ValueError("points or bands out of range")
         return pts.astype(np.intp), bds.astype(np.intp), dict(meta["info"])
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         warnings.warn(f"joint plan cache file {str(path)!r} is unusable ({exc}); recomputing "

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from multiuav.fileio import atomic_write
+from multiuav.fileio import load_npz, save_npz
 from multiuav.optimum.joint_model import SMART_ACTIONS, JointModel
 from multiuav.optimum.solve import plan_capped
 
@@ -20,7 +20,7 @@ __all__ = ["JOINT_FORMAT_VERSION", "JointCacheWarning", "alone_paths", "cache_pa
            "clear_memory_cache", "jsonable"]
 
 
-JOINT_FORMAT_VERSION = 1
+JOINT_FORMAT_VERSION = 2  # 2: content digests in the meta entry
 
 
 class JointCacheWarning(UserWarning):
@@ -126,21 +126,16 @@ def _save_alone(path: Path, key: str, known: dict) -> None:
     pts = np.stack([known[s][0] for s in starts.tolist()])
     bds = np.stack([known[s][1] for s in starts.tolist()])
 
-    def write(tmp: str) -> None:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, meta=np.array(json.dumps({"key": key})), starts=starts,
-                                points=pts, bands=bds)
-
-    atomic_write(path, write)
+    save_npz(path, {"starts": starts, "points": pts, "bands": bds}, {"key": key},
+             compressed=True)
 
 
 def _load_alone(path: Path, key: str, k_max: int) -> dict | None:
     if not path.exists():
         return None
     try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            starts, pts, bds = data["starts"], data["points"], data["bands"]
+        meta, data = load_npz(path)
+        starts, pts, bds = data["starts"], data["points"], data["bands"]
         if meta.get("key") != key:
             raise ValueError("the file's key does not match")
         if pts.shape != (starts.size, k_max + 1) or bds.shape != pts.shape:

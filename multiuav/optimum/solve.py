@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.config import Scenario
-from multiuav.fileio import atomic_write
+from multiuav.fileio import load_npz, save_npz
 from multiuav.optimum import costs as costs_mod
 from multiuav.optimum.costs import DEFAULT_NODES, StepCosts, step_costs
 from multiuav.physics.radiomap import default_cache_dir, get_radio_map, radio_map_key
@@ -59,7 +59,7 @@ __all__ = ["FAILURE_SWITCH_COST", "FAILURE_TRAVEL_COST", "OBJECTIVES", "OPTIMUM_
            "OPTIMUM_POLICIES", "Optimum", "OptimumCacheWarning", "clear_memory_cache",
            "get_step_costs", "plan_capped", "solve"]
 
-OPTIMUM_FORMAT_VERSION = 1
+OPTIMUM_FORMAT_VERSION = 2  # 2: content digests in the meta entry
 #: The band policies with a planning view (:func:`multiuav.sim.band_rules.plannable_rules`).
 OPTIMUM_POLICIES = plannable_rules()
 # bump when the planners' results change (the K-capped fallback; the model-state layout)
@@ -125,30 +125,31 @@ def _path(cache_dir, key: str, suffix: str) -> Path:
 
 
 def _save(path: Path, key: str, arrays: dict, meta: dict) -> None:
-    payload = {"meta": np.array(json.dumps({**meta, "key": key}, default=float)), **arrays}
-
-    def write(tmp: str) -> None:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **payload)  # a time-indexed policy is K copies
-
-    atomic_write(path, write)
+    # compressed: a time-indexed policy is K copies
+    save_npz(path, arrays, {**meta, "key": key}, compressed=True, default=float)
 
 
-def _load(path: Path, key: str, shapes: dict) -> tuple[dict, dict] | None:
-    """The arrays and meta of a cache file, or None (with a warning) if it is unusable."""
+def _load(path: Path, key: str, shapes: dict,
+          ranges: dict | None = None) -> tuple[dict, dict] | None:
+    """The arrays and meta of a cache file, or None (with a warning) if it is unusable.
+    ``ranges``: name → n, an index array whose entries must lie in 0 .. n - 1."""
     if not path.exists():
         return None
     try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            if meta.get("key") != key:
-                raise ValueError("the file's key does not match")
-            arrays = {name: data[name] for name in shapes}
+        meta, data = load_npz(path)
+        if meta.get("key") != key:
+            raise ValueError("the file's key does not match")
+        arrays = {name: data[name] for name in shapes}
         for name, shape in shapes.items():
             got = arrays[name].shape
             if got[len(got) - len(shape):] != shape or len(got) > len(shape) + 1 or np.isnan(
                     arrays[name]).any():
                 raise ValueError(f"array {name} has shape {arrays[name].shape}, expected {shape}")
+        for name, n in (ranges or {}).items():
+            got = arrays[name]
+            if got.size and (got.min() < 0 or got.max() >= n):
+                raise ValueError(f"array {name} holds {int(got.min())}..{int(got.max())}, "
+                                 f"outside 0..{n - 1}")
         return arrays, meta
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         warnings.warn(f"optimum cache file {str(path)!r} is unusable ({exc}); recomputing it",
@@ -216,7 +217,8 @@ def solve(scenario: Scenario, policy: str = "smart", objective: str = "reward",
     costs_info: dict = {"seconds": 0.0, "cached": True}
     path = _path(cache_dir, key, f"{policy}-{objective}")
     started = time.perf_counter()
-    loaded = _load(path, key, {"value": shape, "action": shape}) if use_disk else None
+    loaded = _load(path, key, {"value": shape, "action": shape},
+                   {"action": problem.actions.n}) if use_disk else None
     if loaded is not None:
         arrays, meta = loaded
         value, action = arrays["value"], arrays["action"]

@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from multiuav.config import BAND_NAMES, N_BANDS, Scenario
-from multiuav.fileio import atomic_write, remove_stale_temps
+from multiuav.fileio import load_npz, remove_stale_temps, save_npz
 from multiuav.physics.channel import shadowing_sigma_db, uma_av_los_probability
 from multiuav.physics.linkbudget import band_mean_rsrp_dbm, db_to_linear, scenario_los
 from multiuav.physics.scene import city_source_digest, lattice_axes_m, scene_of
@@ -63,7 +63,7 @@ __all__ = [
 ]
 
 #: Bump whenever the arrays or their meaning change: old cache files are then rebuilt.
-RADIO_MAP_FORMAT_VERSION = 1
+RADIO_MAP_FORMAT_VERSION = 2  # 2: content digests in the meta entry
 
 _BAND_PHYSICS_FIELDS = (
     "carrier_ghz", "tx_power_dbm", "pathloss_model", "n_rows", "n_cols", "tilt_deg",
@@ -400,33 +400,27 @@ def _save_atomic(path: Path, radio_map: RadioMap) -> None:
         "fields": radio_map_key_fields(radio_map.scenario),
     }
     arrays = {
-        "meta": np.array(json.dumps(meta, sort_keys=True)),
         "rsrp_dbm": radio_map.rsrp_dbm,
         "serving_cell": radio_map.serving_cell,
         "los": radio_map.los,
     }
     if radio_map.serving_rsrp_dbm is not radio_map.rsrp_dbm:
         arrays["serving_rsrp_dbm"] = radio_map.serving_rsrp_dbm
-    def write(tmp: str) -> None:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)
-
-    atomic_write(path, write)
+    save_npz(path, arrays, meta)
 
 
 def _load(path: Path, scenario: Scenario, key: str, cache_dir: str | None) -> RadioMap:
-    with np.load(path, allow_pickle=False) as data:
-        meta = json.loads(str(data["meta"]))
-        if meta.get("format_version") != RADIO_MAP_FORMAT_VERSION:
-            raise ValueError(
-                f"format version {meta.get('format_version')} != {RADIO_MAP_FORMAT_VERSION}"
-            )
-        if meta.get("key") != key:
-            raise ValueError("the file's key does not match the scenario")
-        rsrp = data["rsrp_dbm"]
-        serving_rsrp = data.get("serving_rsrp_dbm", rsrp)
-        serving_cell = data["serving_cell"]
-        los = data["los"]
+    meta, data = load_npz(path)
+    if meta.get("format_version") != RADIO_MAP_FORMAT_VERSION:
+        raise ValueError(
+            f"format version {meta.get('format_version')} != {RADIO_MAP_FORMAT_VERSION}"
+        )
+    if meta.get("key") != key:
+        raise ValueError("the file's key does not match the scenario")
+    rsrp = data["rsrp_dbm"]
+    serving_rsrp = data.get("serving_rsrp_dbm", rsrp)
+    serving_cell = data["serving_cell"]
+    los = data["los"]
     axes = lattice_axes_m(scenario)
     n_cells, n_dus = scenario.network.n_cells, scenario.network.n_dus
     shape = tuple(len(a) for a in axes)
@@ -442,5 +436,8 @@ def _load(path: Path, scenario: Scenario, key: str, cache_dir: str | None) -> Ra
                              f"expected {want_shape} {np.dtype(want_dtype)}")
     if not np.all(np.isfinite(rsrp)):
         raise ValueError("array rsrp_dbm has non-finite values")
+    if serving_cell.size and (serving_cell.min() < 0 or serving_cell.max() >= n_cells):
+        raise ValueError(f"array serving_cell holds cells {int(serving_cell.min())}.."
+                         f"{int(serving_cell.max())}, outside 0..{n_cells - 1}")
     return _make_map(scenario, axes, rsrp, serving_rsrp, serving_cell, los,
                      meta.get("build_seconds", float("nan")), cache_dir)

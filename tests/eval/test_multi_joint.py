@@ -66,9 +66,15 @@ def test_unfinished_cu_runs_are_refused_or_left_out(cu_run, tmp_path):
 
     copy = tmp_path / "folder" / "half"
     shutil.copytree(cu_run, copy)
-    (copy / "radio_map_estimate.npz").unlink()  # the map is written last
+    (copy / "manifest.json").unlink()  # the manifest is written last
     with pytest.raises(ValueError, match="has not finished"):
         _runs([str(copy)])
     said = []
     assert _runs([str(copy.parent)], said.append) == []
     assert "not finished" in said[0]
+    assert _runs([str(copy.parent)], said.append, allow_unfinished=True) == [copy]
+    assert "UNFINISHED" in said[-1]
+    shutil.copy(cu_run / "manifest.json", copy / "manifest.json")
+    (copy / "radio_map_estimate.npz").unlink()  # altered after it finished
+    with pytest.raises(ValueError, match=r"radio_map_estimate.npz is missing"):
+        _runs([str(copy)])

@@ -208,7 +208,7 @@ def test_train_cu_runs_is_deterministic_and_logs_arrival(tmp_path):
 
     policy = TrainedPolicy.load(runs[0])
     assert policy.config.n_uavs == 3
-    with pytest.raises(ValueError, match="already holds a run"):
+    with pytest.raises(ValueError, match="already holds a finished run"):
         train_cu(config.replace(name="a"), runs_dir=tmp_path, progress=False)
 
 

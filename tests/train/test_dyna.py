@@ -389,7 +389,7 @@ def test_train_dyna_runs_and_is_deterministic(tmp_path):
 
     policy = TrainedPolicy.load(tmp_path / "a")
     assert policy.config.scenario == "tiny"
-    with pytest.raises(ValueError, match="already holds a run"):
+    with pytest.raises(ValueError, match="already holds a finished run"):
         train_dyna(config.replace(name="a"), runs_dir=tmp_path, progress=False)
 
 

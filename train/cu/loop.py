@@ -35,8 +35,13 @@ from train.cu.config import CUConfig
 from train.cu.maps import SharedRadioMap
 from train.cu.model import CUModel
 from train.envs import env_kwargs, make_env_fn
+from train.rundir import train_in_folder
 
 __all__ = ["CU_FEATURES", "train_cu"]
+
+#: What a run writes besides its cu.json (a restart removes them).
+_OUTPUTS = ("config.json", "scenario.json", "eval.csv", "progress.csv", "model.zip",
+           "radio_map_estimate.npz")
 
 #: What the shared network sees: its position, band and the cell loads.
 CU_FEATURES = ("position", "band", "load")
@@ -63,12 +68,24 @@ class _States:
         return self.point[idx], self.band[idx], self.load[idx]
 
 
-def train_cu(config: CUConfig, runs_dir: str = "runs",  # noqa: C901 - the run loop
-             progress: bool = True) -> Path:
+def train_cu(config: CUConfig, runs_dir: str = "runs", progress: bool = True,
+             force: bool = False) -> Path:
     """Run ``config``; return the run directory (``cu.json``, ``config.json`` — the DDQN part
     as a TrainConfig —, ``eval.csv``, ``model.zip`` — the run's network, loadable by
     ``train.policy.TrainedPolicy`` —, and ``radio_map_estimate.npz``, the CU's map, written
-    last)."""
+    last).
+
+    The run-folder protocol (:mod:`train.rundir`): the folder is locked while the run trains,
+    ``manifest.json`` is written last; an unfinished run of the same config (killed) is trained
+    again from the start under its name, one of another config is refused unless ``force``,
+    and a finished one is refused."""
+    return train_in_folder(runs_dir, config.name, "cu", "cu.json",
+                           json.dumps(config.to_dict(), indent=1), _OUTPUTS, force,
+                           lambda run_dir: _train_cu(config, run_dir, progress))
+
+
+def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
+              progress: bool) -> Path:
     import torch as th
     from stable_baselines3.common.logger import configure
 
@@ -84,11 +101,6 @@ def train_cu(config: CUConfig, runs_dir: str = "runs",  # noqa: C901 - the run l
         raise ValueError(f"the CU learner's network sees {list(CU_FEATURES)} "
                          f"(ddqn.obs_features); got {list(features)}")
     th.set_num_threads(tc.torch_threads)
-    run_dir = Path(runs_dir) / config.name
-    if run_dir.exists() and any(run_dir.glob("*.zip")):
-        raise ValueError(f"run directory {run_dir} already holds a run; choose another --name")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(run_dir / "cu.json", json.dumps(config.to_dict(), indent=1))
     atomic_write_text(run_dir / "config.json", json.dumps(tc.to_dict(), indent=1))
     env_fn = make_env_fn(tc)
     eval_kwargs = env_kwargs(tc)

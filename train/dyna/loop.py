@@ -35,8 +35,13 @@ from train.dyna.flights import Flights
 from train.dyna.model import LearnedModel
 from train.dyna.radio_map import RadioMapEstimate
 from train.envs import env_kwargs, make_env_fn
+from train.rundir import train_in_folder
 
 __all__ = ["plan_policy", "train_dyna"]
+
+#: What a run writes besides its dyna.json (a restart removes them).
+_OUTPUTS = ("config.json", "scenario.json", "eval.csv", "onpolicy.csv", "progress.csv", "model.zip",
+           "radio_map_estimate.npz")
 
 _ONPOLICY_FIELDS = ("gradient_steps", "timesteps", "cycle_states", "model_arrival",
                     "policy_model_arrival", "cycle_distance")
@@ -66,12 +71,24 @@ def _check_features(band_policy: str, features: tuple[str, ...]) -> None:
             + (f" ({extra} cannot be encoded from a model state)" if extra else ""))
 
 
-def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the run loop
-               progress: bool = True) -> Path:
+def train_dyna(config: DynaConfig, runs_dir: str = "runs", progress: bool = True,
+               force: bool = False) -> Path:
     """Run ``config``; return the run directory (``dyna.json``, ``config.json`` — the DDQN
     part as a TrainConfig —, ``eval.csv``, ``onpolicy.csv``, ``model.zip`` — the final DDQN,
     loadable by ``train.policy.TrainedPolicy`` —, and ``radio_map_estimate.npz``, the learned
-    map's counts and sums, written last)."""
+    map's counts and sums, written last).
+
+    The run-folder protocol (:mod:`train.rundir`): the folder is locked while the run trains,
+    ``manifest.json`` is written last; an unfinished run of the same config (killed) is trained
+    again from the start under its name, one of another config is refused unless ``force``,
+    and a finished one is refused."""
+    return train_in_folder(runs_dir, config.name, "dyna", "dyna.json",
+                           json.dumps(config.to_dict(), indent=1), _OUTPUTS, force,
+                           lambda run_dir: _train_dyna(config, run_dir, progress))
+
+
+def _train_dyna(config: DynaConfig, run_dir: Path,  # noqa: C901 - the run loop
+                progress: bool) -> Path:
     # torch and SB3 are the train extra: this module imports without them
     import torch as th
     from stable_baselines3.common.logger import configure
@@ -87,11 +104,6 @@ def train_dyna(config: DynaConfig, runs_dir: str = "runs",  # noqa: C901 - the r
                          f"n_uavs {tc.n_uavs}")
     features = tuple(tc.obs_features) if tc.obs_features else None
     th.set_num_threads(tc.torch_threads)
-    run_dir = Path(runs_dir) / config.name
-    if run_dir.exists() and any(run_dir.glob("*.zip")):
-        raise ValueError(f"run directory {run_dir} already holds a run; choose another --name")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(run_dir / "dyna.json", json.dumps(config.to_dict(), indent=1))
     atomic_write_text(run_dir / "config.json", json.dumps(tc.to_dict(), indent=1))
     env_fn = make_env_fn(tc)
     eval_kwargs = env_kwargs(tc)  # the evaluations' env, batched
