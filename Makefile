@@ -39,15 +39,14 @@ reproduce: $(STAMP)
 # The Dyna DDQN learners of the nine one-UAV tasks (smart / blind / optimal x T1 / T2 / T3),
 # one training seed each (DYNA_SEED, default 0; seed k > 0 writes results/dyna-seed<k>:
 # make reproduce-dyna DYNA_SEED=1), against their exact optima, and the paper's claims judged on them
-# (README "Training"; about 7-8 min per run on one core, 9 runs in a row). A finished run (its
-# radio_map_estimate.npz is written last) is kept; an unfinished one is started again.
+# (README "Training"; about 7-9 min per run on one core, 9 runs in a row). A finished run (its
+# manifest.json is written last) is kept; an unfinished one is trained again under its name.
 DYNA_SEED ?= 0
 DYNA_RUNS ?= results/dyna$(if $(filter-out 0,$(DYNA_SEED)),-seed$(DYNA_SEED))
 reproduce-dyna: $(STAMP)
 	@for m in smart blind optimal; do for t in T1 T2 T3; do \
 	  run=$(DYNA_RUNS)/dyna_paper_$${m}_$$t; \
-	  if [ -f $$run/radio_map_estimate.npz ]; then echo "$$run: done"; continue; fi; \
-	  rm -rf $$run; \
+	  if [ -f $$run/manifest.json ]; then echo "$$run: done"; continue; fi; \
 	  $(PY) -m train.dyna --config dyna/paper_$${m}_$$t --runs-dir $(DYNA_RUNS) \
 	    --set ddqn.seed=$(DYNA_SEED) || exit 1; \
 	done; done
@@ -67,8 +66,8 @@ study: $(STAMP)
 # N > 1, under full_buffer: for one UAV the couplings are the same) and the pure parameter-shared DDQN
 # (python -m train, resumable), then both beside the yardsticks alone / selfish / reactive /
 # coordinated under both couplings (eval.multi_joint; the plans are cached on disk, the
-# coordinated plans of N = 16 take about 10 min each). A finished CU run (its
-# radio_map_estimate.npz is written last) is kept; an unfinished one is started again.
+# coordinated plans of N = 16 take about 10 min each). A finished CU run (its manifest.json is
+# written last) is kept; an unfinished one is trained again under its name.
 JOINT_N    ?= 1 2 4 8 16
 CU_RUNS    ?= results/cu
 DDQN_RUNS  ?= results/ddqn-paper
@@ -76,8 +75,7 @@ study-joint: $(STAMP)
 	@for n in $(JOINT_N); do for c in "" _full_buffer; do \
 	  run=$(CU_RUNS)/cu_paper_smart_n$$n$$c; \
 	  [ -f train/configs/cu/paper_smart_n$$n$$c.json ] || continue; \
-	  if [ -f $$run/radio_map_estimate.npz ]; then echo "$$run: done"; else \
-	    rm -rf $$run; \
+	  if [ -f $$run/manifest.json ]; then echo "$$run: done"; else \
 	    $(PY) -m train.cu --config cu/paper_smart_n$$n$$c --runs-dir $(CU_RUNS) || exit 1; fi; \
 	  done; \
 	  $(PY) -m train --config paper_smart_n$$n --runs-dir $(DDQN_RUNS) --resume || exit 1; \
