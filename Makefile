@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade "pip==26.1.1"
-	$(PY) -m pip install --quiet -c constraints.txt -e ".[train,eval,dev,ray,torchrl]"
+	$(PY) -m pip install --quiet -c constraints.txt -e ".[train,eval,dev,ray,torchrl,docs]"
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -19,6 +19,7 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check $(wildcard multiuav train eval tests benchmarks examples)
 	$(VENV)/bin/lint-imports --no-logo
 	$(PY) -m pytest -n 2 tests
+	$(MAKE) docs
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check $(wildcard multiuav train eval tests benchmarks examples)
@@ -89,16 +90,10 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_radiomap.py
 	$(PY) benchmarks/bench_grid.py
 
-# The API reference from the docstrings (pydoc HTML) into docs/api/ (not committed).
-API_MODULES := multiuav multiuav.config multiuav.scenarios multiuav.envs.parallel \
-	multiuav.envs.single multiuav.envs.codec multiuav.policies multiuav.sim.core \
-	multiuav.sim.reward multiuav.sim.coupling multiuav.physics.channel multiuav.physics.antenna \
-	multiuav.physics.city multiuav.physics.los multiuav.physics.p1410 \
-	multiuav.physics.linkbudget multiuav.physics.radiomap multiuav.physics.scene multiuav.maps \
-	multiuav.seeding multiuav.fileio multiuav.extras
+# The documentation site (Sphinx + Furo + MyST, docs/conf.py) into docs/_build/html/ (not
+# committed); warnings are errors. The API reference is autodoc of the docstrings.
 docs: $(STAMP)
-	mkdir -p docs/api
-	cd docs/api && $(abspath $(PY)) -m pydoc -w $(API_MODULES)
+	$(PY) -m sphinx -W --keep-going -b html docs docs/_build/html
 
 clean-cache:
 	rm -rf $${MULTIUAV_CACHE_DIR:-$${XDG_CACHE_HOME:-$$HOME/.cache}/multiuav}

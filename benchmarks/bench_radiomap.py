@@ -1,4 +1,4 @@
-"""Radio-map build and load times and peak memory (issue: foundation).
+"""Radio-map build and load times and peak memory (targets: cold ≤ 30 s, warm ≤ 1 s, ≤ 1 GB).
 
     python benchmarks/bench_radiomap.py [--scenario paper] [--repeats 3]
 

@@ -91,7 +91,7 @@ POLL_S = 0.5
 
 #: Bumped whenever code changes what a cell computes. 2: ``optimal`` is the failure-aware oracle
 #: (its cached trainings and scripted cells of format 1 were of the max-rate rule), numeric infos.
-#: 3: env v2's fading stream (float32 gains drawn as products of uniforms): every episode's
+#: 3: the float32 fading stream (float32 gains drawn as products of uniforms): every episode's
 #: draws for a seed changed.
 GRID_FORMAT = 3
 BACKENDS = ("serial", "local", "ray")
@@ -105,6 +105,9 @@ class Cell:
     fn: str
     spec: dict
     label: str = ""
+    hint_s: float = 0.0
+    """Expected seconds of the cell on the project's 2-core machine (0: unknown), for the ETA
+    of a kind not timed yet (not part of the key)."""
 
     def __post_init__(self) -> None:
         if ":" not in self.fn:
@@ -291,10 +294,12 @@ def _die_with_parent() -> None:
 
 def cell_weight(cell: Cell) -> float:
     """Relative work of a cell within its kind (its cell function), for the ETA: the training
-    budget (``spec["train"]["total_timesteps"]``) for training cells, else 1."""
-    train = cell.spec.get("train")
-    if isinstance(train, dict) and isinstance(train.get("total_timesteps"), int | float):
-        return max(float(train["total_timesteps"]), 1.0)
+    budget (``spec["train"]["total_timesteps"]``, ``spec["dyna"]["measurements"]``) for
+    training cells, else 1."""
+    for part, budget in (("train", "total_timesteps"), ("dyna", "measurements")):
+        spec = cell.spec.get(part)
+        if isinstance(spec, dict) and isinstance(spec.get(budget), int | float):
+            return max(float(spec[budget]), 1.0)
     return 1.0
 
 
@@ -304,10 +309,11 @@ class _Progress:
 
     ETA: seconds per unit of :func:`cell_weight`, learned per cell function from the finished
     cells, summed over the cells left (running ones less the time they have run) and divided by
-    the workers in use. Cells of a kind with no finished cell yet are counted apart ("+ n cells
-    of a kind not timed yet") rather than guessed; :func:`run_grid` starts one cell of each kind
-    first, so every kind is timed early. Before the first cell finishes it reads "ETA after the
-    first cell".
+    the workers in use. A cell of a kind with no finished cell yet counts with its
+    :attr:`Cell.hint_s` scaled by how the finished cells' times compare with their hints (a
+    loaded machine makes every kind slower); without a hint it is counted apart ("+ n cells of
+    a kind not timed yet"). :func:`run_grid` starts one cell of each kind first, so every kind
+    is timed early. Before the first cell finishes it reads "ETA after the first cell".
     """
 
     def __init__(self, cells: Sequence[Cell], todo: Sequence[int], cached: int, enabled: bool,
@@ -317,6 +323,7 @@ class _Progress:
         self.counts = {"running": 0, "failed": 0, "cached": cached}
         self.started_at: dict[int, float] = {}
         self.spent: dict[str, list] = {}  # fn -> [wall s, weight, count] of finished cells
+        self.hinted = [0.0, 0.0]  # finished cells with a hint: [wall s, hinted s]
         self.bar = None
         self.enabled = enabled
         if enabled:
@@ -339,13 +346,18 @@ class _Progress:
             return None
         now = time.perf_counter() if now is None else now
         total, unseen = 0.0, 0
+        hinted = self.hinted
+        factor = hinted[0] / hinted[1] if hinted[1] > 0 else 1.0  # measured / hinted
         for i in self.left:
             cell = self.cells[i]
             seen = self.spent.get(cell.fn)
             if seen is None:
-                unseen += 1
-                continue
-            need = seen[0] / seen[1] * cell_weight(cell)
+                if cell.hint_s <= 0:
+                    unseen += 1
+                    continue
+                need = cell.hint_s * factor
+            else:
+                need = seen[0] / seen[1] * cell_weight(cell)
             if i in self.started_at:
                 need = max(need - (now - self.started_at[i]), 0.0)
             total += need
@@ -400,6 +412,9 @@ class _Progress:
             seen[0] += wall
             seen[1] += cell_weight(cell)
             seen[2] += 1
+            if cell.hint_s > 0:
+                self.hinted[0] += wall
+                self.hinted[1] += cell.hint_s
         if self.bar is not None:
             self.bar.update(1)
         self._show()

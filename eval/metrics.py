@@ -205,11 +205,18 @@ def add_gap_columns(table: Sequence[dict], records: Sequence[dict], reference: d
 
 
 def group_by(rows: Sequence[dict], by: Sequence[str]) -> dict[tuple, list[dict]]:
-    """Rows grouped by the values of the ``by`` columns, in one pass (sorted by key)."""
+    """Rows grouped by the values of the ``by`` columns, in one pass, sorted by key: column by
+    column, numbers by value before text, text alphabetically (so "blind" comes before "blind
+    optimum")."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault(tuple(r[k] for k in by), []).append(r)
-    return dict(sorted(groups.items(), key=lambda item: repr(item[0])))
+
+    def order(key: tuple) -> tuple:
+        return tuple((0, float(v), "") if isinstance(v, int | float | np.number)
+                     and not isinstance(v, bool) else (1, 0.0, str(v)) for v in key)
+
+    return dict(sorted(groups.items(), key=lambda item: order(item[0])))
 
 
 def summary_table(records: Sequence[dict], n_boot: int,

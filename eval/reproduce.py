@@ -34,7 +34,7 @@ import sys
 import textwrap
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -57,14 +57,18 @@ from multiuav.physics.scene import scene_of
 from multiuav.scenarios import get_scenario
 from multiuav.sim.band_rules import BLIND, OPTIMAL, PAPER_POLICIES, SMART
 from train.config import TrainConfig
+from train.dyna.config import DynaConfig
 
 __all__ = ["PROFILES", "Profile", "build_cells", "claims", "main", "reproduce"]
 
 METHODS = PAPER_POLICIES
 SCRIPTED = (BLIND, OPTIMAL, "max_rate", "sub6", "mmwave")
 BOUND = "shortest path + per-step best band (bound)"  # eval.tasks.bound_eval
+#: The model-based learner's method names (eval.tasks.dyna_eval).
+MODEL_BASED = {p: f"{p} (model-based)" for p in METHODS}
 #: Learned method -> its exact one-UAV optimum (eval.tasks.optimum_eval), for the gap columns.
-OPTIMUM_OF = {SMART: "smart optimum", BLIND: "blind optimum", OPTIMAL: "optimal optimum"}
+OPTIMUM_OF = {SMART: "smart optimum", BLIND: "blind optimum", OPTIMAL: "optimal optimum",
+              **{MODEL_BASED[p]: f"{p} optimum" for p in METHODS}}
 # Variants of smart (method name -> changes to its training config), see REPRODUCTION.md.
 INVESTIGATIONS = {
     "smart+rate": {"obs_features": ["position", "band", "rate"]},  # sees its last rate, as blind
@@ -88,18 +92,41 @@ class Profile:
     reduced: bool = True
     investigations: tuple[str, ...] = ()
     optima: tuple[str, ...] = ()  # band policies whose exact optimum (MODEL §14) is a cell
+    #: Band policies trained with the model-based learner (train.dyna, one training seed), at
+    #: ``dyna_thresholds``, its shipped config ``dyna/paper_<policy>_<threshold>`` with
+    #: ``dyna_settings`` changed (its budget).
+    dyna: tuple[str, ...] = ()
+    dyna_thresholds: tuple[str, ...] = ("T3",)
+    dyna_settings: dict = field(default_factory=dict)
 
     @property
     def label(self) -> str:
         if not self.reduced:
             return f"{self.name}: {self.seeds} seeds x {self.timesteps:,} slot-steps"
-        return (f"{self.name.upper()} RUN, REDUCED BUDGET: {self.seeds} seeds x "
+        text = (f"{self.name.upper()} RUN, REDUCED BUDGET: {self.seeds} seeds x "
                 f"{self.timesteps:,} slot-steps (paper scale: make reproduce)")
+        if self.dyna:
+            text += (f"; model-based learner {self.dyna_settings.get('measurements', 0):,} "
+                     "measurements (full: make reproduce-dyna)")
+        return text
 
+
+#: Seconds per cell on the 2-core machine (per slot-step for trainings, per measurement for the
+#: model-based learner), measured on ``paper``: the ETA's guess for a kind not timed yet.
+HINT_S = {"train_eval": 5e-4, "scripted_eval": 3.0, "bound_eval": 2.0, "optimum_eval": 20.0,
+          "dyna_eval": 2.5e-5}
+#: The model-based learner's budget in ``make run``: a fifth of the shipped 30 M measurements.
+QUICK_DYNA = {"measurements": 6_000_000, "eval_every": 3_000_000, "replan_every": 1_000_000,
+              "polish_updates": 2_000}
+#: ... and in the test suite's grid (seconds; the numbers mean nothing).
+SMOKE_DYNA = {"measurements": 1_280, "n_flights": 64, "eval_every": 640, "replan_every": 640,
+              "updates_per_step": 1, "polish_updates": 0,
+              "ddqn": {"n_eval_episodes": 2, "batch_size": 32, "net_arch": [32, 32]}}
 
 PROFILES = {
     "quick": Profile("quick", seeds=2, timesteps=50_000, eval_episodes=100,
-                     scripted_episodes=100, eval_every=50_000, optima=METHODS),
+                     scripted_episodes=100, eval_every=50_000, optima=METHODS, dyna=METHODS,
+                     dyna_settings=QUICK_DYNA),
     "full": Profile("full", seeds=3, timesteps=200_000, eval_episodes=200,
                     scripted_episodes=200, eval_every=25_000, reduced=False,
                     optima=METHODS),
@@ -112,7 +139,8 @@ PROFILES = {
                      eval_every=600, n_boot=200),
     # The smoke grid with the exact optima and their gap columns (tests).
     "smoke-optimum": Profile("smoke-optimum", seeds=1, timesteps=600, eval_episodes=4,
-                             scripted_episodes=4, eval_every=600, n_boot=100, optima=METHODS),
+                             scripted_episodes=4, eval_every=600, n_boot=100, optima=METHODS,
+                             dyna=METHODS, dyna_settings=SMOKE_DYNA),
 }
 
 
@@ -152,24 +180,42 @@ def build_cells(profile: Profile, scenario: str = "paper",
                 if checkpoint is not None:
                     spec["checkpoint"] = checkpoint
                 cells.append(Cell("eval.tasks:train_eval", spec,
-                                  f"train {method} {threshold} seed {seed}"))
+                                  f"train {method} {threshold} seed {seed}",
+                                  hint_s=HINT_S["train_eval"] * steps))
     for policy in SCRIPTED:
         for threshold in thresholds:
             spec = {"scenario": scenario, "band_policy": policy, "threshold": threshold,
                     "seeds": [EVAL_SEED_BASE, profile.scripted_episodes], "trace": 1,
                     "method": method_name(policy, True)}
             cells.append(Cell("eval.tasks:scripted_eval", spec,
-                              f"scripted {policy} {threshold}"))
+                              f"scripted {policy} {threshold}", hint_s=HINT_S["scripted_eval"]))
     for threshold in thresholds:
         spec = {"scenario": scenario, "threshold": threshold,
                 "seeds": [EVAL_SEED_BASE, profile.scripted_episodes], "method": BOUND}
-        cells.append(Cell("eval.tasks:bound_eval", spec, f"bound {threshold}"))
+        cells.append(Cell("eval.tasks:bound_eval", spec, f"bound {threshold}",
+                          hint_s=HINT_S["bound_eval"]))
+    for policy in profile.dyna:
+        for threshold in profile.dyna_thresholds:
+            if threshold not in thresholds:
+                continue
+            settings = dict(profile.dyna_settings)
+            ddqn = {"scenario": scenario, "seed": 0, **settings.pop("ddqn", {})}
+            base = DynaConfig.from_file(f"dyna/paper_{policy}_{threshold}")
+            config = base.replace(name=f"{scenario}_dyna_{policy}_{threshold}", **settings,
+                                  ddqn=ddqn)
+            spec = {"dyna": config.to_dict(), "method": MODEL_BASED[policy],
+                    "evals": [{"name": "default", "seeds": [EVAL_SEED_BASE,
+                                                             profile.eval_episodes],
+                               "trace": 1}]}
+            cells.append(Cell("eval.tasks:dyna_eval", spec, f"model-based {policy} {threshold}",
+                              hint_s=HINT_S["dyna_eval"] * config.measurements))
     for policy in profile.optima:  # on the learned methods' evaluation episodes (paired gap)
         for threshold in thresholds:
             spec = {"scenario": scenario, "policy": policy, "threshold": threshold,
                     "seeds": [EVAL_SEED_BASE, profile.eval_episodes], "trace": 1,
                     "method": OPTIMUM_OF[policy]}
-            cells.append(Cell("eval.tasks:optimum_eval", spec, f"optimum {policy} {threshold}"))
+            cells.append(Cell("eval.tasks:optimum_eval", spec, f"optimum {policy} {threshold}",
+                              hint_s=HINT_S["optimum_eval"]))
     return cells
 
 
@@ -177,18 +223,26 @@ def build_cells(profile: Profile, scenario: str = "paper",
 
 
 def gap_markdown(rows: list[dict]) -> str:
-    """The optimality gaps of a summary with gap columns (empty when there are none)."""
+    """Each learned method against its exact optimum (empty when there are none): the ratio of
+    their % radio failures and the gap (learned − optimum, in points and in return)."""
+    optimum = {(r["method"], r["threshold"]): r for r in rows}
     rows = [r for r in rows if not np.isnan(r.get("gap_failure_pct", np.nan))]
     if not rows:
         return ""
-    lines = ["", "Optimality gap, learned − exact one-UAV optimum (MODEL §14), paired over the "
-             "evaluation episodes; 95 % bootstrap CIs. The return is the paper's (λ1, λ2, λ3 "
-             "terms: time, rate, switch), without the training-only progress / arrival terms.",
+    lines = ["", "Against the exact one-UAV optimum (MODEL §14), on the same evaluation episodes: "
+             "ratio = learned % radio failures / the optimum's; gap = learned − optimum, paired, "
+             "with 95 % bootstrap CIs. The return is the paper's (λ1, λ2, λ3 terms: time, rate, "
+             "switch), without the training-only progress / arrival terms.",
              "",
-             "| method | threshold | optimum | gap % radio failures (points) | gap return |",
-             "|---|---|---|---|---|"]
+             "| method | threshold | optimum | % radio failures: learned / optimum | ratio | "
+             "gap (points) | gap return |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
+        ref = optimum.get((OPTIMUM_OF[r["method"]], r["threshold"]))
+        pct, ref_pct = r["failure_pct"], ref["failure_pct"] if ref else np.nan
+        ratio = pct / ref_pct if ref_pct > 0 else np.nan
         lines.append(f"| {r['method']} | {r['threshold']} | {OPTIMUM_OF[r['method']]} | "
+                     f"{pct:.2f} / {ref_pct:.2f} | {ratio:.2f}× | "
                      f"{fmt_ci(r, 'gap_failure_pct')} | {fmt_ci(r, 'gap_return', 2)} |")
     return "\n".join(lines) + "\n"
 
@@ -421,7 +475,7 @@ PROFILE_PURPOSE = {
              "on every output)",
     "full": "`make reproduce`: paper scale, the numbers REPRODUCTION.md reports",
     "investigate": "full + the smart variants that look into why smart does not beat blind "
-                   f"({', '.join(INVESTIGATIONS)})",
+                   f"({'; '.join(repr(name) for name in INVESTIGATIONS)})",
     "smoke": "the test suite: every code path in seconds; the numbers mean nothing",
     "smoke-optimum": "the test suite: the smoke grid with the exact optima and their gap "
                      "columns; the numbers mean nothing",
@@ -437,7 +491,11 @@ def profiles_help() -> str:
                      f"(9 configurations: smart / blind / optimal x T1-T3), learning curve every "
                      f"{p.eval_every:,}; {p.eval_episodes} evaluation episodes per trained model, "
                      f"{p.scripted_episodes} per scripted reference; {p.n_boot} bootstrap "
-                     "resamples per CI")
+                     "resamples per CI"
+                     + (f"; the model-based learner (train.dyna) for {' / '.join(p.dyna)} at "
+                        f"{' / '.join(p.dyna_thresholds)}, "
+                        f"{p.dyna_settings.get('measurements', 0):,} measurements each"
+                        if p.dyna else ""))
     lines += ["", "Outputs (--out): fig1a ... fig2b and trajectory figures (PNG + the CSV "
               "behind each), summary.csv / summary.md, claims.md, episodes.csv, steps.csv, "
               "manifest.json. Cells are cached in --cache: a re-run recomputes nothing that is "
@@ -493,6 +551,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(Path(out, "claims.md").read_text())
     print(f"{manifest['cells']} cells ({manifest['cells_cached']} cached), "
           f"{manifest['wall_s']:.0f} s wall; figures and tables in {out}/")
+    if profile.reduced:
+        print("These are reduced budgets. The full runs: make reproduce (the paper's Double DQN, "
+              "3 seeds x 200 000 slot-steps), make reproduce-dyna (the model-based learner, "
+              "30 M measurements per task); their results are in REPRODUCTION.md.")
     return 0
 
 

@@ -16,6 +16,11 @@ Spec of ``train_eval``::
      "evals": [{"name": "n4", "n_uavs": 4, "overrides": {}, "seeds": [2000000, 100],
                 "trace": 1}]}
 
+Spec of ``dyna_eval`` (the model-based learner, :mod:`train.dyna`)::
+
+    {"dyna": <DynaConfig dict>, "method": "smart (model-based)",
+     "evals": [{"name": "default", "seeds": [2000000, 100], "trace": 1}]}
+
 Trained models are evaluated as they are at the end of training (``model.zip``; or, with
 ``"checkpoint": "best"`` in the spec, ``best_model.zip``), greedily, on the evaluation seeds of
 the spec — by default 2 000 000 + i, disjoint from the seeds the training loop evaluates on
@@ -47,8 +52,9 @@ from train.config import TrainConfig
 from train.envs import make_env_fn
 from train.policy import TrainedPolicy
 
-__all__ = ["EVAL_SEED_BASE", "bound_eval", "collect", "optimum_eval", "read_csv", "run_cells",
-           "run_manifest", "scripted_eval", "selfcheck_cell", "train_eval", "write_csv"]
+__all__ = ["EVAL_SEED_BASE", "bound_eval", "collect", "dyna_eval", "optimum_eval", "read_csv",
+           "run_cells", "run_manifest", "scripted_eval", "selfcheck_cell", "train_eval",
+           "write_csv"]
 
 EVAL_SEED_BASE = 2_000_000
 
@@ -210,20 +216,12 @@ def scripted_eval(spec: dict, out_dir: Path) -> dict:
             "n_episode_rows": len(rows), "wall_s": time.perf_counter() - started}
 
 
-def train_eval(spec: dict, out_dir: Path) -> dict:
-    """Train ``spec["train"]`` (resuming a run left in ``out_dir``) and evaluate the final model
-    on every entry of ``spec["evals"]``."""
-    # train.run needs the train extra (torch, SB3): this module imports without it
-    from train.run import train
-
-    started = time.perf_counter()
-    config = TrainConfig.from_dict(spec["train"])
-    run_dir = train(config, runs_dir=out_dir / "runs", resume=True, progress=False)
-    train_wall = time.perf_counter() - started
-    policy = TrainedPolicy.load(run_dir, checkpoint=spec.get("checkpoint", "final"))
-    method = spec.get("method", config.band_policy)
+def _fly_evals(policy, config: TrainConfig, evals, method: str, out_dir: Path) -> list[dict]:
+    """Fly a trained ``policy`` greedily on every evaluation of a spec's ``evals`` (its
+    ``n_uavs``, ``overrides``, ``seeds``, ``trace``; default: one on the training env) and write
+    ``episodes.csv`` and ``steps.csv`` into ``out_dir``; return the episode rows."""
     rows, traced = [], []
-    for ev in spec.get("evals") or [{"name": "default"}]:
+    for ev in evals or [{"name": "default"}]:
         overrides = merge_overrides(config.scenario_overrides, ev.get("overrides", {}))
         eval_config = config.replace(n_uavs=int(ev.get("n_uavs", config.n_uavs)),
                                      scenario_overrides=overrides)
@@ -238,6 +236,22 @@ def train_eval(spec: dict, out_dir: Path) -> dict:
         traced += t
     write_csv(out_dir / "episodes.csv", rows)
     write_csv(out_dir / "steps.csv", traced)
+    return rows
+
+
+def train_eval(spec: dict, out_dir: Path) -> dict:
+    """Train ``spec["train"]`` (resuming a run left in ``out_dir``) and evaluate the final model
+    on every entry of ``spec["evals"]``."""
+    # train.run needs the train extra (torch, SB3): this module imports without it
+    from train.run import train
+
+    started = time.perf_counter()
+    config = TrainConfig.from_dict(spec["train"])
+    run_dir = train(config, runs_dir=out_dir / "runs", resume=True, progress=False)
+    train_wall = time.perf_counter() - started
+    policy = TrainedPolicy.load(run_dir, checkpoint=spec.get("checkpoint", "final"))
+    method = spec.get("method", config.band_policy)
+    rows = _fly_evals(policy, config, spec.get("evals"), method, out_dir)
     files = ["episodes.csv", "steps.csv"]
     for name in ("model.zip", "config.json", "scenario.json", "meta.json", "eval.csv"):
         if (run_dir / name).is_file():
@@ -245,6 +259,32 @@ def train_eval(spec: dict, out_dir: Path) -> dict:
             files.append(name)
     return {"files": files, "kind": "train_eval", "method": method, "config": config.name,
             "seed": config.seed, "total_timesteps": config.total_timesteps,
+            "n_episode_rows": len(rows), "train_wall_s": train_wall,
+            "wall_s": time.perf_counter() - started}
+
+
+def dyna_eval(spec: dict, out_dir: Path) -> dict:
+    """Train the model-based learner ``spec["dyna"]`` (a killed attempt's unfinished run in
+    ``out_dir`` is trained again from the start) and evaluate its final network like
+    :func:`train_eval` (greedy, each evaluation's seeds)."""
+    from train.dyna import DynaConfig, train_dyna
+
+    started = time.perf_counter()
+    config = DynaConfig.from_dict(spec["dyna"])
+    run_dir = out_dir / "runs" / config.name
+    if not (run_dir / "manifest.json").is_file():
+        run_dir = train_dyna(config, runs_dir=out_dir / "runs", progress=False)
+    train_wall = time.perf_counter() - started
+    tc = config.train_config()
+    policy = TrainedPolicy.load(run_dir)
+    method = spec.get("method", f"{tc.band_policy} (model-based)")
+    rows = _fly_evals(policy, tc, spec.get("evals"), method, out_dir)
+    files = ["episodes.csv", "steps.csv"]
+    for name in ("dyna.json", "eval.csv"):
+        (out_dir / name).write_bytes((run_dir / name).read_bytes())
+        files.append(name)
+    return {"files": files, "kind": "dyna_eval", "method": method, "config": config.name,
+            "seed": tc.seed, "measurements": config.measurements,
             "n_episode_rows": len(rows), "train_wall_s": train_wall,
             "wall_s": time.perf_counter() - started}
 

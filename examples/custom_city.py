@@ -6,13 +6,15 @@ south-west corner). This script writes a small example CSV (a street canyon on t
 shortest lattice path on sub-6 and on mmWave, printing the share of steps in line of sight and in
 radio failure.
 
-    python examples/custom_city.py                 # writes ./my_city.csv and uses it
+    python examples/custom_city.py                 # writes an example CSV to a temporary folder
+    python examples/custom_city.py --write my_city.csv  # ... to my_city.csv, and keeps it
     python examples/custom_city.py --csv city.csv  # your own file
 """
 
 from __future__ import annotations
 
 import argparse
+import tempfile
 from pathlib import Path
 
 import multiuav
@@ -32,12 +34,14 @@ EXAMPLE_CITY = """x,y,width,depth,height
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--csv", type=Path, default=None,
-                        help="buildings CSV (default: write an example to ./my_city.csv)")
+                        help="your buildings CSV (default: the example city)")
+    parser.add_argument("--write", type=Path, default=None,
+                        help="where to write the example city (default: a temporary folder)")
     parser.add_argument("--seed", type=int, default=0, help="episode seed")
     args = parser.parse_args(argv)
     path = args.csv
     if path is None:
-        path = Path("my_city.csv")
+        path = args.write or Path(tempfile.mkdtemp(prefix="multiuav-city-")) / "my_city.csv"
         path.write_text(EXAMPLE_CITY)
         print(f"wrote an example city to {path}")
     for band in ("sub6", "mmwave"):

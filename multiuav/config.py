@@ -208,7 +208,7 @@ class BandConfig(_Config):
     28 GHz fit) or ``"ci28"`` (NYU close-in). Antenna: ``n_rows`` × ``n_cols`` λ/2 panel on a
     TR 38.901 element; ``tilt_deg`` is the electrical down-tilt (positive below the horizon).
     ``beam``: ``"fixed"`` (tilt ``tilt_deg``, φ_scan = 0) or ``"steered"`` (a serving cell points
-    its beam at its UAV in elevation and azimuth, |φ_scan| ≤ ``max_scan_deg``; its step cost
+    its beam at its UAV in elevation and azimuth, ``|φ_scan| ≤ max_scan_deg``; its step cost
     grows as N² with N UAVs, as every serving beam is evaluated at every UAV: about 12 s per
     step at N = 4 000 on one core, against milliseconds with ``"fixed"``). Fading:
     Nakagami-m power with ``nakagami_m_los`` / ``nakagami_m_nlos``.

@@ -14,9 +14,10 @@ EXAMPLES = ROOT / "examples"
 
 CASES = {
     "band_rule.py": ["--episodes", "100"],
-    "custom_city.py": [],
+    "custom_city.py": ["--write", "my_city.csv"],
     "multi_uav_scripted.py": ["--scenario", "tiny", "--n-uavs", "3"],
     "own_training_loop.py": ["--episodes", "30", "--eval-episodes", "3"],
+    "render_flight.py": ["--scenario", "tiny", "--seed", "0", "--out", "flight.png"],
 }
 
 
@@ -41,6 +42,9 @@ def test_example_runs(name, tmp_path):
         flown, exact = (float(lines[-1].split(": ")[1].split(" %")[i].split(", ")[-1])
                         for i in (0, 1))
         assert abs(flown - exact) < 1.0 and lines[-1].endswith("exact arrival 1.000")
+    elif name == "render_flight.py":  # the env's frame, written as a PNG
+        assert (tmp_path / "flight.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert lines[-1].startswith("flight.png: ")
     elif name == "multi_uav_scripted.py":
         assert [line.split(":")[0] for line in lines] == ["uav_0", "uav_1", "uav_2"]
     else:

@@ -1,5 +1,5 @@
 """Bad input gets a clear error naming it and settings that validate
-never crash a run later (point 5)."""
+never crash a run later."""
 
 from __future__ import annotations
 

@@ -7,6 +7,7 @@ the extra.
 
 from __future__ import annotations
 
+import importlib
 import os
 import shutil
 import subprocess
@@ -77,6 +78,38 @@ def test_train_from_the_checkout_lists_the_shipped_configs():
     assert out.returncode == 0, out.stderr
     names = out.stdout.split()
     assert "paper_smart_T3" in names and "tiny_smart" in names
+
+
+def test_console_scripts_run_from_the_checkout_and_say_so_elsewhere(tmp_path):
+    import tomllib
+
+    from multiuav.cli import COMMANDS
+
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    assert set(scripts) == set(COMMANDS)  # every console script is wired to a command
+    for name, target in scripts.items():
+        module, _, attr = target.partition(":")
+        assert module == "multiuav.cli" and callable(getattr(importlib.import_module(module),
+                                                             attr)), name
+    code = ("import sys; from multiuav.cli import run; "
+            "sys.exit(run(sys.argv[1], sys.argv[2:]))")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    here = subprocess.run([sys.executable, "-c", code, "multiuav-train", "--list"], cwd=ROOT,
+                          env=env, capture_output=True, text=True, timeout=60)
+    assert here.returncode == 0 and "tiny_smart" in here.stdout, here.stderr
+    helps = subprocess.run([sys.executable, "-c", code, "multiuav-dyna", "--help"], cwd=ROOT,
+                           env=env, capture_output=True, text=True, timeout=60)
+    assert helps.returncode == 0 and "--config" in helps.stdout
+    # elsewhere: the package alone importable (as from the wheel), no checkout in the folder
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "pkg" / "multiuav").symlink_to(ROOT / "multiuav")
+    isolated = code.replace("import sys;", f"import sys; sys.path[:0] = [{str(tmp_path / 'pkg')!r}"
+                            f", *[p for p in {sys.path!r} if 'site-packages' in p]];")
+    elsewhere = subprocess.run([sys.executable, "-I", "-S", "-c", isolated, "multiuav-train",
+                                "--list"], cwd=tmp_path, capture_output=True, text=True,
+                               timeout=60)
+    assert elsewhere.returncode == 2, elsewhere.stderr
+    assert "runs from a checkout of multiuav" in elsewhere.stderr
 
 
 def test_a_missing_extra_is_one_line_naming_it(monkeypatch, capsys):

@@ -3,7 +3,7 @@
     python -m train --config paper_smart_T3            # a config of train/configs/
     python -m train --config tiny_smart --set total_timesteps=50000 --name quick
     python -m train --config paper_smart_T3 --resume   # continue an interrupted run
-    python -m train --list
+    python -m train --list                             # every shipped config, by learner
 
 Ctrl-C finishes the current rollout, writes a checkpoint and prints the command that resumes
 it (a second Ctrl-C stops at once; the last checkpoint is kept). Exit status: 0 done, 2 bad
@@ -18,8 +18,12 @@ import sys
 
 from multiuav.extras import missing_extra_message
 from multiuav.fileio import LockedError, cli_errors
+from train.checkpoint import RunDir
 from train.config import CONFIG_DIR, TrainConfig, add_run_arguments, parse_set
-from train.rundir import summary
+from train.rundir import run_directory, summary
+
+#: The model-based learners' config folders (train/configs/<kind>/) and what they train.
+LEARNERS = {"dyna": "the model-based learner, one UAV", "cu": "the CU learner, N UAVs"}
 
 
 @cli_errors
@@ -34,10 +38,20 @@ def main(argv: list[str] | None = None) -> int:
                              "hyperparameters; total_timesteps and evaluation settings apply)")
     parser.add_argument("--list", action="store_true", help="list the shipped configs")
     argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv:  # a 200 000-step paper run is not what a bare command should start
+        parser.print_help(sys.stderr)
+        print("\nerror: name a config: python -m train --config NAME (python -m train --list "
+              "shows them; tiny_smart trains in a few minutes)", file=sys.stderr)
+        return 2
     args = parser.parse_args(argv)
     if args.list:
+        print("the paper's Double DQN (python -m train --config NAME):")
         for path in sorted(CONFIG_DIR.glob("*.json")):
-            print(path.stem)
+            print(f"  {path.stem}")
+        for kind, command in (("dyna", "python -m train.dyna"), ("cu", "python -m train.cu")):
+            print(f"{LEARNERS[kind]} ({command} --config {kind}/NAME):")
+            for path in sorted((CONFIG_DIR / kind).glob("*.json")):
+                print(f"  {kind}/{path.stem}")
         return 0
     message = missing_extra_message("train", "python -m train")
     if message is not None:
@@ -45,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     resume_command = shlex.join(["python", "-m", "train", *argv,
                                  *([] if args.resume else ["--resume"])])
+    config = None
     try:
         config = TrainConfig.from_file(args.config)
         changes = parse_set(args.set)
@@ -68,8 +83,13 @@ def main(argv: list[str] | None = None) -> int:
               f"resume with: {resume_command}", file=sys.stderr)
         return 130
     except KeyboardInterrupt:
-        print(f"\ninterrupted; the run keeps its last complete checkpoint.\n"
-              f"resume with: {resume_command}", file=sys.stderr)
+        run_dir = run_directory(args.runs_dir, config.name) if config is not None else None
+        if run_dir is not None and RunDir(run_dir).latest(clean=False) is not None:
+            print(f"\ninterrupted; the run keeps its last complete checkpoint.\n"
+                  f"resume with: {resume_command}", file=sys.stderr)
+        else:
+            print("\ninterrupted before the first checkpoint: nothing of this run was saved",
+                  file=sys.stderr)
         return 130
     print(summary(run_dir))
     return 0

@@ -97,8 +97,8 @@ def _train_locked(config, run, scenario_json, resume, progress, force, handle_si
         if state["num_timesteps"] >= config.total_timesteps and state["finished"]:
             run.publish(checkpoint, PUBLISHED)
             finish_run(run_dir, "train", TRAIN_FILES)
-            _say(progress, f"run {run_dir} is finished ({state['num_timesteps']} of "
-                           f"{config.total_timesteps} steps); nothing to train")
+            print(f"run {run_dir} is already finished ({state['num_timesteps']} of "
+                  f"{config.total_timesteps} steps); nothing to train", file=sys.stderr)
             return run_dir
         venv = state["venv"]
         copy_seeds = copy.copy(venv._copy_seeds)  # None or a list, per backend

@@ -6,25 +6,25 @@ Actions
 
 Observation features (float32, each in the bounds listed; concatenated in this order):
 
-============== ==== ======================================================= ==========
-feature        size meaning                                                 bounds
-============== ==== ======================================================= ==========
-``position``   3    x / x_max, y / y_max, (h − h_min) / (h_max − h_min)     [0, 1]
-``band``       1    current band (0 sub-6, 1 mmWave)                        {0, 1}
-``pending``    1    1 when a band switch is pending for the next step        {0, 1}
-                    (``blind``: the last step failed), else 0
-``destination``3    the destination, normalised like ``position``           [0, 1]
-``offset``     3    destination − position, normalised like ``position``    [−1, 1]
-``rate``       1    min(R / R_TH, 4) / 4 of the last step on the current band [0, 1]
-``time``       1    moves left / K                                          [0, 1]
-``neighbours`` 5·n  per nearest other flying UAV: Δx / x_max, Δy / y_max,   [−1, 1] ×3,
-                    Δh / (h_max − h_min), its band, 1 (0 when absent)       {0,1} ×2
-``load``       2·C  per band b and cell j (b-major): the other flying UAVs  [0, 1]
-               + 2  of the episode that cell j serves on band b, over N − 1
-                    (the cell loads the CU broadcasts); then per band b the
-                    others that the cell serving the UAV's point on b serves
-                    (either band), over N − 1 (all 0 for N = 1)
-============== ==== ======================================================= ==========
+=============== ==== ========================================================= ==========
+feature         size meaning                                                   bounds
+=============== ==== ========================================================= ==========
+``position``    3    x / x_max, y / y_max, (h − h_min) / (h_max − h_min)       [0, 1]
+``band``        1    current band (0 sub-6, 1 mmWave)                          {0, 1}
+``pending``     1    1 when a band switch is pending for the next step         {0, 1}
+                     (``blind``: the last step failed), else 0
+``destination`` 3    the destination, normalised like ``position``             [0, 1]
+``offset``      3    destination − position, normalised like ``position``      [−1, 1]
+``rate``        1    min(R / R_TH, 4) / 4 of the last step on the current band [0, 1]
+``time``        1    moves left / K                                            [0, 1]
+``neighbours``  5·n  per nearest other flying UAV: Δx / x_max, Δy / y_max,     [−1, 1] ×3,
+                     Δh / (h_max − h_min), its band, 1 (0 when absent)         {0,1} ×2
+``load``        2·C  per band b and cell j (b-major): the other flying UAVs    [0, 1]
+                + 2  of the episode that cell j serves on band b, over N − 1
+                     (the cell loads the CU broadcasts); then per band b the
+                     others that the cell serving the UAV's point on b serves
+                     (either band), over N − 1 (all 0 for N = 1)
+=============== ==== ========================================================= ==========
 
 ``load`` tells a UAV what its time share would be in every cell (1 + the UAVs there, either
 band; the last two entries: in the cells that would serve it where it is) and, under

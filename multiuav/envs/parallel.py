@@ -162,26 +162,27 @@ class MultiUAVParallelEnv(ParallelEnv):
         ``parallel_api_test`` passes ``{"options": 1}``).
 
     Version history
-        v2 (unreleased; CHANGELOG.md): the fading stream. Every link's gains are float32 draws
-        of ``multiuav.physics.channel.nakagami_gains_f32`` (integer m ≤ 4: −ln of a product of
-        m uniforms over m; other m: NumPy's Gamma sampler), slot-major from the episode's
+        (the env version is the id's: ``multiuav_v1``, ``multiuav/SingleUAV-v1``; multiuav
+        0.1.0 carries v0, the next release v1)
+
+        v1 (unreleased; CHANGELOG.md): every info value is numeric. ``band`` is an index into
+        ``BAND_NAMES`` (was the name); ``serving_cell`` (du, sector) became ``serving_du`` and
+        ``serving_sector``; the dicts ``reward_terms`` and ``rates_bps`` became the flat keys
+        ``reward_<term>`` and ``rate_bps_<band>``. The Gymnasium id is
+        ``multiuav/SingleUAV-v1``. ``band_policy="optimal"`` changed meaning: it is now the
+        failure-aware oracle of docs/MODEL.md §10 / A14 (keep the current band if it meets its
+        threshold, else the other if it does, else the higher R / R_TH); the former rule (the
+        band with the higher instantaneous rate) is ``band_policy="max_rate"``. The fading
+        stream: every link's gains are float32 draws of
+        ``multiuav.physics.channel.nakagami_gains_f32`` (integer m ≤ 4: −ln of a product of m
+        uniforms over m; other m: NumPy's Gamma sampler), slot-major from the episode's
         ``"fading"`` stream, and the interference sum is one ``einsum``: a seed gives the same
-        starts, destinations and bands as in v1 but other fading draws, so other rates,
-        failures and rewards. Spaces, dynamics and the distribution Gamma(m, 1/m) are
-        unchanged. The ids (``multiuav_v1``, ``multiuav/SingleUAV-v1``) are kept until the
-        next release. New observation feature ``pending`` (opt-in through ``obs_features``;
-        1 when a band switch is pending for the next step: ``blind`` after a failure), so a
-        learner can see blind's whole state (position, band, pending); the default
-        observations are unchanged.
-        v1 (unreleased, after multiuav 0.1.0; CHANGELOG.md): every info value is numeric.
-        ``band`` is an index into ``BAND_NAMES`` (was the name); ``serving_cell`` (du, sector)
-        became ``serving_du`` and ``serving_sector``; the dicts ``reward_terms`` and
-        ``rates_bps`` became the flat keys ``reward_<term>`` and ``rate_bps_<band>``. The
-        Gymnasium id is ``multiuav/SingleUAV-v1``. ``band_policy="optimal"`` changed meaning: it
-        is now the failure-aware oracle of docs/MODEL.md §10 / A14 (keep the current band if it
-        meets its threshold, else the other if it does, else the higher R / R_TH); the former
-        rule (the band with the higher instantaneous rate) is ``band_policy="max_rate"``. Other
-        dynamics, spaces and rewards are unchanged.
+        starts, destinations and bands as in v0 but other fading draws, so other rates,
+        failures and rewards (the distribution Gamma(m, 1/m) is unchanged). New observation
+        feature ``pending`` (opt-in through ``obs_features``; 1 when a band switch is pending
+        for the next step: ``blind`` after a failure), so a learner can see blind's whole state
+        (position, band, pending); the default observations are unchanged. Other dynamics,
+        spaces and rewards are unchanged.
         v0 (multiuav 0.1.0): initial release.
     """
 

@@ -19,7 +19,8 @@ class SingleUAVEnv(gym.Env):
     docstring is the manual). ``step`` returns ``(obs, reward, terminated, truncated, info)``;
     ``reset(options=...)`` takes the parallel env's options for the one agent (``{"start": (x,
     y, h)}``, not ``{"start": {"uav_0": ...}}``). Version history: v1 = the parallel env's v1
-    (numeric infos), v0 (0.1.0) had string/dict infos.
+    (the next release: numeric infos, the float32 fading stream), v0 (multiuav 0.1.0) had
+    string/dict infos.
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array", "human"], "render_fps": 10}

@@ -103,14 +103,14 @@ __all__ = ["AUTORESET_MODE", "MultiUAVVectorEnv", "SingleUAVVectorEnv", "next_ep
 AUTORESET_MODE = "SameStep"
 
 class MultiUAVVectorEnv:
-    """B independent ``multiuav_v0`` episodes of N UAVs each (module docstring: the manual).
+    """B independent ``multiuav_v1`` episodes of N UAVs each (module docstring: the manual).
 
     Args: ``scenario`` (preset name or Scenario), ``num_envs`` B ≥ 1, ``n_uavs`` N ≥ 1,
     ``band_policy``, ``threshold``, ``obs_features``, ``n_neighbours``, ``cache_dir``,
     ``**overrides`` — as for :func:`multiuav.parallel_env`.
     """
 
-    metadata: ClassVar[dict] = {"name": "multiuav_v0_vector", "autoreset_mode": AUTORESET_MODE}
+    metadata: ClassVar[dict] = {"name": "multiuav_v1_vector", "autoreset_mode": AUTORESET_MODE}
     render_mode = None
 
     def __init__(

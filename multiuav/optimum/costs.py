@@ -256,7 +256,7 @@ def _deterministic(x: NDArray, cap: float) -> StepCosts:
 
 def quadrature_error(scenario, radio_map=None, nodes: int = DEFAULT_NODES,
                      cache_dir=None) -> dict[str, float]:
-    """Max |difference| of every cost between ``nodes`` and ``2 · nodes`` quadrature nodes."""
+    """Max ``|difference|`` of every cost between ``nodes`` and ``2 · nodes`` quadrature nodes."""
     base = step_costs(scenario, radio_map, nodes, cache_dir=cache_dir)
     fine = step_costs(scenario, radio_map, 2 * nodes, cache_dir=cache_dir)
     return {k: float(np.abs(getattr(base, k) - getattr(fine, k)).max())

@@ -4,9 +4,9 @@ joint plan (MODEL §15): the basis of the N-UAV yardsticks of :mod:`multiuav.opt
 A step t (t = 1..K, after the t-th move) of a joint plan fixes, for every UAV u still flying at
 its start (the set U_t; a UAV that arrives at step t is in U_t and leaves afterwards), its
 point p_u, band b_u and so its serving cell k_u = ``LinkTables.serving_cell[b_u, p_u]``. Then
-(MODEL §8) u's time share is τ_u = 1/n_u, n_u = |{v ∈ U_t : k_v = k_u}| (either band), and every
+(MODEL §8) u's time share is τ_u = 1/n_u, ``n_u = |{v ∈ U_t : k_v = k_u}|`` (either band), and every
 other cell j interferes with weight a_j on u's band: ``network_band`` a_j = (UAVs j serves on
-u's band) / (UAVs j serves) for a busy cell, (UAVs of U_t on u's band) / |U_t| for an idle
+u's band) / (UAVs j serves) for a busy cell, (UAVs of U_t on u's band) / ``|U_t|`` for an idle
 one; ``full_buffer`` a_j = 1. The fading is independent of everything else, so u's rate is
 R = (B / n_u) log2(1 + g_0 S / (N + Σ_j a_j g_j I_j)) and
 

@@ -53,7 +53,7 @@ def array_factor(
     tilt_deg: ArrayLike,
     scan_deg: ArrayLike = 0.0,
 ) -> NDArray:
-    """Power array factor AF = |Σ w v|² of an n_rows × n_cols λ/2 panel (linear, peak N_V·N_H).
+    """Power array factor ``AF = |Σ w v|²`` of an n_rows × n_cols λ/2 panel (linear, peak N_V·N_H).
 
     ITU-R M.2101 Table 4 / TR 37.840 §5.4.4.2 with d = λ/2, rows along local z, columns along
     local y: v = exp(j2π[(n−1)·½·cos θ + (m−1)·½·sin θ sin φ]),

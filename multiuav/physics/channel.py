@@ -159,7 +159,7 @@ def nakagami_gains_f32(
 ) -> NDArray:
     """Float32 Nakagami-m power gains g ~ Gamma(m, 1/m), E[g] = 1, Var[g] = 1/m (MODEL §6), one
     set of ``size`` (..., C) for each m of ``ms`` (one per band), stacked on axis −2: shape
-    (*size[:-1], len(ms), C). The env's fading stream (env v2).
+    ``(*size[:-1], len(ms), C)``. The env's fading stream (env v1).
 
     Band by band, in order: an integer m in [1, :data:`NAKAGAMI_PRODUCT_MAX_M`] (every preset:
     m = 1 sub-6, m = 3 mmWave) draws ``U = rng.random((m, *size), dtype=float32)`` and

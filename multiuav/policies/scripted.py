@@ -2,8 +2,8 @@
 
 The move is chosen from the observation alone (positions are decoded from the normalised
 ``position`` feature; the destination from the ``destination`` feature when the observation has
-it, else the scenario's fixed destination). Horizontal moves first, at the start height (the
-"fixed height" of the issue), along the straight line: each step reduces the axis with the larger
+it, else the scenario's fixed destination). Horizontal moves first, at the start height (a
+fixed-height reference), along the straight line: each step reduces the axis with the larger
 remaining offset (ties: x), which traces a lattice staircase along the diagonal; the height is
 matched last. Every shortest path has the same length; this one is deterministic. Band decisions
 are the env's ``band_policy`` (blind, optimal, max_rate, sub6, mmwave); in a ``smart`` env this

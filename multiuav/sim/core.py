@@ -11,7 +11,7 @@ count failure and switch; reward; arrivals terminate, the K-th move truncates.
 Random streams per episode (``multiuav.seeding.named_rng(episode_seed, name)``): ``"starts"``
 (destinations when they vary, then starts) and ``"fading"`` (every link of both bands, every
 step, drawn for all N UAV slots at reset so a UAV's draws do not depend on the others': common
-random numbers across policies). The fading stream (env v2): for each link kind (LoS / all
+random numbers across policies). The fading stream (env v1): for each link kind (LoS / all
 links, then NLoS when m differs), :func:`~multiuav.physics.channel.nakagami_gains_f32` of the
 bands' m, slot-major (N, K+1, [M,] 2, C) (UAV, step, [draw,] band, cell); float32 gains.
 

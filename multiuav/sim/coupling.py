@@ -3,8 +3,8 @@
 One step, U = the UAVs still flying, b_u / k_u = band and serving cell of UAV u:
 
 * a cell k serving n_k ≥ 1 UAVs gives each 1/n_k of the time (τ_u = 1/n_{k_u}) and in each
-  UAV's slot transmits on that UAV's band: a_k^b = |{u : k_u = k, b_u = b}| / n_k;
-* a cell serving nobody follows the CU's network band mix: a_k^b = |{u ∈ U : b_u = b}| / |U|;
+  UAV's slot transmits on that UAV's band: ``a_k^b = |{u : k_u = k, b_u = b}| / n_k``;
+* a cell serving nobody follows the CU's network band mix: ``a_k^b = |{u ∈ U : b_u = b}| / |U|``;
 * ``coupling = "full_buffer"``: every cell transmits on both bands all the time (a = 1);
   UAVs couple only through time sharing.
 
@@ -118,7 +118,7 @@ def evaluate(
     rate = bandwidth * spectral
     if share is None:
         share = _full_share(n_uavs)
-    # SINR 0 is possible: env v2's float32 fading gives a gain of exactly 0 with probability
+    # SINR 0 is possible: env v1's float32 fading gives a gain of exactly 0 with probability
     # 2^-24 per m = 1 draw (nakagami_gains_f32); its dB value is -inf, not a warning
     with np.errstate(divide="ignore"):
         sinr_db = 10.0 * np.log10(sinr)

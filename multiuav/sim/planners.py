@@ -16,14 +16,15 @@ API (stable)::
         -> OracleSolution(value (2, P), action (2, P) in 0..5, iterations)
 
 Common arguments:
-    next_point: (P, 6) int, the flat index after each of the six moves of MODEL §9 (the point
-        itself where the move is blocked; ``multiuav.sim.lattice.Lattice.next_point``).
-    dest_point: int, the destination's flat index: the episode ends on arriving there, so
-        V(dest, ·) = 0; the arrival step's cost counts.
-    step_cost: (2, P) float ≥ 0, the expected cost of a step that *arrives* at p' on band b'
-        (e.g. λ2 c_rate(p', b'); for the oracle see :func:`plan_oracle`).
-    time_cost: float > 0, the cost of every move (λ1); it makes every cycle cost > 0.
-    switch_cost: float ≥ 0, the cost of a band switch (λ3).
+
+- next_point: (P, 6) int, the flat index after each of the six moves of MODEL §9 (the point
+  itself where the move is blocked; ``multiuav.sim.lattice.Lattice.next_point``).
+- dest_point: int, the destination's flat index: the episode ends on arriving there, so
+  V(dest, ·) = 0; the arrival step's cost counts.
+- step_cost: (2, P) float ≥ 0, the expected cost of a step that *arrives* at p' on band b'
+  (e.g. λ2 c_rate(p', b'); for the oracle see :func:`plan_oracle`).
+- time_cost: float > 0, the cost of every move (λ1); it makes every cycle cost > 0.
+- switch_cost: float ≥ 0, the cost of a band switch (λ3).
 
 Semantics. Costs are minimised (rewards are their negatives). Value iteration starts from
 V = +inf off the destination (Bellman–Ford), so after k sweeps V_k is the least expected cost

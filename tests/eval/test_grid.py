@@ -272,6 +272,21 @@ def test_eta_learns_per_cell_kind_and_ignores_cached_cells():
     assert bar.eta_s(now=t0 + 5.0) == (pytest.approx((15 + 30 + 3) / 2), 0)  # 5 s already run
 
 
+def test_eta_guesses_a_kind_not_timed_yet_from_its_hint_scaled_by_the_machine():
+    from eval.grid import _Progress
+
+    train = [Cell("eval.tasks:train_eval", {"train": {"total_timesteps": 1000}, "k": k},
+                  f"t{k}", hint_s=10.0) for k in range(2)]
+    dyna = [Cell("eval.tasks:dyna_eval", {"dyna": {"measurements": 10}, "k": k}, f"d{k}",
+                 hint_s=100.0) for k in range(2)]
+    other = Cell("eval.tasks:scripted_eval", {"seed": 1}, "s")  # no hint: counted apart
+    bar = _Progress([*train, *dyna, other], range(5), cached=0, enabled=False, desc="t",
+                    workers=1)
+    bar.started(0)
+    bar.finished(0, "done", 30.0)  # three times its hint: a loaded machine
+    assert bar.eta_s() == (pytest.approx(30.0 + 2 * 100.0 * 3.0), 1)
+
+
 def test_one_cell_of_each_kind_runs_first(tmp_path, monkeypatch):
     cells = [Cell("eval.grid:noop_cell", {"i": i}, f"n{i}") for i in range(3)]
     cells += [Cell("eval.tasks:selfcheck_cell", {"seed": 0, "episodes": 1}, "s0")]

@@ -35,4 +35,12 @@ def test_smoke_reproduction_with_optima_has_gap_columns(tmp_path):
             learned, best = row["failure_pct"], summary[(optimum, t)]["failure_pct"]
             assert np.isclose(row["gap_failure_pct"], learned - best)
             assert summary[(optimum, t)]["arrival_rate"] == 1.0
-    assert "Optimality gap" in (tmp_path / "out" / "summary.md").read_text()
+    text = (tmp_path / "out" / "summary.md").read_text()
+    assert "Against the exact one-UAV optimum" in text
+    for method in ("smart", "smart (model-based)", "blind (model-based)"):  # ratio and points
+        (line,) = [x for x in text.splitlines()
+                   if x.startswith(f"| {method} | T3 | {OPTIMUM_OF[method]} | ")]
+        learned, best = (float(v) for v in line.split(" | ")[3].split(" / "))
+        ratio = float(line.split(" | ")[4].rstrip("×"))  # of the unrounded percentages
+        assert abs(ratio - learned / best) <= 0.01 * ratio + 0.01
+    assert sum(c.fn == "eval.tasks:dyna_eval" for c in cells) == 3  # the model-based learner

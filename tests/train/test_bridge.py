@@ -98,7 +98,7 @@ def test_wrapper_keeps_slots_and_runs_in_markov_vector_env():
 
 
 def test_early_arrival_is_done_at_its_step_with_its_real_final_observation():
-    venv = make_vec_env(tiny_env, n_copies=1, seed=3)  # seed 3: uav_1 fails (env v2 fading)
+    venv = make_vec_env(tiny_env, n_copies=1, seed=3)  # seed 3: uav_1 fails (float32 fading)
     venv.set_options(EARLY)
     obs = venv.reset()
     raw = tiny_env()  # the same episode, by hand

@@ -135,9 +135,12 @@ def test_resume_of_a_finished_run_says_so(reference, capsys):
     assert main(["--config", str(_write(config, reference.parent)), "--runs-dir",
                  str(reference.parent), "--resume"]) == 0
     out = capsys.readouterr()
-    assert "is finished (1200 of 1200 steps)" in out.err
+    assert "is already finished (1200 of 1200 steps)" in out.err
     assert "final  step 1200" in out.out and "best" in out.out
     assert str(reference / "model.zip") in out.out
+    assert main(["--config", str(_write(config, reference.parent)), "--runs-dir",
+                 str(reference.parent), "--resume", "--no-progress"]) == 0
+    assert "is already finished" in capsys.readouterr().err  # said without the bar too
 
 
 def _write(config: TrainConfig, folder: Path) -> Path:

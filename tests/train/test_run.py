@@ -120,6 +120,18 @@ def test_cli(tmp_path, capsys):
     assert main(["--config", "nope", "--runs-dir", str(tmp_path)]) == 2
     assert "no train config" in capsys.readouterr().err
     assert main(["--list"]) == 0
+    listed = capsys.readouterr().out
+    assert "  tiny_smart" in listed and "  dyna/paper_smart_T3" in listed  # every learner
+    assert "  cu/paper_smart_n4" in listed and "python -m train.dyna" in listed
+
+
+def test_a_bare_train_command_prints_its_usage_instead_of_training(tmp_path, capsys,
+                                                                  monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main([]) == 2
+    err = capsys.readouterr().err
+    assert "usage:" in err and "name a config" in err
+    assert not (tmp_path / "runs").exists()  # nothing started
 
 
 def test_evaluate_greedy_counts_every_agent_episode():
