@@ -94,7 +94,7 @@ class Profile:
     optima: tuple[str, ...] = ()  # band policies whose exact optimum (MODEL §14) is a cell
     #: Band policies trained with the model-based learner (train.dyna, one training seed), at
     #: ``dyna_thresholds``, its shipped config ``dyna/paper_<policy>_<threshold>`` with
-    #: ``dyna_settings`` changed (its budget).
+    #: ``dyna_settings[policy]`` changed (its budget).
     dyna: tuple[str, ...] = ()
     dyna_thresholds: tuple[str, ...] = ("T3",)
     dyna_settings: dict = field(default_factory=dict)
@@ -106,22 +106,30 @@ class Profile:
         text = (f"{self.name.upper()} RUN, REDUCED BUDGET: {self.seeds} seeds x "
                 f"{self.timesteps:,} slot-steps (paper scale: make reproduce)")
         if self.dyna:
-            text += (f"; model-based learner {self.dyna_settings.get('measurements', 0):,} "
-                     "measurements (full: make reproduce-dyna)")
+            budgets = ", ".join(f"{p} {self.dyna_settings.get(p, {}).get('measurements', 0):,}"
+                                for p in self.dyna)
+            text += f"; model-based learner {budgets} measurements (full: make reproduce-dyna)"
         return text
 
 
-#: Seconds per cell on the 2-core machine (per slot-step for trainings, per measurement for the
-#: model-based learner), measured on ``paper``: the ETA's guess for a kind not timed yet.
+#: Seconds per cell on the 2-core machine (per slot-step for trainings, per gradient update for
+#: the model-based learner), measured on ``paper``: the ETA's guess for a kind not timed yet.
 HINT_S = {"train_eval": 5e-4, "scripted_eval": 3.0, "bound_eval": 2.0, "optimum_eval": 20.0,
-          "dyna_eval": 2.5e-5}
-#: The model-based learner's budget in ``make run``: a fifth of the shipped 30 M measurements.
-QUICK_DYNA = {"measurements": 6_000_000, "eval_every": 3_000_000, "replan_every": 1_000_000,
-              "polish_updates": 2_000}
+          "dyna_eval": 0.012}
+#: The model-based learner's budgets in ``make run``, per band policy: a fifth of smart's 30 M
+#: measurements, two fifths of blind's and optimal's 3 M with half their updates per step
+#: (each about 1.5 min on one core of the 2-core machine).
+QUICK_DYNA = {
+    SMART: {"measurements": 6_000_000, "replan_every": 2_000_000, "eval_every": 3_000_000,
+            "polish_updates": 1_000},
+    **{p: {"measurements": 1_200_000, "replan_every": 300_000, "eval_every": 600_000,
+           "polish_updates": 1_000, "updates_per_step": 6} for p in (BLIND, OPTIMAL)},
+}
 #: ... and in the test suite's grid (seconds; the numbers mean nothing).
-SMOKE_DYNA = {"measurements": 1_280, "n_flights": 64, "eval_every": 640, "replan_every": 640,
-              "updates_per_step": 1, "polish_updates": 0,
-              "ddqn": {"n_eval_episodes": 2, "batch_size": 32, "net_arch": [32, 32]}}
+SMOKE_DYNA = {p: {"measurements": 1_280, "n_flights": 64, "eval_every": 640,
+                  "replan_every": 640, "updates_per_step": 1, "polish_updates": 0,
+                  "ddqn": {"n_eval_episodes": 2, "batch_size": 32, "net_arch": [32, 32]}}
+              for p in METHODS}
 
 PROFILES = {
     "quick": Profile("quick", seeds=2, timesteps=50_000, eval_episodes=100,
@@ -142,6 +150,12 @@ PROFILES = {
                              scripted_episodes=4, eval_every=600, n_boot=100, optima=METHODS,
                              dyna=METHODS, dyna_settings=SMOKE_DYNA),
 }
+
+
+def _updates(config: DynaConfig) -> int:
+    """The gradient updates of a model-based run (what its time goes into)."""
+    steps = -(-config.measurements // config.n_flights)
+    return steps * config.updates_per_step + config.polish_updates
 
 
 def method_name(policy: str, scripted: bool) -> str:
@@ -198,7 +212,7 @@ def build_cells(profile: Profile, scenario: str = "paper",
         for threshold in profile.dyna_thresholds:
             if threshold not in thresholds:
                 continue
-            settings = dict(profile.dyna_settings)
+            settings = dict(profile.dyna_settings.get(policy, {}))
             ddqn = {"scenario": scenario, "seed": 0, **settings.pop("ddqn", {})}
             base = DynaConfig.from_file(f"dyna/paper_{policy}_{threshold}")
             config = base.replace(name=f"{scenario}_dyna_{policy}_{threshold}", **settings,
@@ -208,7 +222,7 @@ def build_cells(profile: Profile, scenario: str = "paper",
                                                              profile.eval_episodes],
                                "trace": 1}]}
             cells.append(Cell("eval.tasks:dyna_eval", spec, f"model-based {policy} {threshold}",
-                              hint_s=HINT_S["dyna_eval"] * config.measurements))
+                              hint_s=HINT_S["dyna_eval"] * _updates(config)))
     for policy in profile.optima:  # on the learned methods' evaluation episodes (paired gap)
         for threshold in thresholds:
             spec = {"scenario": scenario, "policy": policy, "threshold": threshold,
@@ -492,9 +506,10 @@ def profiles_help() -> str:
                      f"{p.eval_every:,}; {p.eval_episodes} evaluation episodes per trained model, "
                      f"{p.scripted_episodes} per scripted reference; {p.n_boot} bootstrap "
                      "resamples per CI"
-                     + (f"; the model-based learner (train.dyna) for {' / '.join(p.dyna)} at "
-                        f"{' / '.join(p.dyna_thresholds)}, "
-                        f"{p.dyna_settings.get('measurements', 0):,} measurements each"
+                     + (f"; the model-based learner (train.dyna) at "
+                        f"{' / '.join(p.dyna_thresholds)}: "
+                        + ", ".join(f"{q} {p.dyna_settings.get(q, {}).get('measurements', 0):,}"
+                                    for q in p.dyna) + " measurements"
                         if p.dyna else ""))
     lines += ["", "Outputs (--out): fig1a ... fig2b and trajectory figures (PNG + the CSV "
               "behind each), summary.csv / summary.md, claims.md, episodes.csv, steps.csv, "
