@@ -551,10 +551,12 @@ def run_grid(  # noqa: C901 - the driver loop: cache, submit, retry, collect in 
             results[i] = CellResult(cell, "cached", cached, directory=cache / cell.key)
         else:
             todo.append(i)
-    # One cell of each kind (cell function) first, so the ETA knows every kind's cost early
-    # (results never depend on the order: every cell is seeded by its spec alone).
+    # One cell of each kind (cell function) first, so the ETA knows every kind's cost early,
+    # then the longest expected first (Cell.hint_s), so no long cell is left for the end with
+    # one worker busy (results never depend on the order: every cell is seeded by its spec).
     firsts = list({cells[i].fn: i for i in reversed(todo)}.values())[::-1]
-    todo = firsts + [i for i in todo if i not in set(firsts)]
+    rest = sorted((i for i in todo if i not in set(firsts)), key=lambda i: -cells[i].hint_s)
+    todo = firsts + rest
     bar = _Progress(cells, todo, len(cells) - len(todo), progress, desc,
                     1 if backend == "serial" else workers)
     attempts = dict.fromkeys(todo, 0)

@@ -137,7 +137,7 @@ SMOKE_DYNA = {p: {"measurements": 1_280, "n_flights": 64, "eval_every": 640,
 PROFILES = {
     "quick": Profile("quick", seeds=2, timesteps=50_000, eval_episodes=100,
                      scripted_episodes=100, eval_every=50_000, optima=METHODS, dyna=METHODS,
-                     dyna_settings=QUICK_DYNA, env_backend="batched"),
+                     dyna_settings=QUICK_DYNA, env_backend="batched", n_boot=1000),
     "full": Profile("full", seeds=3, timesteps=200_000, eval_episodes=200,
                     scripted_episodes=200, eval_every=25_000, reduced=False,
                     optima=METHODS),

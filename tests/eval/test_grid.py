@@ -302,3 +302,17 @@ def test_one_cell_of_each_kind_runs_first(tmp_path, monkeypatch):
     monkeypatch.setattr(grid, "execute_cell", spy)
     run_grid(cells, tmp_path, backend="serial", progress=False)
     assert order[:2] == ["eval.grid:noop_cell", "eval.tasks:selfcheck_cell"]
+
+
+def test_after_one_of_each_kind_the_longest_expected_cells_run_first(tmp_path, monkeypatch):
+    import eval.grid as grid
+
+    cells = [Cell("eval.grid:noop_cell", {"i": i}, f"n{i}", hint_s=float(h))
+             for i, h in enumerate((1, 5, 2, 9))]
+    order = []
+    real = grid.execute_cell
+    monkeypatch.setattr(grid, "execute_cell",
+                        lambda fn, spec, work_dir: order.append(spec["i"]) or real(fn, spec,
+                                                                                   work_dir))
+    run_grid(cells, tmp_path, backend="serial", progress=False)
+    assert order == [0, 3, 1, 2]  # the first of its kind, then 9 s, 5 s, 2 s
