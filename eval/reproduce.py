@@ -6,9 +6,11 @@ The reproduction is a grid (:mod:`eval.grid`) of independent cells:
   evaluated greedily at the end on the evaluation seeds (:mod:`eval.tasks`);
 * the no-learning references: the shortest lattice path flown with each band rule (blind,
   optimal, max_rate, sub6 only, mmWave only) at every threshold;
-* with ``Profile.optima`` (profiles ``full``, ``investigate``): the exact one-UAV optimum of
-  smart / blind / optimal (MODEL §14, :mod:`eval.optimum`) on the same evaluation episodes,
-  and the optimality gap (learned − optimum, paired) as ``gap_*`` columns of the summary.
+* with ``Profile.dyna`` (profile ``quick``): the model-based learner (:mod:`train.dyna`) of those
+  band policies, one training seed, evaluated like the trainings (:func:`eval.tasks.dyna_eval`);
+* with ``Profile.optima`` (profiles ``quick``, ``full``, ``investigate``): the exact one-UAV
+  optimum of smart / blind / optimal (MODEL §14, :mod:`eval.optimum`) on the same evaluation
+  episodes, and the optimality gap (learned − optimum, paired) as ``gap_*`` columns of the summary.
 
 Every cell is cached under a key of what produced it, so re-running recomputes nothing that is
 done and an interrupted run resumes (a training cell resumes from its last checkpoint). From the
@@ -17,10 +19,12 @@ the CSV behind it), ``summary.csv`` / ``summary.md`` (every metric with a 95 % C
 threshold), ``claims.md`` (each claim of MODEL §12 with its verdict and numbers), all records
 (``episodes.csv``, ``steps.csv``) and ``manifest.json`` (profile, command, machine, wall time).
 
-Profiles: ``quick`` (the default, what ``make run`` runs): 2 training seeds × 50 000 slot-steps,
-100 evaluation episodes — a few minutes on 2 cores, *reduced budgets*, labelled as such on every
-figure; ``full`` (``make reproduce``): 3 seeds × 200 000 slot-steps (the budget at which all nine
-paper configurations reach 100 % greedy arrival), 200 evaluation episodes.
+Profiles: ``quick`` (the default, what ``make run`` runs): 2 training seeds × 50 000 slot-steps
+(on the batched env backend: the same transitions, faster), the model-based learner at T3
+(:data:`QUICK_DYNA`), 100 evaluation episodes — about 8 minutes on 2 cores, *reduced budgets*,
+labelled as such on every figure; ``full`` (``make reproduce``): 3 seeds × 200 000 slot-steps
+(the budget at which all nine paper configurations reach 100 % greedy arrival), 200 evaluation
+episodes.
 """
 
 from __future__ import annotations
@@ -119,14 +123,14 @@ class Profile:
 #: the model-based learner), measured on ``paper``: the ETA's guess for a kind not timed yet.
 HINT_S = {"train_eval": 5e-4, "scripted_eval": 3.0, "bound_eval": 2.0, "optimum_eval": 20.0,
           "dyna_eval": 0.012}
-#: The model-based learner's budgets in ``make run``, per band policy: a fifth of smart's 30 M
-#: measurements, two fifths of blind's and optimal's 3 M with half their updates per step
-#: (each about 1.5 min on one core of the 2-core machine).
+#: The model-based learner's budgets in ``make run``, per band policy: a sixth of smart's 30 M
+#: measurements, a third of blind's and optimal's 3 M with half their updates per step (each
+#: about 1.5 min on one core of the 2-core machine).
 QUICK_DYNA = {
-    SMART: {"measurements": 6_000_000, "replan_every": 2_000_000, "eval_every": 3_000_000,
-            "polish_updates": 1_000},
-    **{p: {"measurements": 1_200_000, "replan_every": 300_000, "eval_every": 600_000,
-           "polish_updates": 1_000, "updates_per_step": 6} for p in (BLIND, OPTIMAL)},
+    SMART: {"measurements": 5_000_000, "replan_every": 2_000_000, "eval_every": 2_500_000,
+            "polish_updates": 800},
+    **{p: {"measurements": 1_000_000, "replan_every": 250_000, "eval_every": 500_000,
+           "polish_updates": 800, "updates_per_step": 6} for p in (BLIND, OPTIMAL)},
 }
 #: ... and in the test suite's grid (seconds; the numbers mean nothing).
 SMOKE_DYNA = {p: {"measurements": 1_280, "n_flights": 64, "eval_every": 640,
