@@ -19,7 +19,7 @@ the CSV behind it), ``summary.csv`` / ``summary.md`` (every metric with a 95 % C
 threshold), ``claims.md`` (each claim of MODEL §12 with its verdict and numbers), all records
 (``episodes.csv``, ``steps.csv``) and ``manifest.json`` (profile, command, machine, wall time).
 
-Profiles: ``quick`` (the default, what ``make run`` runs): 2 training seeds × 50 000 slot-steps
+Profiles: ``quick`` (the default, what ``make run`` runs): 1 training seed × 50 000 slot-steps
 (on the batched env backend: the same transitions, faster), the model-based learner at T3
 (:data:`QUICK_DYNA`), 100 evaluation episodes — about 8 minutes on 2 cores, *reduced budgets*,
 labelled as such on every figure; ``full`` (``make reproduce``): 3 seeds × 200 000 slot-steps
@@ -139,7 +139,7 @@ SMOKE_DYNA = {p: {"measurements": 1_280, "n_flights": 64, "eval_every": 640,
               for p in METHODS}
 
 PROFILES = {
-    "quick": Profile("quick", seeds=2, timesteps=50_000, eval_episodes=100,
+    "quick": Profile("quick", seeds=1, timesteps=50_000, eval_episodes=100,
                      scripted_episodes=100, eval_every=50_000, optima=METHODS, dyna=METHODS,
                      dyna_settings=QUICK_DYNA, env_backend="batched", n_boot=1000),
     "full": Profile("full", seeds=3, timesteps=200_000, eval_episodes=200,
