@@ -123,12 +123,12 @@ class Profile:
 #: the model-based learner), measured on ``paper``: the ETA's guess for a kind not timed yet.
 HINT_S = {"train_eval": 5e-4, "scripted_eval": 3.0, "bound_eval": 2.0, "optimum_eval": 20.0,
           "dyna_eval": 0.012}
-#: The model-based learner's budgets in ``make run``, per band policy: a sixth of smart's 30 M
+#: The model-based learner's budgets in ``make run``, per band policy: a fifth of smart's 30 M
 #: measurements, a third of blind's and optimal's 3 M with half their updates per step (each
 #: about 1.5 min on one core of the 2-core machine).
 QUICK_DYNA = {
-    SMART: {"measurements": 5_000_000, "replan_every": 2_000_000, "eval_every": 2_500_000,
-            "polish_updates": 800},
+    SMART: {"measurements": 6_000_000, "replan_every": 2_000_000, "eval_every": 3_000_000,
+            "polish_updates": 1_000},
     **{p: {"measurements": 1_000_000, "replan_every": 250_000, "eval_every": 500_000,
            "polish_updates": 800, "updates_per_step": 6} for p in (BLIND, OPTIMAL)},
 }
