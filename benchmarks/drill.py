@@ -199,7 +199,7 @@ class Drill:
                  "m = get_radio_map(multiuav.get_scenario('tiny')); print(float(m.rsrp_dbm.max()))")
         before = self.run("-c", probe).stdout.strip()
         (path,) = sorted(cache.glob("radiomap-*.npz"))[:1]
-        self._edit_npz(path, "rsrp_dbm", 30.0)
+        self._edit_npz(path, "rsrp_dbm", lambda a: a + 30.0)
         out = self.run("-c", probe)
         self.record("corrupt", "radio-map cache: RSRP raised by 30 dB",
                     out.stdout.strip() == before and "content digest" in out.stderr)
@@ -208,7 +208,7 @@ class Drill:
                  "print(float(solve(multiuav.get_scenario('tiny'), 'smart').value.sum()))")
         before = self.run("-c", probe).stdout.strip()
         path = next(p for p in cache.glob("optimum-*.npz") if not p.name.endswith("costs.npz"))
-        self._edit_npz(path, "value", 0.5)
+        self._edit_npz(path, "value", lambda a: a * 0.5)
         out = self.run("-c", probe)
         self.record("corrupt", "optimum cache: values halved",
                     out.stdout.strip() == before and "content digest" in out.stderr)
@@ -228,13 +228,13 @@ class Drill:
                     out.returncode == 0 and out.stderr.count("is corrupt") == 1)
 
     @staticmethod
-    def _edit_npz(path: Path, name: str, change: float) -> None:
+    def _edit_npz(path: Path, name: str, change) -> None:
+        """Apply ``change`` to array ``name`` and write the file back as a valid ``.npz``."""
         import numpy as np
 
         with np.load(path) as data:
             arrays = {k: data[k] for k in data.files}
-        arrays[name] = (arrays[name] + change if change > 1 else arrays[name] * change).astype(
-            arrays[name].dtype)
+        arrays[name] = change(arrays[name]).astype(arrays[name].dtype)
         with open(path, "wb") as fh:
             np.savez(fh, **arrays)
 

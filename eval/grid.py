@@ -630,14 +630,9 @@ def _run_serial(cells, claims, settle, scratch, bar) -> None:
             time.sleep(POLL_S)
             bar.tick()
             continue
-        again = True
-        while again:
-            bar.started(i)
-            out = execute_cell(cells[i].fn, cells[i].spec, scratch(i))
-            again = settle(i, out)
-            if again:
-                bar.retry(i)
-                claims.queue.remove(i)  # retried here at once, not through the queue
+        bar.started(i)
+        if settle(i, execute_cell(cells[i].fn, cells[i].spec, scratch(i))):
+            bar.retry(i)  # queued first again (its lock kept): the next one taken
 
 
 def _run_local(cells, claims, settle, scratch, bar, workers) -> None:

@@ -309,42 +309,37 @@ def figure(result: dict, path: Path) -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, framealpha=0.6, loc="upper left")
     fig.tight_layout()
-    save_figure(fig, path)
-    plt.close(fig)
+    save_figure(fig, path)  # closes it
 
 
 def learning_curves(result: dict, path: Path) -> bool:
     """Each CU run's greedy % failures during training (its ``eval.csv``: the run's evaluation
     episodes) against the yardsticks of its N under the coupling it was trained in (the study's
     episodes): one panel per N. False (nothing written) without CU runs."""
-    import csv
-
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from train.checkpoint import read_eval_csv
+
     runs = sorted({(r["n_uavs"], r["run"]) for r in result["rows"] if r["kind"] == "learned"
                    and (Path(r["run"]) / "cu.json").is_file()})
     if not runs:
         return False
+    trained = {run: _trained_coupling(Path(run)) for _, run in runs}
     ns = sorted({n for n, _ in runs})
     fig, axes = plt.subplots(1, len(ns), figsize=(3.6 * len(ns), 3.4), squeeze=False)
     for ax, n in zip(axes[0], ns, strict=True):
         for _, run in (x for x in runs if x[0] == n):
-            run = Path(run)
-            coupling = _trained_coupling(run)
-            with open(run / "eval.csv") as fh:
-                rows = list(csv.DictReader(fh))
-            steps = [float(r["timesteps"]) / 1e6 for r in rows]
-            ax.plot(steps, [float(r["failure_pct"]) for r in rows], "o-", ms=3,
-                    label=f"{_label(run)} (flown {coupling})")
+            rows = read_eval_csv(Path(run) / "eval.csv")
+            ax.plot([r["timesteps"] / 1e6 for r in rows], [r["failure_pct"] for r in rows],
+                    "o-", ms=3, label=f"{_label(Path(run))} (flown {trained[run]})")
         for name, style in (("selfish", "--"), ("reactive", "-."), ("coordinated", "-")):
             for coupling, colour in (("network_band", "k"), ("full_buffer", "tab:red")):
                 got = [r["yardsticks"][name] for r in result["rows"] if r["n_uavs"] == n
                        and r["coupling"] == coupling]
-                if got and any(_trained_coupling(Path(run)) == coupling for m, run in runs
-                               if m == n):
+                if got and any(trained[run] == coupling for m, run in runs if m == n):
                     ax.axhline(got[0], ls=style, color=colour, lw=1,
                                label=f"{name}, {coupling}")
         ax.set_title(f"N = {n}")
@@ -355,8 +350,7 @@ def learning_curves(result: dict, path: Path) -> bool:
     fig.suptitle("CU learner during training (its evaluation episodes) against the yardsticks "
                  "(the study's episodes)", fontsize=9)
     fig.tight_layout()
-    save_figure(fig, path)
-    plt.close(fig)
+    save_figure(fig, path)  # closes it
     return True
 
 

@@ -113,10 +113,14 @@ class Profile:
         text = (f"{self.name.upper()} RUN, REDUCED BUDGET: {self.seeds} seeds x "
                 f"{self.timesteps:,} slot-steps (paper scale: make reproduce)")
         if self.dyna:
-            budgets = ", ".join(f"{p} {self.dyna_settings.get(p, {}).get('measurements', 0):,}"
-                                for p in self.dyna)
-            text += f"; model-based learner {budgets} measurements (full: make reproduce-dyna)"
+            text += (f"; model-based learner {self.dyna_budgets()} measurements (full: make "
+                     "reproduce-dyna)")
         return text
+
+    def dyna_budgets(self) -> str:
+        """The model-based learner's measurements per band policy, e.g. "smart 6,000,000"."""
+        return ", ".join(f"{p} {self.dyna_settings.get(p, {}).get('measurements', 0):,}"
+                         for p in self.dyna)
 
 
 #: Seconds per cell on the 2-core machine (per slot-step for trainings, per gradient update for
@@ -157,12 +161,6 @@ PROFILES = {
                              scripted_episodes=4, eval_every=600, n_boot=100, optima=METHODS,
                              dyna=METHODS, dyna_settings=SMOKE_DYNA),
 }
-
-
-def _updates(config: DynaConfig) -> int:
-    """The gradient updates of a model-based run (what its time goes into)."""
-    steps = -(-config.measurements // config.n_flights)
-    return steps * config.updates_per_step + config.polish_updates
 
 
 def method_name(policy: str, scripted: bool) -> str:
@@ -231,7 +229,7 @@ def build_cells(profile: Profile, scenario: str = "paper",
                                                              profile.eval_episodes],
                                "trace": 1}]}
             cells.append(Cell("eval.tasks:dyna_eval", spec, f"model-based {policy} {threshold}",
-                              hint_s=HINT_S["dyna_eval"] * _updates(config)))
+                              hint_s=HINT_S["dyna_eval"] * config.total_updates))
     for policy in profile.optima:  # on the learned methods' evaluation episodes (paired gap)
         for threshold in thresholds:
             spec = {"scenario": scenario, "policy": policy, "threshold": threshold,
@@ -516,9 +514,7 @@ def profiles_help() -> str:
                      f"{p.scripted_episodes} per scripted reference; {p.n_boot} bootstrap "
                      "resamples per CI"
                      + (f"; the model-based learner (train.dyna) at "
-                        f"{' / '.join(p.dyna_thresholds)}: "
-                        + ", ".join(f"{q} {p.dyna_settings.get(q, {}).get('measurements', 0):,}"
-                                    for q in p.dyna) + " measurements"
+                        f"{' / '.join(p.dyna_thresholds)}: {p.dyna_budgets()} measurements"
                         if p.dyna else ""))
     lines += ["", "Outputs (--out): fig1a ... fig2b and trajectory figures (PNG + the CSV "
               "behind each), summary.csv / summary.md, claims.md, episodes.csv, steps.csv, "
@@ -576,9 +572,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{manifest['cells']} cells ({manifest['cells_cached']} cached), "
           f"{manifest['wall_s']:.0f} s wall; figures and tables in {out}/")
     if profile.reduced:
-        print("These are reduced budgets. The full runs: make reproduce (the paper's Double DQN, "
-              "3 seeds x 200 000 slot-steps), make reproduce-dyna (the model-based learner, "
-              "30 M measurements per task); their results are in REPRODUCTION.md.")
+        full = PROFILES["full"]
+        print(f"These are reduced budgets. The full runs: make reproduce (the paper's Double DQN, "
+              f"{full.seeds} seeds x {full.timesteps:,} slot-steps), make reproduce-dyna (the "
+              "model-based learner's shipped configs); their results are in REPRODUCTION.md.")
     return 0
 
 

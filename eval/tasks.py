@@ -51,6 +51,7 @@ from multiuav.sim.band_rules import BLIND, SMART
 from train.config import TrainConfig
 from train.envs import make_env_fn
 from train.policy import TrainedPolicy
+from train.rundir import RUN_MANIFEST
 
 __all__ = ["EVAL_SEED_BASE", "bound_eval", "collect", "dyna_eval", "optimum_eval", "read_csv",
            "run_cells", "run_manifest", "scripted_eval", "selfcheck_cell", "train_eval",
@@ -239,6 +240,17 @@ def _fly_evals(policy, config: TrainConfig, evals, method: str, out_dir: Path) -
     return rows
 
 
+def _keep(run_dir: Path, out_dir: Path, names: tuple[str, ...]) -> list[str]:
+    """The files a training cell keeps: ``episodes.csv`` and ``steps.csv`` (:func:`_fly_evals`)
+    and those of ``names`` the run folder holds, copied into ``out_dir``."""
+    files = ["episodes.csv", "steps.csv"]
+    for name in names:
+        if (run_dir / name).is_file():
+            (out_dir / name).write_bytes((run_dir / name).read_bytes())
+            files.append(name)
+    return files
+
+
 def train_eval(spec: dict, out_dir: Path) -> dict:
     """Train ``spec["train"]`` (resuming a run left in ``out_dir``) and evaluate the final model
     on every entry of ``spec["evals"]``."""
@@ -252,11 +264,8 @@ def train_eval(spec: dict, out_dir: Path) -> dict:
     policy = TrainedPolicy.load(run_dir, checkpoint=spec.get("checkpoint", "final"))
     method = spec.get("method", config.band_policy)
     rows = _fly_evals(policy, config, spec.get("evals"), method, out_dir)
-    files = ["episodes.csv", "steps.csv"]
-    for name in ("model.zip", "config.json", "scenario.json", "meta.json", "eval.csv"):
-        if (run_dir / name).is_file():
-            (out_dir / name).write_bytes((run_dir / name).read_bytes())
-            files.append(name)
+    files = _keep(run_dir, out_dir, ("model.zip", "config.json", "scenario.json", "meta.json",
+                                     "eval.csv"))
     return {"files": files, "kind": "train_eval", "method": method, "config": config.name,
             "seed": config.seed, "total_timesteps": config.total_timesteps,
             "n_episode_rows": len(rows), "train_wall_s": train_wall,
@@ -272,17 +281,14 @@ def dyna_eval(spec: dict, out_dir: Path) -> dict:
     started = time.perf_counter()
     config = DynaConfig.from_dict(spec["dyna"])
     run_dir = out_dir / "runs" / config.name
-    if not (run_dir / "manifest.json").is_file():
+    if not (run_dir / RUN_MANIFEST).is_file():  # finished by an attempt that died afterwards
         run_dir = train_dyna(config, runs_dir=out_dir / "runs", progress=False)
     train_wall = time.perf_counter() - started
     tc = config.train_config()
     policy = TrainedPolicy.load(run_dir)
     method = spec.get("method", f"{tc.band_policy} (model-based)")
     rows = _fly_evals(policy, tc, spec.get("evals"), method, out_dir)
-    files = ["episodes.csv", "steps.csv"]
-    for name in ("dyna.json", "eval.csv"):
-        (out_dir / name).write_bytes((run_dir / name).read_bytes())
-        files.append(name)
+    files = _keep(run_dir, out_dir, ("dyna.json", "eval.csv"))
     return {"files": files, "kind": "dyna_eval", "method": method, "config": config.name,
             "seed": tc.seed, "measurements": config.measurements,
             "n_episode_rows": len(rows), "train_wall_s": train_wall,

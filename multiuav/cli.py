@@ -25,7 +25,7 @@ from pathlib import Path
 
 __all__ = ["COMMANDS", "run"]
 
-#: Console script → (module whose ``main`` it runs, its ``python -m`` form).
+#: Console script → the module whose ``main`` it runs (``python -m <module>``).
 COMMANDS = {
     "multiuav-train": "train.__main__",
     "multiuav-dyna": "train.dyna.__main__",

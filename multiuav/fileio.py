@@ -11,11 +11,10 @@
 * :class:`FileLock`: an exclusive lock on a lock file (``fcntl.flock``) that names its holder's
   pid. The kernel releases it when the holder dies, however it dies, so a lock of a dead process
   never blocks anyone (a stale lock is simply taken over). POSIX only; elsewhere it locks nothing.
-  :meth:`FileLock.wait` polls for a held lock up to a timeout.
 * :func:`save_npz` / :func:`load_npz`: the ``.npz`` caches (radio maps, optima, joint plans) with
   a JSON ``meta`` entry that holds the sha256 of every array's content; a file whose arrays do
-  not match their digests (a hand edit, disk trouble) is refused with a ValueError, so the cache
-  rebuilds it instead of using it.
+  not match their digests (a hand edit, disk trouble), or whose index arrays leave their range,
+  is refused with a ValueError, so the cache rebuilds it instead of using it.
 * :func:`cli_errors`: what every command line tool does with a file-system error (read-only,
   no space, permission): ``error: <path>: <what>`` on stderr and exit status 2.
 """
@@ -29,7 +28,6 @@ import os
 import re
 import sys
 import tempfile
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -253,24 +251,6 @@ class FileLock:
             fh.close()  # the holder removed the file while we waited: lock the new one
         raise LockedError(f"could not lock {self.path}")
 
-    def wait(self, timeout_s: float, poll_s: float = 0.5,
-             on_wait: Callable[[LockedError], object] | None = None) -> FileLock:
-        """Acquire, waiting while another process holds the lock: ``on_wait(error)`` is called
-        once when the wait begins; after ``timeout_s`` the last :class:`LockedError` is raised,
-        saying how long it waited."""
-        deadline = time.monotonic() + timeout_s
-        waiting = False
-        while True:
-            try:
-                return self.acquire()
-            except LockedError as exc:
-                if time.monotonic() >= deadline:
-                    raise LockedError(f"{exc} (waited {timeout_s:g} s)") from None
-                if not waiting and on_wait is not None:
-                    on_wait(exc)
-                waiting = True
-            time.sleep(min(poll_s, max(deadline - time.monotonic(), 0.0)))
-
     def release(self) -> None:
         if self._fh is not None:
             self.path.unlink(missing_ok=True)
@@ -325,10 +305,12 @@ def save_npz(path: str | os.PathLike, arrays: dict, meta: dict, compressed: bool
     atomic_write(path, write)
 
 
-def load_npz(path: str | os.PathLike) -> tuple[dict, dict]:
+def load_npz(path: str | os.PathLike,
+             ranges: dict[str, int] | None = None) -> tuple[dict, dict]:
     """``(meta, arrays)`` of a :func:`save_npz` file. ValueError names what is wrong: not an
-    ``.npz`` (truncated, another format), no ``meta``, no content digests (an older file), or
-    an array whose content does not match its digest. The file is closed whatever happens."""
+    ``.npz`` (truncated, another format), no ``meta``, no content digests (an older file), an
+    array whose content does not match its digest, or an index array of ``ranges`` (name → n)
+    with an entry outside 0 .. n − 1. The file is closed whatever happens."""
     import zipfile
 
     import numpy as np
@@ -349,4 +331,9 @@ def load_npz(path: str | os.PathLike) -> tuple[dict, dict]:
     for name, array in arrays.items():
         if digests[name] != array_digest(array):
             raise ValueError(f"array {name} does not match its content digest")
+    for name, n in (ranges or {}).items():
+        got = arrays.get(name)
+        if got is not None and got.size and (got.min() < 0 or got.max() >= n):
+            raise ValueError(f"array {name} holds {int(got.min())}..{int(got.max())}, "
+                             f"outside 0..{n - 1}")
     return meta, arrays

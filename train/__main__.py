@@ -22,8 +22,10 @@ from train.checkpoint import RunDir
 from train.config import CONFIG_DIR, TrainConfig, add_run_arguments, parse_set
 from train.rundir import run_directory, summary
 
-#: The model-based learners' config folders (train/configs/<kind>/) and what they train.
-LEARNERS = {"dyna": "the model-based learner, one UAV", "cu": "the CU learner, N UAVs"}
+#: The model-based learners' config folders (train/configs/<kind>/): what each trains, and its
+#: command.
+LEARNERS = {"dyna": ("the model-based learner, one UAV", "python -m train.dyna"),
+            "cu": ("the CU learner, N UAVs", "python -m train.cu")}
 
 
 @cli_errors
@@ -48,8 +50,8 @@ def main(argv: list[str] | None = None) -> int:
         print("the paper's Double DQN (python -m train --config NAME):")
         for path in sorted(CONFIG_DIR.glob("*.json")):
             print(f"  {path.stem}")
-        for kind, command in (("dyna", "python -m train.dyna"), ("cu", "python -m train.cu")):
-            print(f"{LEARNERS[kind]} ({command} --config {kind}/NAME):")
+        for kind, (what, command) in LEARNERS.items():
+            print(f"{what} ({command} --config {kind}/NAME):")
             for path in sorted((CONFIG_DIR / kind).glob("*.json")):
                 print(f"  {kind}/{path.stem}")
         return 0

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from multiuav.fileio import cli_errors
+from train.rundir import changed_fields
 
 __all__ = ["CLOCK_COLUMNS", "compare_runs", "main"]
 
@@ -45,8 +46,7 @@ def _json_diff(a: Path, b: Path) -> str | None:
     if x == y:
         return None
     if isinstance(x, dict) and isinstance(y, dict):
-        keys = sorted(k for k in set(x) | set(y) if x.get(k) != y.get(k))
-        return ", ".join(f"{k}: {x.get(k)!r} != {y.get(k)!r}" for k in keys)
+        return changed_fields(x, y)
     return "the contents differ"
 
 

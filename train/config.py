@@ -26,6 +26,27 @@ def _json_kind(value) -> str:
     return f"JSON {names.get(type(value), type(value).__name__)}"
 
 
+def read_config_file(path: str | Path, what: str, shipped: list[str]) -> dict:
+    """The JSON object of a config file: ``path`` itself, else the shipped config of that name
+    in ``train/configs/`` (with or without ``.json``); a missing file (``shipped`` listed),
+    invalid JSON or a top level other than an object is a ValueError naming the file."""
+    path = Path(path)
+    for candidate in (path, CONFIG_DIR / path, CONFIG_DIR / f"{path}.json"):
+        if candidate.is_file():
+            path = candidate
+            break
+    else:
+        raise ValueError(f"no {what} config {str(path)!r} (configs: {shipped})")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{what} config {str(path)!r} is not valid JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{what} config {str(path)!r} must be a JSON object of fields "
+                         f"(field: value), got a {_json_kind(data)}")
+    return data
+
+
 def from_known_fields(cls, data: dict[str, Any], what: str):
     """``cls(**data)`` for a config dataclass, an unknown key named in a ValueError."""
     if not isinstance(data, dict):
@@ -244,22 +265,8 @@ class TrainConfig:
 
     @classmethod
     def from_file(cls, path: str | Path) -> TrainConfig:
-        path = Path(path)
-        if not path.is_file() and (CONFIG_DIR / path).is_file():
-            path = CONFIG_DIR / path
-        if not path.is_file() and (CONFIG_DIR / f"{path}.json").is_file():
-            path = CONFIG_DIR / f"{path}.json"
-        try:
-            data = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise ValueError(f"no train config {str(path)!r} (configs: "
-                             f"{sorted(p.stem for p in CONFIG_DIR.glob('*.json'))})") from None
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"train config {str(path)!r} is not valid JSON: {exc}") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"train config {str(path)!r} must be a JSON object of fields "
-                             f"(field: value), got a {_json_kind(data)}")
-        return cls.from_dict(data)
+        shipped = sorted(p.stem for p in CONFIG_DIR.glob("*.json"))
+        return cls.from_dict(read_config_file(path, "train", shipped))
 
     def replace(self, **changes) -> TrainConfig:
         return TrainConfig.from_dict({**self.to_dict(), **changes})
@@ -300,22 +307,8 @@ class LearnerConfig:
 
     @classmethod
     def from_file(cls, path: str | Path):
-        path = Path(path)
-        for candidate in (path, CONFIG_DIR / path, CONFIG_DIR / f"{path}.json"):
-            if candidate.is_file():
-                path = candidate
-                break
-        else:
-            shipped = sorted(f"{cls.KIND}/{p.stem}" for p in (CONFIG_DIR / cls.KIND).glob("*.json"))
-            raise ValueError(f"no {cls.KIND} config {str(path)!r} (configs: {shipped})")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{cls.KIND} config {str(path)!r} is not valid JSON: {exc}") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"{cls.KIND} config {str(path)!r} must be a JSON object of fields "
-                             f"(field: value), got a {_json_kind(data)}")
-        return cls.from_dict(data)
+        shipped = sorted(f"{cls.KIND}/{p.stem}" for p in (CONFIG_DIR / cls.KIND).glob("*.json"))
+        return cls.from_dict(read_config_file(path, cls.KIND, shipped))
 
     def replace(self, **changes):
         ddqn = {**self.ddqn, **changes.pop("ddqn", {})}

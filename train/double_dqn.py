@@ -30,8 +30,6 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
-from multiuav.fileio import named_os_error
-
 __all__ = ["DoubleDQN"]
 
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # the earliest date a zip entry can hold
@@ -82,8 +80,7 @@ def _canonical_zip(path: Path) -> None:
             content = source.read(info)
             target.writestr(fixed, _canonical_data(content) if info.filename == "data"
                             else content)
-    with named_os_error(path):
-        path.write_bytes(buffer.getvalue())
+    path.write_bytes(buffer.getvalue())  # a temporary file: the caller's writer names the file
 
 
 class DoubleDQN(DQN):

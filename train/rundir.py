@@ -46,9 +46,10 @@ from multiuav.fileio import (
 from train.checkpoint import Checkpoint, RunDir, read_eval_csv
 from train.config import TrainConfig
 
-__all__ = ["EVAL_FIELDS", "PUBLISHED", "RUN_MANIFEST", "UnfinishedRunError", "check_finished",
-           "finish_run", "prepare_learner_folder", "prepare_run_folder", "run_directory",
-           "run_meta", "run_problem", "saved_differences", "summary", "train_in_folder"]
+__all__ = ["EVAL_FIELDS", "PUBLISHED", "RUN_MANIFEST", "UnfinishedRunError", "changed_fields",
+           "check_finished", "finish_run", "prepare_learner_folder", "prepare_run_folder",
+           "run_directory", "run_meta", "run_problem", "saved_differences", "summary",
+           "train_in_folder"]
 
 #: The files of a checkpoint that are copied into the run folder after each checkpoint.
 PUBLISHED = ("model.zip", "best_model.zip", "eval.csv")
@@ -121,22 +122,38 @@ def check_finished(run_dir: str | os.PathLike, allow_unfinished: bool = False) -
     return warning
 
 
-def _differs(path: Path, want: str) -> str | None:
-    """How the JSON file ``path`` differs from the JSON text ``want`` (None: the same)."""
+def _read_json(path: Path) -> tuple[Any, str | None]:
+    """``(value, None)`` of a JSON file, or ``(None, why it cannot be used)``."""
     try:
-        saved = json.loads(path.read_text())
+        return json.loads(path.read_text()), None
     except OSError as exc:
-        return f"its {path.name} cannot be read ({exc.strerror or exc})"
+        return None, f"its {path.name} cannot be read ({exc.strerror or exc})"
     except ValueError as exc:
-        return f"its {path.name} is not valid JSON ({exc})"
+        return None, f"its {path.name} is not valid JSON ({exc})"
+
+
+def _differs(path: Path, want: str, differs: str | None = None) -> str | None:
+    """How the JSON file ``path`` differs from the JSON text ``want`` (None: the same; an
+    unreadable file is a difference). ``differs``: the message for different contents (default:
+    the fields that differ)."""
+    saved, problem = _read_json(path)
+    if problem is not None:
+        return problem
     new = json.loads(want)
     if saved == new:
         return None
+    if differs is not None:
+        return differs
     if isinstance(saved, dict) and isinstance(new, dict):
-        keys = sorted(k for k in set(saved) | set(new) if saved.get(k) != new.get(k))
-        return (f"its {path.name} differs from the given config ("
-                + ", ".join(f"{k}: {saved.get(k)!r} -> {new.get(k)!r}" for k in keys) + ")")
+        return f"its {path.name} differs from the given config ({changed_fields(saved, new)})"
     return f"its {path.name} differs from the given config"
+
+
+def changed_fields(old: dict, new: dict) -> str:
+    """``"field: old -> new, ..."`` for every top-level field of two JSON objects that
+    differs (a field one of them lacks is None there)."""
+    keys = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+    return ", ".join(f"{k}: {old.get(k)!r} -> {new.get(k)!r}" for k in keys)
 
 
 def train_in_folder(runs_dir: str | os.PathLike, name: str, kind: str, config_file: str,
@@ -153,7 +170,7 @@ def train_in_folder(runs_dir: str | os.PathLike, name: str, kind: str, config_fi
     except LockedError as exc:
         raise ValueError(str(exc)) from None
     try:
-        prepare_learner_folder(run, {config_file: config_text}, outputs, force)
+        prepare_learner_folder(run, config_file, config_text, outputs, force)
         try:
             run_dir = body(run.path)
         except ValueError:
@@ -167,35 +184,30 @@ def train_in_folder(runs_dir: str | os.PathLike, name: str, kind: str, config_fi
         run.release()
 
 
-def prepare_learner_folder(run: RunDir, config_files: dict[str, str],
-                           outputs: tuple[str, ...], force: bool = False) -> bool:
+def prepare_learner_folder(run: RunDir, config_file: str, config_text: str,
+                           outputs: tuple[str, ...], force: bool = False) -> None:
     """Make the locked run folder of a model-based learner (no checkpoints: a killed run is
-    trained again from the start) ready; return True when an unfinished run was restarted.
+    trained again from the start) ready, then write ``config_file`` (the JSON text
+    ``config_text`` that defines the run: ``dyna.json``, ...).
 
-    ``config_files``: name → JSON text of the files that define the run (``dyna.json``, ...).
     A finished run is refused (choose another name); an unfinished one is restarted when its
-    config files equal ``config_files`` (or with ``force``), else refused with what differs.
-    ``outputs``: what a restart removes. Then ``config_files`` are written."""
+    ``config_file`` holds ``config_text`` (or with ``force``), else refused with what differs.
+    ``outputs``: what a restart removes."""
     run_dir = run.path
     if (run_dir / RUN_MANIFEST).is_file():
         raise ValueError(f"run directory {run_dir} already holds a finished run; choose "
                          "another --name (or delete the folder to train it again)")
-    defining = [name for name in config_files if (run_dir / name).exists()]
-    started = bool(defining) or any((run_dir / name).exists() for name in outputs)
-    if started:
-        differences = [d for name, text in config_files.items()
-                       if (d := _differs(run_dir / name, text)) is not None]
-        if differences and not force:
+    if any((run_dir / name).exists() for name in (config_file, *outputs)):
+        difference = _differs(run_dir / config_file, config_text)
+        if difference is not None and not force:
             raise ValueError(f"run directory {run_dir} holds an unfinished run of another "
-                             "config: " + "; ".join(differences) + " (choose another --name, "
-                             "or --force to restart it with this config)")
+                             f"config: {difference} (choose another --name, or --force to "
+                             "restart it with this config)")
         remove_stale_temps(run_dir)
         for name in outputs:
             (run_dir / name).unlink(missing_ok=True)
         print(f"restarting the unfinished run in {run_dir} from the start", file=sys.stderr)
-    for name, text in config_files.items():
-        atomic_write_text(run_dir / name, text)
-    return started
+    atomic_write_text(run_dir / config_file, config_text)
 
 
 def run_directory(runs_dir: str | os.PathLike, name: str) -> Path:
@@ -236,30 +248,21 @@ def saved_differences(run_dir: Path, config: TrainConfig, scenario_json: str) ->
     settings), so it never turns the check off."""
     out = []
     if (run_dir / "config.json").exists():
-        difference = _differs(run_dir / "config.json", json.dumps(config.to_dict()))
-        if difference is not None:
-            out.append(difference)
+        out.append(_differs(run_dir / "config.json", json.dumps(config.to_dict())))
     if (run_dir / "scenario.json").exists():
-        difference = _differs(run_dir / "scenario.json", scenario_json)
-        if difference is not None and "differs" in difference:
-            difference = ("its scenario.json differs from the scenario the config gives now "
-                          "(a preset or the scenario code changed)")
-        if difference is not None:
-            out.append(difference)
+        out.append(_differs(run_dir / "scenario.json", scenario_json,
+                            "its scenario.json differs from the scenario the config gives now "
+                            "(a preset or the scenario code changed)"))
     if (run_dir / "meta.json").exists():
-        try:
-            meta = json.loads((run_dir / "meta.json").read_text())
-            version = meta.get("multiuav") if isinstance(meta, dict) else None
-            if version is None:
-                out.append("its meta.json names no multiuav version")
-            elif version != multiuav.__version__:
-                out.append(f"it was trained with multiuav {version}, this is "
-                           f"{multiuav.__version__}")
-        except OSError as exc:
-            out.append(f"its meta.json cannot be read ({exc.strerror or exc})")
-        except ValueError as exc:
-            out.append(f"its meta.json is not valid JSON ({exc})")
-    return out
+        meta, problem = _read_json(run_dir / "meta.json")
+        version = meta.get("multiuav") if isinstance(meta, dict) else None
+        if problem is not None:
+            out.append(problem)
+        elif version is None:
+            out.append("its meta.json names no multiuav version")
+        elif version != multiuav.__version__:
+            out.append(f"it was trained with multiuav {version}, this is {multiuav.__version__}")
+    return [d for d in out if d is not None]
 
 
 def prepare_run_folder(run: RunDir, config: TrainConfig, scenario_json: str, resume: bool,

@@ -88,11 +88,11 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
               "q_init": q_init, "seed": seed, "eval_every": eval_every,
               "eval_episodes": eval_episodes, "eval_seed_base": eval_seed_base}
     if out is None:
-        return _run_tabular(params, None)
+        return _run_tabular(None, **params)
     rows: list[dict] = []
 
     def body(run_dir: Path) -> Path:
-        rows.extend(_run_tabular(params, run_dir))
+        rows.extend(_run_tabular(run_dir, **params))
         return run_dir
 
     train_in_folder(Path(out).parent, Path(out).name, "tabular", "tabular.json",
@@ -100,9 +100,9 @@ def run_tabular(scenario: str, threshold: str, samples: int, n_flights: int = 10
     return rows
 
 
-def _run_tabular(params: dict, out: Path | None) -> list[dict]:
-    scenario, threshold, samples, n_flights, eps, gamma, alpha_power, q_init, seed, \
-        eval_every, eval_episodes, eval_seed_base = params.values()
+def _run_tabular(out: Path | None, *, scenario, threshold, samples, n_flights, eps, gamma,
+                 alpha_power, q_init, seed, eval_every, eval_episodes,
+                 eval_seed_base) -> list[dict]:
     kwargs = {"scenario": scenario, "band_policy": "smart", "threshold": threshold}
     env = multiuav.parallel_env(**kwargs)
     flights = Flights(env.scenario, n_flights, seed=seed, radio_map=env.sim.radio_map)

@@ -228,7 +228,7 @@ def coordinated_plan(scenario, starts, destinations, band_policy: str = "smart",
     key = _key(scenario, band_policy, objective, start, dest, nodes, options)
     path = cache_path(cache_dir, key)
     if use_disk:
-        loaded = _load(path, key, start.size, model.max_moves)
+        loaded = _load(path, key, start.size, model.max_moves, model.lattice.n_points)
         if loaded is not None:
             pts, bds, info = loaded
             info.update(cached=True, seconds=time.perf_counter() - started)
@@ -266,18 +266,16 @@ def _save(path: Path, key: str, pts, bds, info) -> None:
              default=jsonable)
 
 
-def _load(path: Path, key: str, n: int, k_max: int):
+def _load(path: Path, key: str, n: int, k_max: int, n_points: int):
     if not path.exists():
         return None
     try:
-        meta, data = load_npz(path)
+        meta, data = load_npz(path, ranges={"points": n_points, "bands": 2})
         pts, bds = data["points"], data["bands"]
         if meta.get("key") != key:
             raise ValueError("the file's key does not match")
         if pts.shape != (n, k_max + 1) or bds.shape != pts.shape:
             raise ValueError(f"arrays of shape {pts.shape}, expected {(n, k_max + 1)}")
-        if pts.size and (pts.min() < 0 or bds.min() < 0 or bds.max() > 1):
-            raise ValueError("points or bands out of range")
         return pts.astype(np.intp), bds.astype(np.intp), dict(meta["info"])
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         warnings.warn(f"joint plan cache file {str(path)!r} is unusable ({exc}); recomputing "

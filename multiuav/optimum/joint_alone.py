@@ -61,7 +61,7 @@ def alone_paths(model: JointModel, starts: NDArray, dests: NDArray, progress: bo
         known = _ALONE.get(key)
         path = cache_path(model.cache_dir, hashlib.sha256(key.encode()).hexdigest(), "alone")
         if known is None and model.cache_plans:
-            known = _load_alone(path, key, k_max)
+            known = _load_alone(path, key, k_max, model.lattice.n_points)
         known = known or {}
         todo = [int(s) for s in np.unique(starts[uavs]).tolist() if int(s) not in known]
         if todo:
@@ -130,11 +130,11 @@ def _save_alone(path: Path, key: str, known: dict) -> None:
              compressed=True)
 
 
-def _load_alone(path: Path, key: str, k_max: int) -> dict | None:
+def _load_alone(path: Path, key: str, k_max: int, n_points: int) -> dict | None:
     if not path.exists():
         return None
     try:
-        meta, data = load_npz(path)
+        meta, data = load_npz(path, ranges={"starts": n_points, "points": n_points, "bands": 2})
         starts, pts, bds = data["starts"], data["points"], data["bands"]
         if meta.get("key") != key:
             raise ValueError("the file's key does not match")

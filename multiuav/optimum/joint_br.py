@@ -36,7 +36,6 @@ from multiuav.optimum.joint_model import SMART_ACTIONS, JointModel
 __all__ = ["BestResponse", "OtherPlans", "best_response"]
 
 
-
 @dataclass(frozen=True)
 class OtherPlans:
     """The fixed plans of the other UAVs, per step t = 0..K (row 0 unused): ``served``

@@ -66,11 +66,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.config import Scenario
+from multiuav.optimum.joint_model import SMART_ACTIONS
 from multiuav.optimum.solve import FAILURE_SWITCH_COST, FAILURE_TRAVEL_COST
 from multiuav.scenarios import get_scenario
 from multiuav.sim.core import Simulator
 from multiuav.sim.coupling import evaluate
-from multiuav.sim.lattice import ActionCodec
 
 __all__ = [
     "JOINT_OBJECTIVES",
@@ -399,7 +399,7 @@ def brute_force_2uav(scenario: Scenario, start_pair, horizon: int,
     else:
         move_cost, switch_cost = scenario.reward.time, scenario.reward.switch
     seqs = np.array(list(itertools.product(range(N_ACTIONS), repeat=horizon)), dtype=np.int64)
-    move, switch = ActionCodec(2).decode(seqs)  # smart: move + 6 · switch
+    move, switch = SMART_ACTIONS.decode(seqs)
 
     def roll(start, band):
         """Per UAV sequence: points, bands (n, H+1), flying per step, fixed cost."""

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from multiuav.config import BAND_NAMES, Scenario
 from multiuav.optimum.costs import DEFAULT_NODES, _check_supported, link_costs
 from multiuav.optimum.solve import FAILURE_SWITCH_COST, FAILURE_TRAVEL_COST, OBJECTIVES
+from multiuav.sim.band_rules import OPTIMAL
 from multiuav.sim.core import Simulator
 from multiuav.sim.lattice import ActionCodec
 
@@ -441,7 +442,7 @@ def make_plan(model: JointModel, band_policy: str, start, dest, pts, bds, info: 
     if expected is None:
         expected = evaluate_joint(model, paths)
     actions = path_actions(paths, model.lattice.next_point, model.max_moves)
-    if band_policy == "optimal":  # its actions are the moves only
+    if band_policy == OPTIMAL:  # its actions are the moves only
         actions = np.where(actions >= 0, SMART_ACTIONS.move(actions), -1)
     return JointPlan(model.scenario, band_policy, model.objective, start, paths.destinations,
                      pts, bds, actions, expected, float(expected["cost"].sum()), info)

@@ -27,7 +27,6 @@ from multiuav.optimum.joint_model import SMART_ACTIONS, JointModel
 __all__ = ["PairResponse", "pair_response"]
 
 
-
 @dataclass(frozen=True)
 class PairResponse:
     """The best joint paths of the pair: ``points`` (2, K+1), ``bands`` (2, K+1), ``value``

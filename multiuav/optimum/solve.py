@@ -132,11 +132,11 @@ def _save(path: Path, key: str, arrays: dict, meta: dict) -> None:
 def _load(path: Path, key: str, shapes: dict,
           ranges: dict | None = None) -> tuple[dict, dict] | None:
     """The arrays and meta of a cache file, or None (with a warning) if it is unusable.
-    ``ranges``: name → n, an index array whose entries must lie in 0 .. n - 1."""
+    ``ranges``: name → n, an index array whose entries must lie in 0 .. n - 1 (``load_npz``)."""
     if not path.exists():
         return None
     try:
-        meta, data = load_npz(path)
+        meta, data = load_npz(path, ranges)
         if meta.get("key") != key:
             raise ValueError("the file's key does not match")
         arrays = {name: data[name] for name in shapes}
@@ -145,11 +145,6 @@ def _load(path: Path, key: str, shapes: dict,
             if got[len(got) - len(shape):] != shape or len(got) > len(shape) + 1 or np.isnan(
                     arrays[name]).any():
                 raise ValueError(f"array {name} has shape {arrays[name].shape}, expected {shape}")
-        for name, n in (ranges or {}).items():
-            got = arrays[name]
-            if got.size and (got.min() < 0 or got.max() >= n):
-                raise ValueError(f"array {name} holds {int(got.min())}..{int(got.max())}, "
-                                 f"outside 0..{n - 1}")
         return arrays, meta
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         warnings.warn(f"optimum cache file {str(path)!r} is unusable ({exc}); recomputing it",

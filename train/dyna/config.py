@@ -95,6 +95,15 @@ class DynaConfig(LearnerConfig):
     eval_plan: bool = True
     """Also evaluate the plan's own greedy policy (``plan_*`` columns of ``eval.csv``)."""
 
+    @property
+    def total_updates(self) -> int:
+        """The run's gradient updates: ``updates_per_step`` per flight step from the first plan
+        on measured data (``replan_every``) to the last measurement, then ``polish_updates``."""
+        n_steps = -(-self.measurements // self.n_flights)  # flight steps in the run
+        first_learning_step = -(-self.replan_every // self.n_flights)
+        return (max(n_steps - first_learning_step + 1, 0) * self.updates_per_step
+                + self.polish_updates)
+
     def __post_init__(self) -> None:
         for name in ("measurements", "n_flights", "replan_every", "prior_block",
                      "updates_per_step", "state_buffer", "eval_every", "onpolicy_every",

@@ -198,10 +198,7 @@ def _train_dyna(config: DynaConfig, run_dir: Path,  # noqa: C901 - the run loop
         row["cpu_s"] = time.process_time() - cpu_started
         return row
 
-    n_steps = -(-config.measurements // config.n_flights)  # flight steps in the run
-    first_learning_step = -(-config.replan_every // config.n_flights)
-    total_updates = (max(n_steps - first_learning_step + 1, 0) * config.updates_per_step
-                     + config.polish_updates)
+    total_updates = config.total_updates
 
     def progress_left() -> float:
         # SB3's learning-rate schedule: the share of the gradient steps left
