@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade "pip==26.1.1"
-	$(PY) -m pip install --quiet -c constraints.txt -e ".[train,eval,dev,ray,torchrl,docs]"
+	$(PY) -m pip install --quiet -c constraints.txt -e ".[train,eval,dev,ray,torchrl,docs,benchmarl,rllib]"
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -2,9 +2,10 @@
 
 The wheel needs only numpy, gymnasium, pettingzoo, matplotlib and tqdm. Training (``train/``)
 needs the ``train`` extra (torch, stable-baselines3, supersuit, tensorboard), the evaluation
-drivers (``eval/``) also ``eval`` (pandas), the Ray grid backend ``ray``, the TorchRL test
-``torchrl``. A missing extra gives one line that names it instead of a bare
-``ModuleNotFoundError``.
+drivers (``eval/``) also ``eval`` (pandas), the Ray grid backend ``ray``, the integrations
+of :mod:`multiuav.integrations` ``torchrl``, ``benchmarl`` and ``rllib`` (RLlib proper:
+``ray[rllib]``; ``tree`` is its dm-tree). A missing extra gives one line that names it
+instead of a bare ``ModuleNotFoundError``.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "eval": ("pandas",),
     "ray": ("ray",),
     "torchrl": ("torchrl", "tensordict"),
+    "benchmarl": ("benchmarl", "torchrl", "tensordict"),
+    "rllib": ("ray", "tree"),
 }
 
 

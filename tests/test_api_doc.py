@@ -16,7 +16,8 @@ MODULES = ["multiuav", "multiuav.config", "multiuav.scenarios", "multiuav.envs",
            "multiuav.physics.radiomap", "multiuav.physics.scene",
            "multiuav.maps", "multiuav.seeding", "multiuav.fileio", "multiuav.extras",
            "multiuav.optimum", "multiuav.envs.vector", "multiuav.sim.core", "multiuav.evaluation",
-           "multiuav.metrics"]
+           "multiuav.metrics", "multiuav.integrations.torchrl", "multiuav.integrations.benchmarl",
+           "multiuav.integrations.rllib"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -14,10 +14,16 @@ EXAMPLES = ROOT / "examples"
 
 CASES = {
     "band_rule.py": ["--episodes", "100"],
+    "benchmarl_mappo.py": ["--task", "tiny", "--frames", "1200", "--frames-per-batch", "600",
+                           "--num-envs", "10", "--eval-episodes", "4"],
     "custom_city.py": ["--write", "my_city.csv"],
     "multi_uav_scripted.py": ["--scenario", "tiny", "--n-uavs", "3"],
     "own_training_loop.py": ["--episodes", "30", "--eval-episodes", "3"],
     "render_flight.py": ["--scenario", "tiny", "--seed", "0", "--out", "flight.png"],
+    "rllib_ppo.py": ["--scenario", "tiny", "--n-uavs", "2", "--iterations", "2", "--batch",
+                     "400", "--env-runners", "0"],
+    "torchrl_ippo.py": ["--scenario", "tiny", "--n-uavs", "2", "--num-envs", "8",
+                        "--frames-per-batch", "800", "--iterations", "2", "--minibatch", "200"],
 }
 
 
@@ -45,6 +51,16 @@ def test_example_runs(name, tmp_path):
     elif name == "render_flight.py":  # the env's frame, written as a PNG
         assert (tmp_path / "flight.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert lines[-1].startswith("flight.png: ")
+    elif name == "benchmarl_mappo.py":  # trained 2 iterations, then flew the greedy policy
+        assert lines[-1].startswith("mappo on tiny: 1200 frames")
+        assert "greedy policy on 4 episodes" in lines[-1]
+    elif name == "rllib_ppo.py":  # two PPO iterations with the shared policy
+        assert [line.split(":")[0] for line in lines if line.startswith("iteration")] == [
+            "iteration 1", "iteration 2"]
+        assert "800 env steps" in lines[-1]
+    elif name == "torchrl_ippo.py":
+        its = [line for line in lines if line.startswith("iteration")]
+        assert len(its) == 2 and "failures" in its[-1] and "UAVs finished" in its[-1]
     elif name == "multi_uav_scripted.py":
         assert [line.split(":")[0] for line in lines] == ["uav_0", "uav_1", "uav_2"]
     else:

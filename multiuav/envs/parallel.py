@@ -12,6 +12,7 @@ import warnings
 from typing import ClassVar
 
 import numpy as np
+from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from multiuav.config import BAND_NAMES, Scenario
@@ -72,6 +73,11 @@ class MultiUAVParallelEnv(ParallelEnv):
         [0, 1]; the destination (3 more, [0, 1]) is added when destinations vary (``paper-multi``).
         Optional: ``rate`` (last step's R / R_TH, capped at 4, scaled to [0, 1]), ``time`` (moves
         left / K), ``neighbours`` (nearest flying UAVs' relative positions and bands).
+        With ``action_mask=True`` every observation is the dict ``{"observation": <the Box
+        row>, "action_mask": int8 (n_actions,)}`` (PettingZoo's convention, which TorchRL's
+        ``PettingZooWrapper`` and RLlib read): 1 for the actions whose move stays in the
+        area and the height band, 0 for those whose move is blocked (allowed, but the UAV
+        stays where it is).
 
     Rewards
         r = λ1 F1 + λ2 F2 + λ3 F3 + λ4 F4 + λ5 F5, weights ``scenario.reward`` = (time, rate,
@@ -96,8 +102,9 @@ class MultiUAVParallelEnv(ParallelEnv):
 
     Episode end
         An agent *terminates* when it reaches its destination and *truncates* after K = 200 moves
-        (``scenario.episode.max_moves``). Finished agents leave ``env.agents`` and stop
-        transmitting.
+        (``scenario.episode.max_moves``, also ``env.max_cycles``). Finished agents leave
+        ``env.agents`` and stop transmitting. UAVs finish at different steps; the episode ends
+        when no agent is left.
 
     Info (per agent, every step; keys in :data:`INFO_KEYS`)
         Every value is a number (int, float or bool) or a tuple of floats, so that array-based
@@ -156,9 +163,11 @@ class MultiUAVParallelEnv(ParallelEnv):
         ('sub6', ['rate_bps_mmwave', 'rate_bps_sub6'])
 
     Bad input
-        A missing action for a live agent, an action for an agent that is not live or unknown, a
-        non-integer or out-of-range action, a bad reset option → ``ValueError`` naming the agent
-        and the value. An unknown top-level reset-option key is warned about (PettingZoo's own
+        A missing action for a live agent, an action for an unknown agent, a non-integer or
+        out-of-range action, a bad reset option → ``ValueError`` naming the agent and the
+        value. An action for an agent that has finished is ignored (as PettingZoo's
+        ``aec_to_parallel`` does; batch clients such as TorchRL send one for every agent). An
+        unknown top-level reset-option key is warned about (PettingZoo's own
         ``parallel_api_test`` passes ``{"options": 1}``).
 
     Version history
@@ -181,8 +190,11 @@ class MultiUAVParallelEnv(ParallelEnv):
         failures and rewards (the distribution Gamma(m, 1/m) is unchanged). New observation
         feature ``pending`` (opt-in through ``obs_features``; 1 when a band switch is pending
         for the next step: ``blind`` after a failure), so a learner can see blind's whole state
-        (position, band, pending); the default observations are unchanged. Other dynamics,
-        spaces and rewards are unchanged.
+        (position, band, pending); the default observations are unchanged. Actions for agents
+        that have finished are ignored (they raised ``ValueError``); actions for agents that
+        never existed still raise. New: ``action_mask=True`` (dict observations with the
+        mask of blocked moves), ``env.max_cycles`` (K), ``render()`` accepts and ignores
+        extra arguments. Other dynamics, spaces and rewards are unchanged.
         v0 (multiuav 0.1.0): initial release.
     """
 
@@ -203,10 +215,13 @@ class MultiUAVParallelEnv(ParallelEnv):
         obs_features: tuple[str, ...] | None = None,
         n_neighbours: int = 2,
         cache_dir: str | None = None,
+        action_mask: bool = False,
         **overrides,
     ) -> None:
         if threshold is not None:
             overrides = {**overrides, "threshold": threshold}
+        if not isinstance(action_mask, bool):
+            raise ValueError(f"action_mask must be True or False, got {action_mask!r}")
         self.scenario = get_scenario(scenario, overrides)
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(
@@ -218,6 +233,8 @@ class MultiUAVParallelEnv(ParallelEnv):
         self.sim = Simulator(self.scenario, n_uavs, band_policy, cache_dir=cache_dir,
                              record_history=render_mode is not None)
         self.n_uavs = self.sim.n_uavs
+        #: K, the moves after which a UAV truncates (``scenario.episode.max_moves``).
+        self.max_cycles = int(self.sim.max_moves)
         self.possible_agents = [f"uav_{i}" for i in range(self.n_uavs)]
         self._slot = {agent: i for i, agent in enumerate(self.possible_agents)}
         self.agents: list[str] = []
@@ -227,7 +244,12 @@ class MultiUAVParallelEnv(ParallelEnv):
                                           serving_cell=self.sim.links.serving_cell,
                                           n_uavs=self.n_uavs)
         self.action_codec = ActionCodec(band_policy)
+        self.action_mask = action_mask
         self._observation_space = self.obs_codec.space
+        if action_mask:
+            self._observation_space = spaces.Dict({
+                "observation": self.obs_codec.space,
+                "action_mask": spaces.Box(0, 1, (self.action_codec.n,), dtype=np.int8)})
         self._action_space = self.action_codec.space
         self.state: SimState | None = None
         self._seed_rng: np.random.Generator | None = None
@@ -363,12 +385,10 @@ class MultiUAVParallelEnv(ParallelEnv):
     def _decode(self, actions):
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict agent -> action, got {type(actions)}")
-        live = set(self.agents)
         for agent in actions:
-            if agent not in live:
-                if agent in self._slot:
-                    raise ValueError(f"action for agent {agent!r}, which is not live "
-                                     f"(finished); live agents: {self.agents}")
+            # an action for a finished agent is ignored (as PettingZoo's aec_to_parallel
+            # does): batch clients send one for every agent of a group
+            if agent not in self._slot:
                 raise ValueError(f"action for unknown agent {agent!r}; agents are "
                                  f"{self.possible_agents}")
         raw = np.zeros(self.n_uavs, dtype=np.int64)
@@ -390,11 +410,18 @@ class MultiUAVParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ encoding
     def _observations(self, state: SimState, rate_bps):
+        """One observation per slot: the Box row, or with ``action_mask`` the dict
+        ``{"observation": row, "action_mask": int8 (n_actions,)}``."""
         rate_ratio = None
         if self.obs_codec.uses_rate:
             rate_ratio = rate_bps / self.sim.threshold_bps[state.band]
-        return self.obs_codec.encode(state.pos, state.dest, state.band, rate_ratio, state.t,
-                                     state.flying, pending=state.pending_switch)
+        obs = self.obs_codec.encode(state.pos, state.dest, state.band, rate_ratio, state.t,
+                                    state.flying, pending=state.pending_switch)
+        if not self.action_mask:
+            return obs
+        masks = self.action_codec.legal(self.sim.lattice.blocked_moves(state.pos))
+        masks = masks.astype(np.int8)
+        return [{"observation": o, "action_mask": m} for o, m in zip(obs, masks, strict=True)]
 
     def _positions_m(self, lattice) -> list[tuple[float, float, float]]:
         step, h0 = float(self.sim.step_m), float(self.sim.origin_m[2])
@@ -427,7 +454,9 @@ class MultiUAVParallelEnv(ParallelEnv):
         return infos
 
     # ------------------------------------------------------------------ render, misc
-    def render(self):
+    def render(self, *args, **kwargs):
+        """The frame (``rgb_array``) or a window update (``human``). Extra arguments (RLlib
+        passes the render mode) are accepted and ignored: the mode is the constructor's."""
         if self.render_mode is None:
             warnings.warn("render() called with render_mode=None; pass render_mode="
                           "'rgb_array' or 'human' to the constructor", stacklevel=2)

@@ -17,6 +17,11 @@ API
     array ``(B, N)`` (every entry in ``[0, n_actions)``; entries of inactive slots are
     ignored); rewards float64 and terminated / truncated bool, ``(B, N)``.
 
+    ``env.legal_actions()``: ``(B, N, n_actions)`` bool, False where the action's move is
+    blocked (the ParallelEnv's ``action_mask``). ``env.reset_rows(rows)``: the next episode of
+    those rows now (a client's partial reset), their first observations. ``env.max_cycles``:
+    K.
+
 Seeds
     ``reset(seed=s)``: row b's first episode has seed ``s + b``; ``reset(seed=[s_0, …])`` gives
     every row its own. Later episodes of a row follow the ParallelEnv's rule for a reset
@@ -134,6 +139,8 @@ class MultiUAVVectorEnv:
         self.band_policy = band_policy
         self.sim = Simulator(self.scenario, n_uavs, band_policy, cache_dir=cache_dir)
         self.num_envs, self.n_uavs = int(num_envs), self.sim.n_uavs
+        #: K, the moves after which a UAV truncates (``scenario.episode.max_moves``).
+        self.max_cycles = int(self.sim.max_moves)
         self.possible_agents = [f"uav_{i}" for i in range(self.n_uavs)]
         self._slot = {agent: i for i, agent in enumerate(self.possible_agents)}
         features = obs_features if obs_features is not None else default_features(
@@ -215,6 +222,35 @@ class MultiUAVVectorEnv:
         obs = self._encode(slice(None), start.rate_bps, self.num_envs)
         return obs.reshape(self.num_envs, self.n_uavs, -1), self._start_infos(start)
 
+    def reset_rows(self, rows) -> NDArray:
+        """Start the next episode of the given rows now (each from its own seed generator, as
+        an auto-reset would); returns their first observations ``(len(rows), N, obs_dim)``.
+        The other rows are untouched. For clients that reset rows themselves (TorchRL's
+        partial resets)."""
+        if self.state is None:
+            raise RuntimeError("call reset() before reset_rows()")
+        rows = np.asarray(rows, dtype=np.intp).reshape(-1)
+        if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs
+                          or np.unique(rows).size != rows.size):
+            raise ValueError(f"rows must be distinct indices in [0, {self.num_envs}), got "
+                             f"{rows.tolist()}")
+        if not rows.size:
+            return np.zeros((0, self.n_uavs, self.obs_codec.space.shape[0]), np.float32)
+        state = self.state
+        seeds = [next_episode_seed(self._rngs[r]) for r in rows.tolist()]
+        slots = self.sim.reset_episodes(state, rows, seeds)
+        rate = state.link.rate_bps[slots, state.band[slots]]
+        return self._encode(slots, rate, len(rows)).reshape(len(rows), self.n_uavs, -1)
+
+    def legal_actions(self) -> NDArray:
+        """``(B, N, n_actions)`` bool: the actions whose move is not blocked at each UAV's
+        current point (the ``action_mask``; a blocked move is allowed and leaves the UAV in
+        place)."""
+        if self.state is None:
+            raise RuntimeError("call reset() first")
+        legal = self.action_codec.legal(self.sim.lattice.blocked_moves(self.state.pos))
+        return legal.reshape(self.num_envs, self.n_uavs, -1)
+
     # ------------------------------------------------------------------ step
     def step(self, actions):
         """One move of every flying UAV of every row; auto-resets finished rows."""
@@ -236,10 +272,7 @@ class MultiUAVVectorEnv:
         if done.any():
             rows = np.flatnonzero(done)
             infos["final_obs"][rows] = obs[rows]
-            seeds = [next_episode_seed(self._rngs[r]) for r in rows.tolist()]
-            slots = self.sim.reset_episodes(state, rows, seeds)
-            rate = state.link.rate_bps[slots, state.band[slots]]
-            obs[rows] = self._encode(slots, rate, len(rows)).reshape(len(rows), n, -1)
+            obs[rows] = self.reset_rows(rows)
         return obs, rewards, terminated, truncated, infos
 
     def _check_actions(self, actions) -> NDArray:

@@ -61,6 +61,13 @@ class ActionCodec:
         actions = np.asarray(actions)
         return actions % N_MOVES, actions >= N_MOVES
 
+    def legal(self, blocked_moves) -> NDArray:
+        """(…, 6) bool blocked moves → (…, n) bool: the actions whose move is not blocked (the
+        ``action_mask`` of the envs; a blocked move is allowed, it only leaves the UAV where
+        it is)."""
+        ok = ~np.asarray(blocked_moves, dtype=bool)
+        return np.concatenate([ok] * (self.n // N_MOVES), axis=-1)
+
     def move(self, actions) -> NDArray:
         """The move of each action."""
         return np.asarray(actions) % N_MOVES
@@ -115,6 +122,12 @@ class Lattice:
     def flat(self, idx) -> NDArray:
         """(…, 3) lattice indices → (…,) flat indices."""
         return np.asarray(idx) @ self.strides
+
+    def blocked_moves(self, idx) -> NDArray:
+        """(…, 3) lattice indices → (…, 6) bool: the moves that would leave the area or the
+        height band (the UAV would stay where it is)."""
+        flat = self.flat(idx)
+        return self.next_point[flat] == np.asarray(flat)[..., None]
 
     def to_metres(self, idx) -> NDArray:
         """(…, 3) lattice indices → metres."""

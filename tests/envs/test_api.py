@@ -36,6 +36,16 @@ def test_parallel_seed():
     parallel_seed_test(lambda: multiuav.parallel_env("tiny", n_uavs=2))
 
 
+@pytest.mark.parametrize("policy", ["smart", "blind"])
+def test_parallel_api_with_action_mask(policy):
+    """The dict observations of ``action_mask=True`` (PettingZoo's observation / action_mask
+    form) pass the API test; ``tiny`` K = 60 lets UAVs finish within the 200 cycles."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"unknown reset option")
+        parallel_api_test(multiuav.parallel_env("tiny", n_uavs=3, band_policy=policy,
+                                                action_mask=True), num_cycles=200)
+
+
 def test_paper_multi_api():
     env = multiuav.parallel_env("paper-multi", n_uavs=4,
                                 obs_features=("position", "band", "destination", "rate",

@@ -183,12 +183,39 @@ def test_numpy_integer_actions_are_accepted():
     assert got[4]["uav_1"]["switched"] and not got[4]["uav_0"]["switched"]  # 7 = move 1 + switch
 
 
-def test_action_for_a_finished_agent_raises():
-    env = _env("sub6", n_uavs=2)
-    env.reset(seed=0, options={"start": {"uav_0": (310.0, 320.0, 70.0)}})
-    env.step({"uav_0": 0, "uav_1": 0})
-    with pytest.raises(ValueError, match="'uav_0', which is not live"):
-        env.step({"uav_0": 0, "uav_1": 0})
+def test_action_for_a_finished_agent_is_ignored():
+    env, plain = _env("sub6", n_uavs=2), _env("sub6", n_uavs=2)
+    options = {"start": {"uav_0": (310.0, 320.0, 70.0)}}
+    for e in (env, plain):
+        e.reset(seed=0, options=options)
+        e.step({"uav_0": 0, "uav_1": 0})
+    assert env.agents == ["uav_1"]  # uav_0 arrived
+    got = env.step({"uav_0": 3, "uav_1": 0})  # what a batch client sends
+    want = plain.step({"uav_1": 0})
+    assert sorted(got[0]) == ["uav_1"]
+    assert got[1:] == want[1:]
+    np.testing.assert_array_equal(got[0]["uav_1"], want[0]["uav_1"])
+    with pytest.raises(ValueError, match="unknown agent 'uav_7'"):
+        env.step({"uav_1": 0, "uav_7": 0})
+
+
+def test_action_mask_marks_the_blocked_moves():
+    env = _env("smart", n_uavs=2, action_mask=True)
+    assert env.max_cycles == env.scenario.episode.max_moves
+    obs, _ = env.reset(seed=0, options={"start": {"uav_0": (0.0, 0.0, 60.0)}})
+    space = env.observation_space("uav_0")
+    for agent, o in obs.items():
+        assert space.contains(o), agent
+    mask = obs["uav_0"]["action_mask"]
+    assert mask.dtype == np.int8 and mask.shape == (12,)
+    # at the corner (0, 0) on the lowest height: -x (1), -y (3) and down (5) are blocked
+    want = np.array([1, 0, 1, 0, 1, 0] * 2, dtype=np.int8)
+    np.testing.assert_array_equal(mask, want)
+    # every masked action is one that would leave the UAV in place
+    _, _, _, _, infos = env.step({"uav_0": 1, "uav_1": 0})
+    assert infos["uav_0"]["blocked_move"]
+    with pytest.raises(ValueError, match="action_mask must be True or False"):
+        _env("smart", action_mask="yes")
 
 
 @pytest.mark.parametrize(
