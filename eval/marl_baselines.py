@@ -19,8 +19,10 @@ episodes (seeds 2 000 000 + i, the yardsticks' episodes, disjoint from training)
 destination) are logged with the wall time. Written to ``--out`` (default
 ``results/marl-baselines``): ``<task>/<method>.csv`` (the curve), ``rows.json``,
 ``summary.md`` (last evaluation beside the yardsticks, ratio = learned / yardstick) and
-``<task>.png`` (the curves with the yardsticks as lines). A finished method's curve is kept
-and not trained again (``--force`` retrains).
+``<task>.png`` (the curves with the yardsticks as lines). The env's reward is the paper's
+(no arrival term); ``--shaped`` adds the progress shaping and arrival bonus of the project's
+Double DQN configs (the penalty method for the paper's constraint to arrive). A finished
+method's curve is kept and not trained again (``--force`` retrains).
 """
 
 from __future__ import annotations
@@ -45,6 +47,8 @@ BENCHMARL = ("ippo", "mappo", "iql", "qmix")
 METHODS = (*BENCHMARL, "rllib_ppo")
 EVAL_SEED_BASE = 2_000_000
 CURVE_FIELDS = ("frames", "wall_s", "failure_pct", "arrival")
+#: ``--shaped``: the reward terms of the project's Double DQN configs (train.config defaults).
+SHAPED_REWARD = {"progress": 3.0, "arrival": 20.0}
 
 
 # --------------------------------------------------------------------------- yardsticks
@@ -123,15 +127,15 @@ def _torch_act(policy, group: str):
 # --------------------------------------------------------------------------- learners
 
 
-def _benchmarl(method: str, task_name: str, frames: int, eval_every: int, episodes: int,
-               seed: int, log) -> list[dict]:
+def _benchmarl(method: str, task_name: str, config: dict, frames: int, eval_every: int,
+               episodes: int, seed: int, log) -> list[dict]:
     import functools
     import tempfile
 
     from eval.marl_callback import GreedyEvaluation
     from multiuav.integrations.benchmarl import MultiUAVTask, experiment
 
-    task = MultiUAVTask[TASKS[task_name]].get_from_yaml()
+    task = MultiUAVTask[TASKS[task_name]].get_task(config)
     per_batch = 6_000
     evaluation = GreedyEvaluation(functools.partial(_fly_policy, config=task.config,
                                                     episodes=episodes),
@@ -155,8 +159,8 @@ def _fly_policy(policy, config: dict, episodes: int) -> tuple[float, float]:
     return fly(_torch_act(policy, "uav"), config, episodes)
 
 
-def _rllib(task_name: str, frames: int, eval_every: int, episodes: int, seed: int,
-           log) -> list[dict]:
+def _rllib(task_name: str, config: dict, frames: int, eval_every: int, episodes: int,
+           seed: int, log) -> list[dict]:
     import ray
     import torch
     from ray.rllib.algorithms.ppo import PPOConfig
@@ -164,7 +168,7 @@ def _rllib(task_name: str, frames: int, eval_every: int, episodes: int, seed: in
     from multiuav.integrations.benchmarl import MultiUAVTask
     from multiuav.integrations.rllib import register
 
-    task = MultiUAVTask[TASKS[task_name]].get_from_yaml()
+    task = MultiUAVTask[TASKS[task_name]].get_task(config)
     started = time.perf_counter()
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     batch = 4_000
@@ -283,6 +287,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", default="results/marl-baselines")
     parser.add_argument("--cache-dir", default=None)
     parser.add_argument("--force", action="store_true", help="retrain finished methods")
+    parser.add_argument("--shaped", action="store_true",
+                        help="train on the reward of the project's Double DQN configs: the "
+                             "paper's plus progress shaping 3 and arrival bonus 20 (the "
+                             "penalty method for arriving); written as <task>_shaped")
     args = parser.parse_args(argv)
     if min(args.frames, args.rllib_frames, args.eval_every, args.episodes) < 1:
         parser.error("--frames, --rllib-frames, --eval-every and --episodes must be >= 1")
@@ -292,8 +300,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     result = {"frames": args.frames, "rllib_frames": args.rllib_frames, "seed": args.seed,
               "episodes": args.episodes, "tasks": {}}
-    for task in args.task:
-        config = MultiUAVTask[TASKS[task]].get_from_yaml().config
+    for task_name in args.task:
+        config = MultiUAVTask[TASKS[task_name]].get_from_yaml().config
+        task = task_name
+        if args.shaped:
+            config = {**config, "reward": dict(SHAPED_REWARD)}
+            task = f"{task_name}_shaped"
         entry = {"config": config, "yardsticks": yardsticks(config, args.episodes,
                                                              args.cache_dir), "curves": {}}
         log(f"{task}: yardsticks " + ", ".join(f"{k} {v:.2f} %" for k, v in
@@ -308,10 +320,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                     entry["curves"][method] = curve
                     continue
             if method == "rllib_ppo":
-                curve = _rllib(task, budget, args.eval_every, args.episodes, args.seed, log)
+                curve = _rllib(task_name, config, budget, args.eval_every, args.episodes,
+                               args.seed, log)
             else:
-                curve = _benchmarl(method, task, args.frames, args.eval_every, args.episodes,
-                                   args.seed, log)
+                curve = _benchmarl(method, task_name, config, args.frames, args.eval_every,
+                                   args.episodes, args.seed, log)
             _write_curve(path, curve)
             entry["curves"][method] = curve
         result["tasks"][task] = entry
