@@ -20,7 +20,9 @@ def main(argv=None) -> None:
     parser.add_argument("--n-uavs", type=int, default=4)
     parser.add_argument("--iterations", type=int, default=12)
     parser.add_argument("--batch", type=int, default=4_000, help="env steps per iteration")
-    parser.add_argument("--env-runners", type=int, default=1)
+    parser.add_argument("--env-runners", type=int, default=0,
+                        help="remote env runners (0: sample in this process; Ray nices its "
+                             "workers, which starve on a busy machine)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     import ray
