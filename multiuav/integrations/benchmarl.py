@@ -38,17 +38,18 @@ from torchrl.envs import EnvBase  # noqa: E402
 
 from multiuav.integrations.torchrl import MultiUAVTorchEnv  # noqa: E402
 
-#: BenchMARL's algorithms with discrete actions, by the names the helpers take.
-ALGORITHMS = ("ippo", "mappo", "iql", "qmix", "vdn", "masac", "isac")
+#: BenchMARL's algorithms with discrete actions: the name the helpers take -> its config class.
+_ALGORITHM_CONFIGS = {"ippo": "IppoConfig", "mappo": "MappoConfig", "iql": "IqlConfig",
+                      "qmix": "QmixConfig", "vdn": "VdnConfig", "masac": "MasacConfig",
+                      "isac": "IsacConfig"}
+#: The algorithm names :func:`experiment` takes.
+ALGORITHMS = tuple(_ALGORITHM_CONFIGS)
 
 __all__ = ["ALGORITHMS", "TASK_DIR", "MultiUAVClass", "MultiUAVTask", "experiment",
            "experiment_config"]
 
 #: The folder of the task configs (``<task name lower case>.yaml``).
 TASK_DIR = Path(__file__).with_name("benchmarl_tasks")
-
-_ENV_KEYS = ("scenario", "n_uavs", "band_policy", "threshold", "obs_features", "n_neighbours",
-             "cache_dir", "group")
 
 
 def _only(spec: Composite, groups, keep: str) -> Composite:
@@ -193,9 +194,7 @@ def experiment(algorithm: str, task: MultiUAVTask | TaskClass = MultiUAVTask.TIN
 
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
-    algo = getattr(algorithms, {"ippo": "IppoConfig", "mappo": "MappoConfig",
-                                "iql": "IqlConfig", "qmix": "QmixConfig", "vdn": "VdnConfig",
-                                "masac": "MasacConfig", "isac": "IsacConfig"}[algorithm])
+    algo = getattr(algorithms, _ALGORITHM_CONFIGS[algorithm])
     if isinstance(task, MultiUAVTask):
         task = task.get_from_yaml()
     if config is None:

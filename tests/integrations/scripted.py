@@ -13,7 +13,7 @@ def shortest_path(env) -> ShortestPathPolicy:
 
 
 def act(policy: ShortestPathPolicy, obs: np.ndarray) -> np.ndarray:
-    """Actions of ``obs`` (…, D) with the leading shape kept."""
+    """Actions of ``obs`` (…, D), shaped as ``obs`` without its last axis."""
     flat = np.asarray(obs).reshape(-1, obs.shape[-1])
     actions, _ = policy.predict(flat)
     return np.asarray(actions, dtype=np.int64).reshape(obs.shape[:-1])
