@@ -133,7 +133,7 @@ def build_cells(p: StudyProfile) -> list[Cell]:
             scenario=p.scenario,
             band_policy=band_policy, threshold=p.threshold, n_uavs=n, n_copies=_copies(n),
             obs_features=_features(feature_set, band_policy), seed=seed,
-            total_timesteps=steps, eval_every=min(50_000 * factor, steps),
+            total_timesteps=steps, eval_every=min(50_000 * factor, steps), n_eval_episodes=50,
             learning_starts=min(base.learning_starts, steps // 2))
         spec = {"train": config.to_dict(), "method": method, "evals": evals(n, n)}
         return Cell("eval.tasks:train_eval", spec, f"train {method} N={n} seed {seed}")

@@ -1,6 +1,8 @@
 """The many-UAV study at the yardsticks: learned policies beside what N UAVs can reach together.
 
-    python -m eval.multi_joint --runs results/cu results/ddqn-paper --out results/multi-joint
+    python -m eval.multi_joint --runs results/cu results/ddqn-joint --out results/multi-joint/paper
+    python -m eval.multi_joint --scenario paper-multi --runs results/cu results/ddqn-joint \
+        --out results/multi-joint/paper-multi
 
 For each N and coupling (``network_band``, ``full_buffer``), on the study's evaluation episodes
 (:func:`eval.multi_reference.draw_episodes`: ``multiuav.parallel_env(<scenario>, n_uavs=N)``
@@ -19,7 +21,8 @@ reset with the seeds 2 000 000 + i):
   now, with the exact map — the decentralised rule the CU learner's targets are, without the
   learning;
 * for a CU run also ``cu rule``: the run's final targets as a rule without the network, on the
-  exact model (:mod:`train.cu.diagnostic`);
+  exact model (:mod:`train.cu.diagnostic`; where destinations vary, planned on the run's map
+  for each episode's own destinations);
 * ``alone`` for the ``blind`` rule (the one-UAV exact optimum of blind, each UAV alone).
 
 Writes ``summary.md`` (the table ``| scenario | coupling | N | method | learned % failures |
@@ -144,16 +147,24 @@ def _fly_run(run: Path, coupling: str, seeds: Sequence[int]) -> dict:
             "arrival": float(sum(per[s][2] for s in seeds) / (n * len(seeds)))}
 
 
-def _cu_rule(run: Path, model, uavs, seeds, n_boot: int) -> dict:
-    """The CU run's rule without its network, exact (:mod:`train.cu.diagnostic`)."""
+def _cu_rule(run: Path, model, uavs, seeds, n_boot: int, rules: dict | None = None) -> dict:
+    """The CU run's rule without its network, exact (:mod:`train.cu.diagnostic`). Where the
+    destinations vary, the rule plans on the run's map for each episode's destinations;
+    ``rules`` caches those plans across couplings (they do not depend on it)."""
     from train.cu.diagnostic import load_rule, rule_plan
 
-    cu = load_rule(run, model)
+    rules = {} if rules is None else rules
+    varying = model.problem.dest_point is None
     per = []
     for seed in seeds:
-        start = model.flat_points([u["start_m"] for u in uavs if u["episode_seed"] == seed],
-                                  "starts")
-        ex = rule_plan(model, cu, start).expected
+        mine = [u for u in uavs if u["episode_seed"] == seed]
+        start = model.flat_points([u["start_m"] for u in mine], "starts")
+        dest = model.flat_points([u["destination_m"] for u in mine], "destinations") \
+            if varying else None
+        key = (str(run), seed if varying else None)
+        if key not in rules:
+            rules[key] = load_rule(run, model, dest)
+        ex = rule_plan(model, rules[key], start, dest).expected
         per.append((float(ex["failures"].sum()), float(ex["steps"].sum()), ex["arrival"]))
     pairs = [(f, s) for f, s, _ in per]
     return {"method": _label(run, "cu rule"), "run": str(run), "learned_pct": _pct(pairs),
@@ -195,6 +206,7 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
     episodes = {**DEFAULT_EPISODES, **(episodes or {})}
     run_dirs = _runs(runs, log, allow_unfinished)
     rows, values = [], []
+    rule_cache: dict = {}
     for coupling in couplings:
         for n in n_values:
             e = episodes.get(n, 2)
@@ -235,7 +247,8 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
                 if _run_facts(run) != (scenario, n):
                     continue
                 if (run / "cu.json").is_file():
-                    rows.append({**base, **_cu_rule(run, model, uavs, seeds, n_boot)})
+                    rows.append({**base, **_cu_rule(run, model, uavs, seeds, n_boot,
+                                                    rule_cache)})
                 flown = _fly_run(run, coupling, seeds)
                 got = _pct(flown["per_episode"])
                 rows.append({**base, "method": flown["method"], "run": flown["run"],

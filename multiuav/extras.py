@@ -1,7 +1,7 @@
 """Optional dependencies ("extras" of the ``multiuav`` distribution) and the error naming them.
 
 The wheel needs only numpy, gymnasium, pettingzoo, matplotlib and tqdm. Training (``train/``)
-needs the ``train`` extra (torch, stable-baselines3, supersuit, tensorboard), the evaluation
+needs the ``train`` extra (torch, stable-baselines3, supersuit, tensorboard, scipy), the evaluation
 drivers (``eval/``) also ``eval`` (pandas), the Ray grid backend ``ray``, the integrations
 of :mod:`multiuav.integrations` ``torchrl``, ``benchmarl`` and ``rllib`` (RLlib proper:
 ``ray[rllib]``; ``tree`` is its dm-tree). A missing extra gives one line that names it
@@ -16,7 +16,7 @@ __all__ = ["EXTRAS", "MissingExtraError", "missing_extra_message", "require_extr
 
 #: Extra name -> the import names it provides (what pyproject's optional-dependencies install).
 EXTRAS: dict[str, tuple[str, ...]] = {
-    "train": ("torch", "stable_baselines3", "supersuit"),
+    "train": ("torch", "stable_baselines3", "supersuit", "scipy"),
     "eval": ("pandas",),
     "ray": ("ray",),
     "torchrl": ("torchrl", "tensordict"),

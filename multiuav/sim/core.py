@@ -326,22 +326,37 @@ class Simulator:
         self._start_rows(state, slots, len(episodes), fading, fading_nlos)
         return slots
 
-    def restart_episodes(self, state: BatchState, episodes, rng: np.random.Generator
-                         ) -> NDArray:
+    def restart_episodes(self, state: BatchState, episodes, rng: np.random.Generator,
+                         destinations=None) -> NDArray:
         """Start new episodes in rows ``episodes`` of a fresh-fading batch
         (:meth:`batch_state` with ``fading_rng``), in place: destinations (where they vary)
         and starts drawn from ``rng`` for all rows at once, from the distribution of MODEL §9,
-        on the initial band. Returns the slots of those rows."""
+        on the initial band. ``destinations``: (slots, 3) lattice indices, one per slot of
+        those rows, instead of the drawn ones (only where the scenario draws them; the starts
+        are then drawn around them). Returns the slots of those rows."""
         if state.fading_rng is None and self.scenario.channel.fading:
             raise ValueError("restart_episodes() needs a batch with fresh fading "
                              "(batch_state(..., fading_rng=...)); use reset_episodes()")
         n = self.n_uavs
         episodes = np.asarray(episodes, dtype=np.intp).reshape(-1)
         slots = (episodes[:, None] * n + _index(n)).reshape(-1)
+        if destinations is not None:
+            if self.fixed_dest is not None:
+                raise ValueError(f"scenario {self.scenario.name!r} has a fixed destination; "
+                                 "restart_episodes() takes destinations only where they vary")
+            destinations = np.asarray(destinations)
+            if destinations.shape != (slots.size, 3) or not np.issubdtype(
+                    destinations.dtype, np.integer) or (destinations < 0).any() or (
+                    destinations >= self.shape).any():
+                raise ValueError(f"destinations must be ({slots.size}, 3) lattice indices "
+                                 f"inside {tuple(self.shape.tolist())}, one per slot; got "
+                                 f"shape {destinations.shape}")
         for name in _SLOT_FIELDS:
             setattr(state, name, getattr(state, name).copy())
         if self.fixed_dest is not None:
             dest = np.repeat(self.fixed_dest[None], slots.size, axis=0)
+        elif destinations is not None:
+            dest = destinations.astype(np.int64)
         else:
             dest = rng.integers(0, self._shape_column, size=(3, slots.size)).T
         state.dest[slots] = dest

@@ -10,6 +10,8 @@ API (stable)::
     plan_smart(next_point, dest_point, step_cost, time_cost, switch_cost, horizon=None)
         -> SmartSolution(value (2, P), action (2, P) in 0..11 — or (K, 2, P) with
            horizon=K, action[k − 1] with k moves left —, iterations)
+    plan_smart_graph(next_point, dest_point, step_cost, time_cost, switch_cost)
+        -> SmartSolution: the stationary plan_smart by Dijkstra (scipy), ~10x faster
     plan_blind(next_point, dest_point, step_cost, fail_prob, time_cost, switch_cost)
         -> BlindSolution(value (2, 2, P) [band, pending, p], action (2, 2, P) in 0..5, ...)
     plan_oracle(next_point, dest_point, step_cost, keep_prob, time_cost)
@@ -41,6 +43,7 @@ Ties between actions go to the lowest action index.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,7 +51,7 @@ from numpy.typing import NDArray
 from multiuav.sim.lattice import N_MOVES, _move_table
 
 __all__ = ["BlindSolution", "OracleSolution", "PlanSolution", "SmartSolution", "plan_blind",
-           "plan_oracle", "plan_outcomes", "plan_smart"]
+           "plan_oracle", "plan_outcomes", "plan_smart", "plan_smart_graph"]
 
 
 @dataclass(frozen=True)
@@ -268,6 +271,72 @@ def plan_smart(next_point, dest_point, step_cost, time_cost: float, switch_cost:
     _, action = _smart_step(base + value, nxt, shape, sc)
     action[:, dest] = 0
     return SmartSolution(value, action, it)
+
+
+class _ReverseGraph:
+    """The smart MDP's (band, point) graph, reversed, as a CSR structure for scipy: node
+    b·P + p; an edge (b', p') → (b, p) for every action taking (p, b) to (p', b') (one edge
+    per distinct pair: blocked moves that stay put collapse). Its weights are filled per plan:
+    time_cost + step_cost(b', p') + switch_cost·[b' ≠ b]."""
+
+    def __init__(self, next_point: NDArray) -> None:
+        n = next_point.shape[0]
+        p = np.arange(n)
+        src, dst = [], []
+        for b in (0, 1):
+            for b2 in (0, 1):
+                for m in range(N_MOVES):
+                    src.append(b2 * n + next_point[:, m])
+                    dst.append(b * n + p)
+        pair = np.unique(np.concatenate(src) * (2 * n) + np.concatenate(dst))  # sorted by src
+        src, dst = pair // (2 * n), pair % (2 * n)
+        keep = src != dst  # a blocked move without a switch: a self-loop, never shorter
+        src, dst = src[keep], dst[keep]
+        self.next_point, self.n = next_point, n
+        self.src, self.indices = src, dst.astype(np.int32)
+        self.switched = (src // n) != (dst // n)
+        self.indptr = np.searchsorted(src, np.arange(2 * n + 1)).astype(np.int32)
+
+    _cache: ClassVar[dict] = {}
+
+    @classmethod
+    def of(cls, next_point: NDArray) -> _ReverseGraph:
+        """The graph of a move table (the last few kept: every plan of a lattice shares it)."""
+        key = (id(next_point), next_point.shape)
+        graph = cls._cache.get(key)
+        if graph is None or graph.next_point is not next_point:
+            if len(cls._cache) >= 4:
+                cls._cache.clear()
+            graph = cls._cache[key] = cls(next_point)
+        return graph
+
+
+def plan_smart_graph(next_point, dest_point, step_cost, time_cost: float, switch_cost: float
+                     ) -> SmartSolution:
+    """:func:`plan_smart`'s stationary solution by Dijkstra's algorithm (scipy) on the reversed
+    (band, point) graph instead of sweeps: the same values up to float rounding (sums in
+    another order, ~1e-12) and the actions of one sweep on them, so ties closer than the
+    rounding may go another way. About ten times faster on the paper lattice (0.2 s against
+    2–3 s), for learners that plan for many destinations on one map. ``iterations`` is 0.
+    Needs scipy (the ``train`` extra)."""
+    from multiuav.extras import require_extra
+
+    require_extra("train", "plan_smart_graph")
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    nxt, dest, tc, sc, (cost,) = _check(next_point, dest_point, time_cost, switch_cost,
+                                        step_cost=step_cost)
+    n, shape = nxt.shape[0], _lattice_shape(nxt)
+    graph = _ReverseGraph.of(np.asarray(next_point))
+    weight = tc + cost.reshape(-1)[graph.src] + sc * graph.switched
+    matrix = csr_matrix((weight, graph.indices, graph.indptr), shape=(2 * n, 2 * n))
+    value = dijkstra(matrix, directed=True, indices=[dest, n + dest], min_only=True)
+    value = value.reshape(2, n)
+    value[:, dest] = 0.0
+    _, action = _smart_step(tc + cost + value, nxt, shape, sc)
+    action[:, dest] = 0
+    return SmartSolution(value, action, 0)
 
 
 def plan_blind(next_point, dest_point, step_cost, fail_prob, time_cost: float,

@@ -200,3 +200,21 @@ def test_smart_horizon_is_the_time_constrained_optimum():
     stationary = plan_smart(NEXT, DEST, cost, 0.1, 0.1)
     long = plan_smart(NEXT, DEST, cost, 0.1, 0.1, horizon=12)
     np.testing.assert_array_equal(long.value, stationary.value)
+
+
+@pytest.mark.parametrize("shape", [SHAPE, (7, 5, 3)])
+def test_the_graph_planner_is_the_sweeping_planner(shape):
+    # Dijkstra on the reversed (band, point) graph: the sweeps' values up to rounding and
+    # the same actions (random costs have no ties), also at the corners where moves collapse
+    from multiuav.sim.planners import plan_smart_graph
+
+    _, nxt = _move_table(shape)
+    rng = np.random.default_rng(len(nxt))
+    for dest in (0, len(nxt) - 1, len(nxt) // 2):
+        cost = rng.uniform(0.0, 2.0, size=(2, len(nxt)))
+        sweeps = plan_smart(nxt, dest, cost, 0.7, 0.3)
+        graph = plan_smart_graph(nxt, dest, cost, 0.7, 0.3)
+        np.testing.assert_allclose(graph.value, sweeps.value, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(graph.action, sweeps.action)
+    with pytest.raises(ValueError, match="time_cost"):
+        plan_smart_graph(nxt, 0, cost, 0.0, 0.3)

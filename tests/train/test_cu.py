@@ -153,6 +153,45 @@ def test_targets_charge_a_crowded_cell_its_share_level():
     assert cu.share_of(np.array([0]), np.array([nxt]), crowded)[0] == 3
 
 
+def test_targets_for_several_destinations_are_each_destinations_own():
+    # a scenario that draws a destination per UAV: the CU plans for a set of them, and a
+    # state's targets are those of a CU model planned for its destination alone
+    sc = multiuav.get_scenario("tiny", {"episode": {"destination_m": None}})
+    sim = multiuav.sim.core.Simulator(sc, 2, "smart")
+    config = CUConfig.from_file("cu/tiny_smart_n3")
+    rng = np.random.default_rng(3)
+    maps = SharedRadioMap(sc.area.shape, sc.reward.rate_cost_cap, 2)
+    n_pts = sim.lattice.n_points
+    p, b = rng.integers(n_pts, size=3000), rng.integers(2, size=3000)
+    maps.update(b, p, rng.exponential(2e6, size=3000), rng.integers(1, 3, size=3000),
+                np.asarray(sim.threshold_bps))
+    dests = np.array([17, 2500, 4000])
+    cu = CUModel(sim.problem, config, sc.reward, sim.links.serving_cell, dests)
+    cu.replan(maps)
+    q, band = rng.integers(n_pts, size=60), rng.integers(2, size=60)
+    load = rng.integers(0, 2, size=(60, 2, sc.network.n_cells))
+    which = rng.integers(3, size=60)
+    got = cu.targets(q, band, load, which)
+    for d in range(3):
+        one = CUModel(multiuav.sim.problem.DecisionProblem(sc, "smart", int(dests[d])), config,
+                      sc.reward, sim.links.serving_cell)
+        one.replan(maps)
+        rows = which == d
+        np.testing.assert_allclose(got[rows], one.targets(q[rows], band[rows], load[rows]),
+                                   rtol=1e-12)
+        np.testing.assert_array_equal(cu.plan_actions(band[rows], q[rows], which[rows]),
+                                      one.plan[band[rows], q[rows]])
+    with pytest.raises(ValueError, match="destination's index"):
+        cu.targets(q, band, load)
+    with pytest.raises(ValueError, match="draws a destination per UAV"):
+        CUModel(sim.problem, config, sc.reward, sim.links.serving_cell)
+    with pytest.raises(ValueError, match="flat lattice points"):
+        CUModel(sim.problem, config, sc.reward, sim.links.serving_cell, [n_pts])
+    fixed = multiuav.sim.core.Simulator(multiuav.get_scenario("tiny"), 2, "smart")
+    with pytest.raises(ValueError, match="fixed destination"):
+        CUModel(fixed.problem, config, sc.reward, fixed.links.serving_cell, dests)
+
+
 # ---------------------------------------------------------------- configs and runs
 
 def test_cu_config_checks_its_fields():
@@ -177,9 +216,17 @@ def test_train_cu_refuses_what_it_cannot_learn(tmp_path):
     with pytest.raises(ValueError, match="network sees"):
         train_cu(config.replace(ddqn={"obs_features": ["position", "band"]}), tmp_path,
                  progress=False)
-    with pytest.raises(ValueError, match="fixed destination"):
+    # destinations vary: the network must see its own
+    with pytest.raises(ValueError, match="its destination"):
         train_cu(config.replace(ddqn={"scenario": "paper-multi"}, name="pm"), tmp_path,
                  progress=False)
+    with pytest.raises(ValueError, match="network sees"):  # a fixed destination: no such feature
+        train_cu(config.replace(ddqn={"obs_features": [*CU_FEATURES, "offset"]}, name="o"),
+                 tmp_path, progress=False)
+    with pytest.raises(ValueError, match="destinations must be an integer >= 1"):
+        config.replace(destinations=0)
+    with pytest.raises(ValueError, match="destination_every must be an integer >= 1"):
+        config.replace(destination_every=0)
 
 
 QUICK_CU = {"measurements": 3000, "n_flights": 32, "eval_every": 1500, "replan_every": 1000,
@@ -201,6 +248,8 @@ def test_train_cu_runs_is_deterministic_and_logs_arrival(tmp_path):
     assert rows[0] == rows[1] and len(rows[0]) == 3  # two evaluations + the polished one
     assert all(0.0 <= float(r["arrival_rate"]) <= 1.0 for r in rows[0])
     assert [float(r["polished"]) for r in rows[0]] == [0.0, 0.0, 1.0]
+    agreement = [float(r["fit_agreement"]) for r in rows[0]]  # the network's fit, logged
+    assert all(0.0 <= a <= 1.0 for a in agreement[1:])
     data = np.load(runs[0] / "radio_map_estimate.npz")
     assert data["count"].sum() >= QUICK_CU["measurements"]  # every UAV's measurements
     assert data["cost_sum"].shape[0] == 3  # a share level per UAV of the fleet
@@ -241,12 +290,85 @@ def test_every_shipped_cu_config_loads_and_builds_its_env():
     from train.envs import make_env_fn
 
     names = sorted(p.stem for p in CU_CONFIG_DIR.glob("*.json"))
-    assert {f"paper_smart_n{n}" for n in (1, 2, 4, 8, 16)} <= set(names)
+    assert {f"{s}_smart_n{n}" for n in (1, 2, 4, 8, 16) for s in ("paper", "paper-multi")
+            } <= set(names)
     for name in names:
         config = CUConfig.from_file(f"cu/{name}")
         tc = config.train_config()
-        assert set(tc.obs_features) == set(CU_FEATURES) and tc.band_policy == "smart"
+        own = {"offset"} if tc.scenario == "paper-multi" else set()
+        assert set(tc.obs_features) == set(CU_FEATURES) | own and tc.band_policy == "smart"
         env = make_env_fn(tc)()
         assert env.n_uavs == tc.n_uavs
         if name.endswith("_full_buffer"):
             assert env.scenario.network.coupling == "full_buffer"
+
+
+TINY_MULTI = {"scenario_overrides": {"episode": {"destination_m": None}},
+              "obs_features": ["position", "band", "offset", "load"]}
+
+
+def test_train_cu_with_a_destination_per_uav_flies_to_its_training_destinations(tmp_path):
+    # 3 live destinations, a new one every 500 slot-steps: 3 + 6 in 3000 slot-steps; a tiny
+    # episode lasts at most 60 moves, so the first retired ones are dropped after 120 steps
+    config = CUConfig.from_file("cu/tiny_smart_n3").replace(
+        **QUICK_CU, destinations=3, destination_every=500,
+        ddqn={"n_eval_episodes": 3, "batch_size": 32, **TINY_MULTI})
+    runs = [train_cu(config.replace(name=n), runs_dir=tmp_path, progress=False)
+            for n in ("a", "b")]
+    assert _rows(runs[0] / "eval.csv") == _rows(runs[1] / "eval.csv")  # same seed, same run
+    pool = np.load(runs[0] / "radio_map_estimate.npz")["training_destinations"]
+    assert pool.shape == (3 + 3000 // 500,)
+    # the map was measured by flights to those destinations: their starts lie around them
+    data = np.load(runs[0] / "radio_map_estimate.npz")
+    assert data["count"].sum() >= QUICK_CU["measurements"]
+    from train.policy import TrainedPolicy
+
+    policy = TrainedPolicy.load(runs[0])
+    assert "offset" in policy.config.obs_features
+
+
+def test_restart_episodes_takes_given_destinations():
+    sc = multiuav.get_scenario("tiny", {"episode": {"destination_m": None}})
+    sim = multiuav.sim.core.Simulator(sc, 2, "smart")
+    state = sim.batch_state(3, fading_rng=np.random.default_rng(0))
+    dest = np.array([[1, 2, 0], [30, 30, 1], [5, 6, 2], [7, 8, 0], [9, 9, 1], [39, 0, 2]])
+    sim.restart_episodes(state, np.arange(3), np.random.default_rng(1), destinations=dest)
+    np.testing.assert_array_equal(state.dest, dest)
+    np.testing.assert_array_equal(state.dest_point, sim.lattice.flat(dest))
+    manhattan = np.abs(state.pos - state.dest)[:, :2].sum(1) * sc.area.step_m
+    assert (manhattan >= sc.episode.start_min_manhattan_m - 1e-9).all()
+    with pytest.raises(ValueError, match="one per slot"):
+        sim.restart_episodes(state, np.arange(3), np.random.default_rng(1),
+                             destinations=dest[:2])
+    with pytest.raises(ValueError, match="lattice indices inside"):
+        sim.restart_episodes(state, np.arange(3), np.random.default_rng(1),
+                             destinations=dest + 100)
+    fixed = multiuav.sim.core.Simulator(multiuav.get_scenario("tiny"), 2, "smart")
+    st = fixed.batch_state(3, fading_rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="fixed destination"):
+        fixed.restart_episodes(st, np.arange(3), np.random.default_rng(1), destinations=dest)
+
+
+def test_the_runs_rule_plans_for_each_episodes_destinations(tmp_path):
+    from multiuav.optimum import JointModel
+    from train.cu.diagnostic import load_rule, rule_plan
+
+    config = CUConfig.from_file("cu/tiny_smart_n3").replace(
+        **QUICK_CU, destinations=2, ddqn={"n_eval_episodes": 2, "batch_size": 32, **TINY_MULTI})
+    run = train_cu(config.replace(name="m"), runs_dir=tmp_path, progress=False)
+    sc = multiuav.get_scenario("tiny", {"channel": {"fading": False},
+                                        "episode": {"destination_m": None}})
+    model = JointModel(sc, use_disk=False)
+    env = multiuav.parallel_env(sc, n_uavs=3, obs_features=TINY_MULTI["obs_features"])
+    env.reset(seed=8)
+    start, dest = env.state.point.copy(), env.state.dest_point.copy()
+    cu = load_rule(run, model, dest)
+    plan = rule_plan(model, cu, start, dest)
+    np.testing.assert_array_equal(plan.paths.destinations, dest)
+    assert (plan.expected["arrival"] >= 0).all()
+    from tests.optimum.test_joint import _fly
+
+    flown = _fly(plan, [1])
+    np.testing.assert_array_equal(flown["failures"][:, 0], plan.expected["failures"])
+    with pytest.raises(ValueError, match="one destination per start"):
+        rule_plan(model, cu, start, np.roll(dest, 1) + 1)

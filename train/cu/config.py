@@ -56,10 +56,20 @@ class CUConfig(LearnerConfig):
     the UAVs measured them, time sharing and interference of the training traffic included) or
     on the ``alone`` map (the one-UAV costs: measurements with their time share removed)."""
     eval_every: int = 2_000_000
+    destinations: int = 64
+    """Where the scenario draws a destination per UAV: the live training destinations, drawn
+    as the scenario draws them (seeded); new flights fly to one of them, and each has its plan
+    on the CU's map. Unused where the destination is fixed."""
+    destination_every: int = 25_000
+    """Where destinations vary: slot-steps between two new training destinations (each new one,
+    planned on the CU's map of the moment, replaces the oldest live one), so a run trains on
+    about measurements / destination_every + destinations of them. The network is evaluated on
+    the scenario's own draws: destinations it never trained on."""
 
     def __post_init__(self) -> None:
         for name in ("measurements", "n_flights", "replan_every", "prior_block",
-                     "updates_per_step", "state_buffer", "eval_every"):
+                     "updates_per_step", "state_buffer", "eval_every", "destinations",
+                     "destination_every"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"cu config {name} must be an integer >= 1, got {value!r}")

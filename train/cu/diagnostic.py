@@ -24,9 +24,11 @@ from train.cu.model import CUModel
 __all__ = ["load_rule", "rule_plan"]
 
 
-def load_rule(run_dir: str | Path, model: JointModel) -> CUModel:
+def load_rule(run_dir: str | Path, model: JointModel, destinations=None) -> CUModel:
     """The run's :class:`CUModel` replanned on its saved map (``radio_map_estimate.npz``),
-    for the scenario of ``model`` (its coupling may differ from the run's)."""
+    for the scenario of ``model`` (its coupling may differ from the run's); ``destinations``
+    (flat lattice points) where the scenario draws one per UAV: the rule plans for those (an
+    episode's), not for the run's training destinations."""
     run_dir = Path(run_dir)
     config = CUConfig.from_dict(json.loads((run_dir / "cu.json").read_text()))
     n = config.train_config().n_uavs
@@ -43,16 +45,27 @@ def load_rule(run_dir: str | Path, model: JointModel) -> CUModel:
     except (OSError, KeyError, ValueError) as exc:
         raise ValueError(f"{run_dir / 'radio_map_estimate.npz'}: not a CU map of this "
                          f"scenario and fleet ({exc})") from None
-    cu = CUModel(model.problem, config, sc.reward, model.links.serving_cell)
+    cu = CUModel(model.problem, config, sc.reward, model.links.serving_cell,
+                 None if destinations is None else np.unique(np.asarray(destinations)))
     cu.replan(maps)
     return cu
 
 
-def rule_plan(model: JointModel, cu: CUModel, start: np.ndarray) -> JointPlan:
-    """The joint paths of the rule from flat ``start`` (N,) to the problem's destination,
-    evaluated exactly in ``model`` (deterministic: smart decisions on points and bands)."""
+def rule_plan(model: JointModel, cu: CUModel, start: np.ndarray, dest=None) -> JointPlan:
+    """The joint paths of the rule from flat ``start`` (N,) to flat ``dest`` (N,) (default:
+    the problem's fixed destination; each one of ``cu``'s destinations), evaluated exactly in
+    ``model`` (deterministic: smart decisions on points and bands)."""
     codec = ObservationCodec(model.scenario, CU_FEATURES, 0, model.links.serving_cell, start.size)
-    dest = int(model.problem.dest_point)
+    if dest is None:
+        dest = np.full(start.size, int(model.problem.dest_point))
+        which = None
+    else:
+        dest = np.asarray(dest, dtype=np.intp).reshape(-1)
+        index = {int(d): i for i, d in enumerate(cu.dest_points)}
+        which = np.array([index.get(int(d), -1) for d in dest], dtype=np.intp)
+        if dest.size != start.size or (which < 0).any():
+            raise ValueError("rule_plan needs one destination per start, each one the CU "
+                             "model plans for")
     p = start.astype(np.intp).copy()
     b = np.full(p.size, model.initial_band, dtype=np.intp)
     flying = p != dest
@@ -61,11 +74,11 @@ def rule_plan(model: JointModel, cu: CUModel, start: np.ndarray) -> JointPlan:
         if not flying.any():
             break
         counts = codec.load_counts(p, b, flying)
-        move, switch = model.problem.actions.decode(cu.targets(p, b, counts).argmax(1))
+        move, switch = model.problem.actions.decode(cu.targets(p, b, counts, which).argmax(1))
         p = np.where(flying, model.lattice.next_point[p, move], p)
         b = np.where(flying & switch, 1 - b, b)
         flying &= p != dest
         pts.append(p.copy())
         bds.append(b.copy())
-    return make_plan(model, "smart", start, np.full(p.size, dest), np.array(pts).T,
+    return make_plan(model, "smart", start, dest, np.array(pts).T,
                      np.array(bds).T, {"method": "cu rule"})

@@ -14,8 +14,9 @@
    the run's policy is a Polyak average of the trained network.
 
 What is evaluated is the network, every UAV acting on its own observation (position, band,
-cell loads): greedy, in the coupled env on the evaluation seeds (``eval.csv``, with the
-arrival at every evaluation).
+cell loads, and its destination where destinations vary): greedy, in the coupled env on the
+evaluation seeds (``eval.csv``, with the arrival at every evaluation and the network's
+``fit_agreement`` with its targets).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+import multiuav
 from multiuav.evaluation import evaluate_greedy_batched
 from multiuav.fileio import atomic_write, atomic_write_text
 from multiuav.sim.core import Simulator
@@ -37,35 +39,70 @@ from train.cu.model import CUModel
 from train.envs import env_kwargs, make_env_fn
 from train.rundir import train_in_folder
 
-__all__ = ["CU_FEATURES", "train_cu"]
+__all__ = ["CU_FEATURES", "DESTINATION_FEATURES", "train_cu"]
 
 #: What a run writes besides its cu.json (a restart removes them).
 _OUTPUTS = ("config.json", "scenario.json", "eval.csv", "progress.csv", "model.zip",
            "radio_map_estimate.npz")
 
-#: What the shared network sees: its position, band and the cell loads.
+#: What the shared network sees: its position, band and the cell loads (and where the scenario
+#: draws a destination per UAV, its destination: ``destination`` and/or ``offset``).
 CU_FEATURES = ("position", "band", "load")
+#: The destination features, one of which a network needs where destinations vary.
+DESTINATION_FEATURES = ("destination", "offset")
 
 
 class _States:
-    """Recent (point, band, cell-load counts) of the flights: a ring buffer."""
+    """Recent (point, band, cell-load counts, destination index) of the flights: a ring
+    buffer."""
 
     def __init__(self, size: int, n_cells: int) -> None:
         self.size, self.full, self.head = size, False, 0
         self.point = np.zeros(size, dtype=np.intp)
         self.band = np.zeros(size, dtype=np.int64)
         self.load = np.zeros((size, 2, n_cells), dtype=np.int16)
+        self.dest = np.zeros(size, dtype=np.intp)
 
-    def add(self, point, band, load) -> None:
+    def add(self, point, band, load, dest) -> None:
         n = len(point)
         idx = (self.head + np.arange(n)) % self.size
         self.point[idx], self.band[idx], self.load[idx] = point, band, load
+        self.dest[idx] = dest
         self.full = self.full or self.head + n >= self.size
         self.head = (self.head + n) % self.size
 
     def sample(self, rng: np.random.Generator, n: int):
         idx = rng.integers(self.size if self.full else self.head, size=n)
-        return self.point[idx], self.band[idx], self.load[idx]
+        return self.point[idx], self.band[idx], self.load[idx], self.dest[idx]
+
+
+class _Destinations:
+    """The training destinations of a scenario that draws one per UAV: ``size`` live ones that
+    new flights fly to, drawn as the scenario draws them (uniform over the lattice). At every
+    :meth:`rotate` the oldest is retired (no new flights) and a fresh one, planned on the CU's
+    current map, takes its place; a retired one's plan is dropped ``drop_after`` flight steps
+    later, when no flight can still fly to it (an episode lasts at most K moves)."""
+
+    def __init__(self, cu: CUModel, rng: np.random.Generator, lattice, size: int,
+                 drop_after: int) -> None:
+        self.cu, self.rng, self.lattice, self.drop_after = cu, rng, lattice, drop_after
+        self.active = [self._new() for _ in range(size)]
+        self.retired: list[tuple[int, int]] = []  # (slot, flight step retired)
+
+    def _new(self) -> int:
+        idx = self.rng.integers(0, self.lattice.shape)
+        return self.cu.add_destination(int(self.lattice.flat(idx)))
+
+    def pick(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        return np.asarray(self.active)[rng.integers(len(self.active), size=n)]
+
+    def rotate(self, flight_step: int) -> None:
+        self.retired.append((self.active.pop(0), flight_step))
+        self.active.append(self._new())
+
+    def drop_retired(self, flight_step: int) -> None:
+        while self.retired and flight_step - self.retired[0][1] > self.drop_after:
+            self.cu.drop_destination(self.retired.pop(0)[0])
 
 
 def train_cu(config: CUConfig, runs_dir: str = "runs", progress: bool = True,
@@ -97,9 +134,16 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
         raise ValueError(f"the CU learner learns the smart rule (ddqn.band_policy 'smart'); "
                          f"got {tc.band_policy!r}")
     features = tuple(tc.obs_features or ())
-    if set(features) != set(CU_FEATURES):
-        raise ValueError(f"the CU learner's network sees {list(CU_FEATURES)} "
-                         f"(ddqn.obs_features); got {list(features)}")
+    varying = multiuav.get_scenario(tc.scenario, tc.scenario_overrides
+                                    ).episode.destination_m is None
+    extra = set(features) - set(CU_FEATURES)
+    if not set(CU_FEATURES) <= set(features) or not extra <= set(DESTINATION_FEATURES) or (
+            varying and not extra) or (not varying and extra):
+        need = (f"{list(CU_FEATURES)} and its destination (one or both of "
+                f"{list(DESTINATION_FEATURES)}: scenario {tc.scenario!r} draws one per UAV)"
+                if varying else f"{list(CU_FEATURES)}")
+        raise ValueError(f"the CU learner's network sees {need} (ddqn.obs_features); got "
+                         f"{list(features)}")
     th.set_num_threads(tc.torch_threads)
     atomic_write_text(run_dir / "config.json", json.dumps(tc.to_dict(), indent=1))
     env_fn = make_env_fn(tc)
@@ -115,21 +159,38 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
 
     sim = Simulator(scenario, n_uavs, "smart", radio_map=env.sim.radio_map)
     problem = sim.problem
+    lattice = problem.lattice
     n_cells = int(scenario.network.n_cells)
     seeds_flights, seeds_fading = np.random.SeedSequence([tc.seed, 1]).spawn(2)
     flight_rng = np.random.default_rng(seeds_flights)
     state = sim.batch_state(b, fading_rng=np.random.default_rng(seeds_fading))
-    sim.restart_episodes(state, np.arange(b), flight_rng)
     rng = np.random.default_rng([tc.seed, 2])
     maps = SharedRadioMap(scenario.area.shape, scenario.reward.rate_cost_cap, n_uavs)
-    cu = CUModel(problem, config, scenario.reward, sim.links.serving_cell)
+    cu = CUModel(problem, config, scenario.reward, sim.links.serving_cell,
+                 [] if varying else None)
+    cu.replan(maps)
+    # where destinations vary: the rolling set of training destinations the flights fly to
+    pool = _Destinations(cu, np.random.default_rng([tc.seed, 3]), lattice,
+                         config.destinations, 2 * problem.max_moves) if varying else None
+    slot_dest = np.zeros(b * n_uavs, dtype=np.intp)  # each slot's destination slot in the CU
+
+    def restart(rows):
+        if pool is None:
+            return sim.restart_episodes(state, rows, flight_rng)
+        pick = pool.pick(flight_rng, len(rows) * n_uavs)
+        slots = sim.restart_episodes(state, rows, flight_rng,
+                                     destinations=lattice.coords[cu.dest_points[pick]])
+        slot_dest[slots] = pick
+        return slots
+
+    restart(np.arange(b))
     states = _States(config.state_buffer, n_cells)
     threshold = np.asarray(sim.threshold_bps, dtype=float)
-    lattice = problem.lattice
 
-    def encode_states(point, band, load):
+    def encode_states(point, band, load, dest):
         pos = lattice.coords[point]
-        return codec.encode(pos, pos, band, None, 0, np.ones(len(point), dtype=bool),
+        goal = lattice.coords[cu.dest_points[dest]]
+        return codec.encode(pos, goal, band, None, 0, np.ones(len(point), dtype=bool),
                             load=load)
 
     def greedy_obs(obs, net=None):
@@ -138,8 +199,9 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
             return net._predict(th.as_tensor(obs)).numpy()
 
     def set_output_scale():
-        starts = state.point[state.flying]
-        returns = cu.continuation.plan_return[problem.initial_band, starts]
+        flying = state.flying
+        returns = cu.plan_returns(problem.initial_band, state.point[flying],
+                                  slot_dest[flying] if pool is not None else None)
         offset, scale = float(returns.mean()), float(max(returns.std(), 1e-3))
         model.policy.set_output_scale(offset, scale)
         atomic_write_text(run_dir / "config.json", json.dumps(
@@ -149,9 +211,15 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
 
     def learn(n_updates: int = config.updates_per_step):
         for k in range(n_updates):
-            point, band, load = states.sample(rng, tc.batch_size)
-            obs = th.as_tensor(encode_states(point, band, load))
-            targets = th.as_tensor(cu.targets(point, band, load.astype(np.int64)),
+            if pool is None:
+                point, band, load, dest = states.sample(rng, tc.batch_size)
+            else:  # states of dropped destinations are left out
+                point, band, load, dest = states.sample(rng, 2 * tc.batch_size)
+                keep = np.flatnonzero(cu.dest_points[dest] >= 0)[:tc.batch_size]
+                point, band, load, dest = point[keep], band[keep], load[keep], dest[keep]
+            obs = th.as_tensor(encode_states(point, band, load, dest))
+            targets = th.as_tensor(cu.targets(point, band, load.astype(np.int64),
+                                              dest if pool is not None else None),
                                    dtype=th.float32)
             losses.append(model.fit_q_values(obs, targets, prepare=k == 0,
                                              advantage_weight=config.advantage_weight,
@@ -166,6 +234,24 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
 
     seeds = range(tc.eval_seed_base, tc.eval_seed_base + tc.n_eval_episodes)
 
+    check_rng = np.random.default_rng([tc.seed, 4])
+
+    def fit_agreement(n: int = 4096) -> float:
+        """The share of recent flight states on which the run's greedy action is a best action
+        of the targets (the network's fit, on the states it trains on)."""
+        if not learning or (states.head == 0 and not states.full):
+            return float("nan")
+        point, band, load, dest = states.sample(check_rng, n)
+        if pool is not None:
+            keep = cu.dest_points[dest] >= 0
+            point, band, load, dest = point[keep], band[keep], load[keep], dest[keep]
+        targets = cu.targets(point, band, load.astype(np.int64),
+                             dest if pool is not None else None)
+        with run_policy():
+            chosen = greedy_obs(encode_states(point, band, load, dest))
+        best = targets.max(axis=1)
+        return float((targets[np.arange(len(chosen)), chosen] >= best - 1e-9).mean())
+
     def evaluate_row(done_steps: int) -> dict:
         with run_policy():
             result = evaluate_greedy_batched(model, eval_kwargs, seeds)
@@ -174,6 +260,7 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
         row["gradient_steps"] = float(model._n_updates)
         row["loss"] = float(np.mean(losses)) if losses else float("nan")
         row["polished"] = float(polished)
+        row["fit_agreement"] = fit_agreement()
         losses.clear()
         row["wall_s"] = time.perf_counter() - started
         row["cpu_s"] = time.process_time() - cpu_started
@@ -193,8 +280,8 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
     history: list[dict] = []
     polished = False
     started, cpu_started = time.perf_counter(), time.process_time()
-    cu.replan(maps)
     done_steps, next_replan, next_eval = 0, config.replan_every, config.eval_every
+    next_destination, flight_step = config.destination_every, 0
     learning = False
     bar = tqdm(total=config.measurements, desc=config.name, unit="step", dynamic_ncols=True,
                disable=not progress)
@@ -208,11 +295,12 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
                                load=load)
             chosen = greedy_obs(obs)
         else:
-            chosen = cu.plan[state.band, state.point]
+            chosen = cu.plan_actions(state.band, state.point,
+                                     slot_dest if pool is not None else None)
         explore = rng.random(slots) < config.flight_eps
         actions = np.where(explore, rng.integers(n_actions, size=slots), chosen)
         live = np.flatnonzero(flying)
-        states.add(state.point[live], state.band[live], load[live])
+        states.add(state.point[live], state.band[live], load[live], slot_dest[live])
         move, switch = problem.actions.decode(actions)
         result = sim.step_batch(state, move, switch)
         acted = np.flatnonzero(result.acted)
@@ -221,14 +309,20 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
         maps.update(band_now, state.point[acted], result.rate_bps[acted],
                     np.rint(1.0 / share).astype(np.int64), threshold)
         done_steps += acted.size
+        flight_step += 1
+        if pool is not None:
+            while done_steps >= next_destination:
+                next_destination += config.destination_every
+                pool.rotate(flight_step)
+            pool.drop_retired(flight_step)
         model._current_progress_remaining = max(1.0 - model._n_updates / max(total_updates, 1),
                                                 0.0)
         finished = all_rows[~state.flying.reshape(b, n_uavs).any(axis=1)]
         if finished.size:
-            sim.restart_episodes(state, finished, flight_rng)
+            restart(finished)
         if done_steps >= next_replan:
             next_replan += config.replan_every
-            cu.replan(maps)
+            cu.replan(maps, plans=pool is None)  # rolling destinations: the new ones plan on it
             if not learning:
                 learning = True
                 if config.normalise_q:
@@ -245,7 +339,7 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
         bar.refresh()
     bar.close()
     if config.polish_updates and learning:
-        cu.replan(maps)
+        cu.replan(maps, plans=pool is None)
         for start in range(0, config.polish_updates, config.updates_per_step):
             model._current_progress_remaining = max(
                 1.0 - model._n_updates / max(total_updates, 1), 0.0)
@@ -259,7 +353,8 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
             np.savez(fh, count=maps.count, cost_sum=maps.cost_sum, failures_sum=maps.fail_sum,
                      experienced_count=maps.experienced.count,
                      experienced_cost_sum=maps.experienced.cost_sum,
-                     experienced_failures_sum=maps.experienced.fail_sum)
+                     experienced_failures_sum=maps.experienced.fail_sum,
+                     training_destinations=np.asarray(cu.all_points, dtype=np.intp))
 
     atomic_write(run_dir / "radio_map_estimate.npz", save_map)
     venv.close()

@@ -9,9 +9,14 @@ n = 1 + (the others k serves, either band) UAVs. The action's model return is
 
 where c_n is the share-level-n rate cost of the learned map (:class:`~train.cu.maps.
 SharedRadioMap`), r the env's reward of that step (MODEL §10, the run's shaping) and G the
-return of the one-UAV plan from (b', p') to the destination on the ``experienced`` map (what
-UAVs met among the fleet) or on the ``alone`` map (config ``continuation``). For one UAV
+return of the one-UAV plan from (b', p') to the UAV's destination on the ``experienced`` map
+(what UAVs met among the fleet) or on the ``alone`` map (config ``continuation``). For one UAV
 (n = 1 always) this is the one-UAV learner's target (:class:`train.dyna.model.LearnedModel`).
+
+Where the scenario draws a destination per UAV (``paper-multi``) the CU plans for a set of
+destinations (the run's training destinations, or an episode's for the rule without its
+network): one plan per destination on the same map, and a state's targets use the plan of its
+UAV's destination.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.sim.problem import DecisionProblem
+from multiuav.sim.reward import REWARD_TERMS, reward_weights
 from train.cu.config import CUConfig
 from train.cu.maps import SharedRadioMap
 from train.dyna.model import LearnedModel
@@ -28,40 +34,167 @@ __all__ = ["CUModel"]
 
 
 class CUModel:
-    """The plan on the CU's map and the model returns of the ``smart`` rule among N UAVs.
+    """The plans on the CU's map and the model returns of the ``smart`` rule among N UAVs.
 
     Args:
-        problem: the decision problem (a fixed destination).
+        problem: the decision problem (its destination, when the scenario has a fixed one).
         config: the run's settings (prior, continuation).
         reward: the scenario's reward config.
         serving_cell: (2, P) the serving cell of each band and point (``LinkTables``).
+        destinations: flat lattice points to plan for, where the scenario draws a destination
+            per UAV (refused otherwise; more can be added with :meth:`add_destination`). A
+            state's destination is its *slot*: the index its destination was given (or
+            added) under.
 
-    Attributes after :meth:`replan`: ``continuation`` (a :class:`LearnedModel` with the plan,
-    ``plan_return``), ``level_cost`` (M, 2, P) the share-level rate costs.
+    Attributes: ``dest_points`` (slots,) the destination of every slot (−1 where dropped);
+    after :meth:`replan`: ``level_cost`` (M, 2, P) the share-level rate costs. Each live
+    slot's plan (its actions and ``plan_return``, :class:`LearnedModel`'s) is kept in one
+    stacked array, so the targets of a batch are one gather whatever its destinations.
     """
 
-    def __init__(self, problem: DecisionProblem, config: CUConfig, reward, serving_cell: NDArray
-                 ) -> None:
+    def __init__(self, problem: DecisionProblem, config: CUConfig, reward, serving_cell: NDArray,
+                 destinations=None) -> None:
         if problem.rule.name != "smart":
             raise ValueError(f"the CU learner learns the smart rule; got {problem.rule.name!r}")
-        if problem.dest_point is None:
-            raise ValueError("the CU learner needs a scenario with a fixed destination "
-                             f"({problem.scenario.name!r} draws one per UAV)")
         self.problem, self.config, self.reward = problem, config, reward
-        self.continuation = LearnedModel(problem, config, reward)
+        self.varying = problem.dest_point is None
+        if self.varying and destinations is None:
+            raise ValueError(f"scenario {problem.scenario.name!r} draws a destination per "
+                             "UAV: give the destinations to plan for")
+        if not self.varying and destinations is not None:
+            raise ValueError(f"scenario {problem.scenario.name!r} has a fixed destination; "
+                             "destinations are for scenarios that draw one per UAV")
         self.n_actions = problem.actions.n
         self.serving = np.asarray(serving_cell)
+        self.weights = reward_weights(reward)
         self.level_cost: NDArray | None = None
+        n = problem.lattice.n_points
+        self._n_points = n
+        self._points: list[int] = []  # slot -> destination
+        self._row_of: list[int] = []  # slot -> row of the stacked arrays (-1: dropped)
+        self._free: list[int] = []
+        self._plan = np.zeros((0, 2, n), dtype=np.int8)
+        self._return = np.zeros((0, 2, n))
+        self._distance = np.zeros((0, n), dtype=np.int32)
+        self._plan_map = self._costs = None
+        # the map's expected costs do not depend on the destination: any one computes them
+        self._cost_model = LearnedModel(
+            problem if not self.varying else DecisionProblem(problem.scenario, "smart", 0),
+            config, reward)
+        points = self._check_points(destinations) if self.varying else [problem.dest_point]
+        for d in points:
+            self._new_slot(int(d))
 
-    def replan(self, maps: SharedRadioMap) -> None:
+    def _check_points(self, points) -> NDArray:
+        points = np.asarray(points).reshape(-1)
+        n = self._n_points
+        if points.size and (not np.issubdtype(points.dtype, np.integer) or points.min() < 0
+                            or points.max() >= n):
+            raise ValueError(f"destinations must be flat lattice points in [0, {n}); got "
+                             f"{points!r}")
+        return points
+
+    def _new_slot(self, point: int) -> int:
+        if not self._free:
+            old = len(self._plan)
+            grow = max(old, 1)
+            self._plan = np.concatenate([self._plan, np.zeros((grow, *self._plan.shape[1:]),
+                                                              dtype=np.int8)])
+            self._return = np.concatenate([self._return,
+                                           np.zeros((grow, *self._return.shape[1:]))])
+            self._distance = np.concatenate(
+                [self._distance, np.zeros((grow, self._n_points), dtype=np.int32)])
+            self._free = list(range(old + grow - 1, old - 1, -1))
+        row = self._free.pop()
+        slot = len(self._points)
+        self._points.append(point)
+        self._row_of.append(row)
+        coords = self.problem.lattice.coords
+        self._distance[row] = np.abs(coords - coords[point]).sum(axis=1)
+        if self._costs is not None:
+            self._plan_slot(slot)
+        return slot
+
+    def _plan_slot(self, slot: int) -> None:
+        point = self._points[slot]
+        model = self._cost_model if not self.varying else LearnedModel(
+            DecisionProblem(self.problem.scenario, "smart", point), self.config, self.reward)
+        model.replan(self._plan_map, self._costs, graph=True)
+        row = self._row_of[slot]
+        self._plan[row], self._return[row] = model.plan, model.plan_return
+
+    @property
+    def dest_points(self) -> NDArray:
+        return np.where(np.asarray(self._row_of, dtype=np.intp) >= 0,
+                        np.asarray(self._points, dtype=np.intp), -1)
+
+    @property
+    def all_points(self) -> list[int]:
+        """The destination of every slot ever given, dropped ones included."""
+        return list(self._points)
+
+    @property
+    def live_slots(self) -> list[int]:
+        return [s for s, r in enumerate(self._row_of) if r >= 0]
+
+    def add_destination(self, point: int) -> int:
+        """A new slot for destination ``point`` (flat), planned on the last replan's map;
+        returns the slot."""
+        if not self.varying:
+            raise ValueError("the destination is fixed: there is one plan")
+        (point,) = self._check_points([point])
+        return self._new_slot(int(point))
+
+    def drop_destination(self, slot: int) -> None:
+        """Forget slot ``slot``'s plan (its states must not be asked for again)."""
+        if not 0 <= slot < len(self._row_of) or self._row_of[slot] < 0:
+            raise ValueError(f"no live destination slot {slot}")
+        self._free.append(self._row_of[slot])
+        self._row_of[slot] = -1
+
+    def replan(self, maps: SharedRadioMap, plans: bool = True) -> None:
+        """The share-level costs and the continuation's map; with ``plans`` every live slot's
+        plan on it too (else only destinations added from now on are planned on it)."""
         cfg = self.config
-        plan_map = maps.experienced if cfg.continuation == "experienced" else maps.level(1)
-        self.continuation.replan(plan_map)
+        self._plan_map = maps.experienced if cfg.continuation == "experienced" else maps.level(1)
+        self._costs = self._cost_model.map_costs(self._plan_map)
+        if plans:
+            for slot in self.live_slots:
+                self._plan_slot(slot)
         self.level_cost = maps.level_costs(cfg.prior_weight, cfg.optimism, cfg.prior_block)
 
     @property
     def plan(self) -> NDArray:
-        return self.continuation.plan
+        """(2, P) the plan's actions of a fixed-destination problem."""
+        if self.varying:
+            raise ValueError("the CU plans for several destinations; use plan_actions()")
+        return self._plan[self._row_of[0]]
+
+    def _rows(self, n: int, dest) -> NDArray:
+        if dest is None:
+            if self.varying:
+                raise ValueError("states need their destination's index: the CU plans for "
+                                 f"{len(self.live_slots)} destinations")
+            return np.full(n, self._row_of[0], dtype=np.intp)
+        dest = np.asarray(dest, dtype=np.intp).reshape(-1)
+        if dest.size != n:
+            raise ValueError(f"dest must hold {n} destination slots, got {dest.size}")
+        row_of = np.asarray(self._row_of, dtype=np.intp)
+        if dest.size and (dest.min() < 0 or dest.max() >= row_of.size
+                          or (row_of[dest] < 0).any()):
+            raise ValueError(f"dest names a destination slot that is not live: "
+                             f"{sorted(set(dest.tolist()) - set(self.live_slots))[:5]}")
+        return row_of[dest]
+
+    def plan_actions(self, band: NDArray, point: NDArray, dest=None) -> NDArray:
+        """(n,) the plan's action at each (band, point) towards destination slot ``dest``."""
+        rows = self._rows(len(point), dest)
+        return self._plan[rows, band, point].astype(np.int64)
+
+    def plan_returns(self, band, point: NDArray, dest=None) -> NDArray:
+        """(n,) the plan's return from each (band, point) to destination slot ``dest``."""
+        rows = self._rows(len(point), dest)
+        return self._return[rows, np.broadcast_to(band, np.shape(point)), point]
 
     def share_of(self, next_band: NDArray, next_point: NDArray, load: NDArray) -> NDArray:
         """(n,) 1 + the other UAVs the cell serving (next_band, next_point) serves (either
@@ -70,18 +203,24 @@ class CUModel:
         rows = np.arange(len(cell))
         return 1 + load[rows, 0, cell] + load[rows, 1, cell]
 
-    def targets(self, point: NDArray, band: NDArray, load: NDArray) -> NDArray:
+    def targets(self, point: NDArray, band: NDArray, load: NDArray, dest=None) -> NDArray:
         """(n, n_actions) model return of every action from each (point, band, load counts
-        (n, 2, C))."""
+        (n, 2, C)) towards destination slot ``dest`` (n,) (None: the fixed destination): the
+        env's reward of the step (MODEL §10, the run's weights) at the share-level rate cost,
+        plus the plan's return from where it lands."""
         n, a = len(point), self.n_actions
-        actions = self.problem.actions
-        move, switch = actions.decode(np.arange(a))
-        nxt = self.problem.lattice.next_point[np.repeat(point, a), np.tile(move, n)]
+        rows = np.repeat(self._rows(n, dest), a)
+        move, switch = self.problem.actions.decode(np.arange(a))
+        p = np.repeat(point, a)
+        nxt = self.problem.lattice.next_point[p, np.tile(move, n)]
         sw = np.tile(switch, n).astype(bool)
         b2 = np.where(sw, 1 - np.repeat(band, a), np.repeat(band, a))
         share = self.share_of(b2, nxt, np.repeat(load, a, axis=0))
         level = np.minimum(share, self.level_cost.shape[0]) - 1
         rate_cost = self.level_cost[level, b2, nxt]
-        model = self.continuation
-        reward = model.reward_of(np.repeat(point, a), nxt, sw, rate_cost)
-        return (reward + model.plan_return[b2, nxt]).reshape(n, a)
+        d_here = self._distance[rows, p]
+        d_next = self._distance[rows, nxt]
+        w = dict(zip(REWARD_TERMS, self.weights, strict=True))
+        reward = (-w["time"] - w["rate"] * rate_cost - w["switch"] * sw
+                  + w["progress"] * (d_here - d_next) + w["arrival"] * (d_next == 0))
+        return (reward + self._return[rows, b2, nxt]).reshape(n, a)

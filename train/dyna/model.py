@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.sim.band_rules import ExpectedCosts, plan_objective
+from multiuav.sim.planners import plan_smart_graph
 from multiuav.sim.problem import DecisionProblem
 from multiuav.sim.reward import REWARD_TERMS, reward_weights
 from train.dyna.config import DynaConfig
@@ -58,14 +59,30 @@ class LearnedModel:
                 self.reward.rate_cost_cap):
             radio.update(band, point, cost, stat)
 
-    def replan(self, radio: RadioMapEstimate) -> None:
-        """The rule's plan on the learned map (prior for rarely seen points)."""
+    def map_costs(self, radio: RadioMapEstimate) -> ExpectedCosts:
+        """The rule's expected costs of the learned map (prior for rarely seen points)."""
         cfg = self.config
         rate = radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block)
         stat = radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block, failures=True)
-        self.costs = self.rule.learned_costs(rate, stat)
-        sol = self.rule.plan(self.problem.lattice.next_point, self.problem.dest_point,
-                             self.costs, self.objective)
+        return self.rule.learned_costs(rate, stat)
+
+    def replan(self, radio: RadioMapEstimate, costs: ExpectedCosts | None = None,
+               graph: bool = False) -> None:
+        """The rule's plan on the learned map (:meth:`map_costs`, or ``costs`` already taken
+        from it: models of one map for several destinations share them). ``graph``: the
+        ``smart`` plan by Dijkstra (:func:`~multiuav.sim.planners.plan_smart_graph`, ~10x
+        faster on the paper lattice) instead of the rule's sweeps."""
+        self.costs = self.map_costs(radio) if costs is None else costs
+        nxt, dest, objective = self.problem.lattice.next_point, self.problem.dest_point, \
+            self.objective
+        if graph:
+            if self.rule.name != "smart":
+                raise ValueError(f"the graph planner plans the smart rule, not "
+                                 f"{self.rule.name!r}")
+            sol = plan_smart_graph(nxt, dest, objective.step_weight * self.costs.term(objective),
+                                   objective.time_cost, objective.switch_cost)
+        else:
+            sol = self.rule.plan(nxt, dest, self.costs, objective)
         self.plan, self.value = np.asarray(sol.action, dtype=np.int64), np.asarray(sol.value)
         arrive = np.arange(self.problem.lattice.n_points) != self.problem.dest_point
         self.plan_return = (-self.value + self.reward.progress * self.distance
