@@ -155,16 +155,17 @@ def _cu_rule(run: Path, model, uavs, seeds, n_boot: int, rules: dict | None = No
 
     rules = {} if rules is None else rules
     varying = model.problem.dest_point is None
+    mine = {seed: [u for u in uavs if u["episode_seed"] == seed] for seed in seeds}
+    dests = {seed: model.flat_points([u["destination_m"] for u in mine[seed]], "destinations")
+             for seed in seeds} if varying else dict.fromkeys(seeds)
+    key = (str(run), tuple(seeds))
+    if key not in rules:  # one map, one plan per destination of these episodes
+        rules[key] = load_rule(run, model, np.concatenate(list(dests.values()))
+                               if varying else None)
     per = []
     for seed in seeds:
-        mine = [u for u in uavs if u["episode_seed"] == seed]
-        start = model.flat_points([u["start_m"] for u in mine], "starts")
-        dest = model.flat_points([u["destination_m"] for u in mine], "destinations") \
-            if varying else None
-        key = (str(run), seed if varying else None)
-        if key not in rules:
-            rules[key] = load_rule(run, model, dest)
-        ex = rule_plan(model, rules[key], start, dest).expected
+        start = model.flat_points([u["start_m"] for u in mine[seed]], "starts")
+        ex = rule_plan(model, rules[key], start, dests[seed]).expected
         per.append((float(ex["failures"].sum()), float(ex["steps"].sum()), ex["arrival"]))
     pairs = [(f, s) for f, s, _ in per]
     return {"method": _label(run, "cu rule"), "run": str(run), "learned_pct": _pct(pairs),
