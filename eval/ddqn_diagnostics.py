@@ -47,7 +47,8 @@ class Diagnostics:
 
     def __init__(self, config) -> None:
         from multiuav.optimum import get_step_costs, solve
-        from multiuav.sim.reward import REWARD_TERMS, reward_weights
+        from multiuav.sim.reward import reward_weights
+        from train.dyna.model import expected_reward
         from train.envs import make_env_fn
 
         env = make_env_fn(config)()
@@ -71,17 +72,17 @@ class Diagnostics:
         reward = scenario.reward
         optimum = solve(scenario, "smart")
         costs, _ = get_step_costs(scenario)
-        w = dict(zip(REWARD_TERMS, reward_weights(reward), strict=True))
         v = np.asarray(optimum.value)
         arrive = np.arange(n) != self.dest
-        g_star = -v + w["progress"] * self.distance + w["arrival"] * arrive
-        move, switch = problem.actions.decode(np.arange(problem.actions.n))
+        g_star = -v + reward.progress * self.distance + reward.arrival * arrive
+        a = problem.actions.n
+        move, switch = problem.actions.decode(np.arange(a))
         nxt = self.lattice.next_point[point[:, None], move[None]]  # (2P, A)
         b2 = np.where(switch[None].astype(bool), 1 - band[:, None], band[:, None])
-        r = (-w["time"] - w["rate"] * np.asarray(costs.c_rate)[b2, nxt]
-             - w["switch"] * switch[None] + w["progress"] * (self.distance[point][:, None]
-                                                            - self.distance[nxt])
-             + w["arrival"] * (nxt == self.dest))
+        r = expected_reward(reward_weights(reward),
+                            (self.distance[point][:, None] - self.distance[nxt]).ravel(),
+                            (nxt == self.dest).ravel(), np.broadcast_to(switch, nxt.shape).ravel(),
+                            np.asarray(costs.c_rate)[b2, nxt].ravel()).reshape(nxt.shape)
         self.q_star = r + g_star[b2, nxt]
         self.q_star[point == self.dest] = 0.0
         self.band, self.point = band, point
@@ -263,7 +264,7 @@ def figure(rows: list[dict], path: Path, title: str) -> None:
 
 @cli_errors
 def main(argv: Sequence[str] | None = None) -> int:
-    from train.config import TrainConfig
+    from train.config import TrainConfig, parse_set
 
     parser = argparse.ArgumentParser(prog="python -m eval.ddqn_diagnostics",
                                      description=__doc__.split("\n")[0])
@@ -271,23 +272,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--total", type=int, default=None,
                         help="slot-steps (default: the config's total_timesteps)")
     parser.add_argument("--every", type=int, default=10_000)
-    parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=VALUE",
-                        help="config overrides (JSON values)")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="override a config field (JSON value)")
     parser.add_argument("--out", default=None)
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
-    import json
-
     config = TrainConfig.from_file(args.config)
-    overrides = {}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep:
-            parser.error(f"--set needs FIELD=VALUE, got {item!r}")
-        try:
-            overrides[key] = json.loads(value)
-        except json.JSONDecodeError:
-            overrides[key] = value
+    overrides = parse_set(args.set)
     if overrides:
         config = config.replace(**overrides)
     total = args.total or config.total_timesteps

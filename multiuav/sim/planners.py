@@ -42,8 +42,8 @@ Ties between actions go to the lowest action index.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -292,23 +292,15 @@ class _ReverseGraph:
         src, dst = pair // (2 * n), pair % (2 * n)
         keep = src != dst  # a blocked move without a switch: a self-loop, never shorter
         src, dst = src[keep], dst[keep]
-        self.next_point, self.n = next_point, n
         self.src, self.indices = src, dst.astype(np.int32)
         self.switched = (src // n) != (dst // n)
         self.indptr = np.searchsorted(src, np.arange(2 * n + 1)).astype(np.int32)
 
-    _cache: ClassVar[dict] = {}
 
-    @classmethod
-    def of(cls, next_point: NDArray) -> _ReverseGraph:
-        """The graph of a move table (the last few kept: every plan of a lattice shares it)."""
-        key = (id(next_point), next_point.shape)
-        graph = cls._cache.get(key)
-        if graph is None or graph.next_point is not next_point:
-            if len(cls._cache) >= 4:
-                cls._cache.clear()
-            graph = cls._cache[key] = cls(next_point)
-        return graph
+@functools.lru_cache(maxsize=4)
+def _lattice_graph(shape: tuple[int, int, int]) -> _ReverseGraph:
+    """The reversed graph of a standard lattice (every plan on that lattice shares it)."""
+    return _ReverseGraph(_move_table(shape)[1])
 
 
 def plan_smart_graph(next_point, dest_point, step_cost, time_cost: float, switch_cost: float
@@ -328,7 +320,7 @@ def plan_smart_graph(next_point, dest_point, step_cost, time_cost: float, switch
     nxt, dest, tc, sc, (cost,) = _check(next_point, dest_point, time_cost, switch_cost,
                                         step_cost=step_cost)
     n, shape = nxt.shape[0], _lattice_shape(nxt)
-    graph = _ReverseGraph.of(np.asarray(next_point))
+    graph = _lattice_graph(shape) if shape is not None else _ReverseGraph(nxt)
     weight = tc + cost.reshape(-1)[graph.src] + sc * graph.switched
     matrix = csr_matrix((weight, graph.indices, graph.indptr), shape=(2 * n, 2 * n))
     value = dijkstra(matrix, directed=True, indices=[dest, n + dest], min_only=True)

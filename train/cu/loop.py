@@ -173,6 +173,7 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
     pool = _Destinations(cu, np.random.default_rng([tc.seed, 3]), lattice,
                          config.destinations, 2 * problem.max_moves) if varying else None
     slot_dest = np.zeros(b * n_uavs, dtype=np.intp)  # each slot's destination slot in the CU
+    # (a fixed destination is slot 0)
 
     def restart(rows):
         if pool is None:
@@ -200,8 +201,7 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
 
     def set_output_scale():
         flying = state.flying
-        returns = cu.plan_returns(problem.initial_band, state.point[flying],
-                                  slot_dest[flying] if pool is not None else None)
+        returns = cu.plan_returns(problem.initial_band, state.point[flying], slot_dest[flying])
         offset, scale = float(returns.mean()), float(max(returns.std(), 1e-3))
         model.policy.set_output_scale(offset, scale)
         atomic_write_text(run_dir / "config.json", json.dumps(
@@ -209,17 +209,20 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
 
     losses: list[float] = []
 
+    def sample_states(gen: np.random.Generator, n: int, draws: int = 2):
+        """Up to n recent flight states: where destinations vary, ``draws`` · n are drawn and
+        those of dropped destinations left out."""
+        if pool is None:
+            return states.sample(gen, n)
+        point, band, load, dest = states.sample(gen, draws * n)
+        keep = np.flatnonzero(cu.dest_points[dest] >= 0)[:n]
+        return point[keep], band[keep], load[keep], dest[keep]
+
     def learn(n_updates: int = config.updates_per_step):
         for k in range(n_updates):
-            if pool is None:
-                point, band, load, dest = states.sample(rng, tc.batch_size)
-            else:  # states of dropped destinations are left out
-                point, band, load, dest = states.sample(rng, 2 * tc.batch_size)
-                keep = np.flatnonzero(cu.dest_points[dest] >= 0)[:tc.batch_size]
-                point, band, load, dest = point[keep], band[keep], load[keep], dest[keep]
+            point, band, load, dest = sample_states(rng, tc.batch_size)
             obs = th.as_tensor(encode_states(point, band, load, dest))
-            targets = th.as_tensor(cu.targets(point, band, load.astype(np.int64),
-                                              dest if pool is not None else None),
+            targets = th.as_tensor(cu.targets(point, band, load.astype(np.int64), dest),
                                    dtype=th.float32)
             losses.append(model.fit_q_values(obs, targets, prepare=k == 0,
                                              advantage_weight=config.advantage_weight,
@@ -241,12 +244,8 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
         of the targets (the network's fit, on the states it trains on)."""
         if not learning or (states.head == 0 and not states.full):
             return float("nan")
-        point, band, load, dest = states.sample(check_rng, n)
-        if pool is not None:
-            keep = cu.dest_points[dest] >= 0
-            point, band, load, dest = point[keep], band[keep], load[keep], dest[keep]
-        targets = cu.targets(point, band, load.astype(np.int64),
-                             dest if pool is not None else None)
+        point, band, load, dest = sample_states(check_rng, n, draws=1)
+        targets = cu.targets(point, band, load.astype(np.int64), dest)
         with run_policy():
             chosen = greedy_obs(encode_states(point, band, load, dest))
         best = targets.max(axis=1)
@@ -295,8 +294,7 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
                                load=load)
             chosen = greedy_obs(obs)
         else:
-            chosen = cu.plan_actions(state.band, state.point,
-                                     slot_dest if pool is not None else None)
+            chosen = cu.plan_actions(state.band, state.point, slot_dest)
         explore = rng.random(slots) < config.flight_eps
         actions = np.where(explore, rng.integers(n_actions, size=slots), chosen)
         live = np.flatnonzero(flying)

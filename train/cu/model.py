@@ -25,10 +25,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.sim.problem import DecisionProblem
-from multiuav.sim.reward import REWARD_TERMS, reward_weights
+from multiuav.sim.reward import reward_weights
 from train.cu.config import CUConfig
 from train.cu.maps import SharedRadioMap
-from train.dyna.model import LearnedModel
+from train.dyna.model import LearnedModel, expected_reward, learned_costs
 
 __all__ = ["CUModel"]
 
@@ -70,17 +70,13 @@ class CUModel:
         self.level_cost: NDArray | None = None
         n = problem.lattice.n_points
         self._n_points = n
-        self._points: list[int] = []  # slot -> destination
-        self._row_of: list[int] = []  # slot -> row of the stacked arrays (-1: dropped)
+        self._points = np.zeros(0, dtype=np.intp)  # slot -> destination
+        self._row_of = np.zeros(0, dtype=np.intp)  # slot -> row of the stacked arrays (-1: dropped)
         self._free: list[int] = []
         self._plan = np.zeros((0, 2, n), dtype=np.int8)
         self._return = np.zeros((0, 2, n))
         self._distance = np.zeros((0, n), dtype=np.int32)
         self._plan_map = self._costs = None
-        # the map's expected costs do not depend on the destination: any one computes them
-        self._cost_model = LearnedModel(
-            problem if not self.varying else DecisionProblem(problem.scenario, "smart", 0),
-            config, reward)
         points = self._check_points(destinations) if self.varying else [problem.dest_point]
         for d in points:
             self._new_slot(int(d))
@@ -105,37 +101,34 @@ class CUModel:
             self._distance = np.concatenate(
                 [self._distance, np.zeros((grow, self._n_points), dtype=np.int32)])
             self._free = list(range(old + grow - 1, old - 1, -1))
-        row = self._free.pop()
         slot = len(self._points)
-        self._points.append(point)
-        self._row_of.append(row)
-        coords = self.problem.lattice.coords
-        self._distance[row] = np.abs(coords - coords[point]).sum(axis=1)
+        self._points = np.append(self._points, point)
+        self._row_of = np.append(self._row_of, self._free.pop())
         if self._costs is not None:
             self._plan_slot(slot)
         return slot
 
     def _plan_slot(self, slot: int) -> None:
-        point = self._points[slot]
-        model = self._cost_model if not self.varying else LearnedModel(
-            DecisionProblem(self.problem.scenario, "smart", point), self.config, self.reward)
+        """The slot's one-UAV plan on the last replan's map, by the graph planner."""
+        model = LearnedModel(DecisionProblem(self.problem.scenario, "smart",
+                                             int(self._points[slot])), self.config, self.reward)
         model.replan(self._plan_map, self._costs, graph=True)
         row = self._row_of[slot]
         self._plan[row], self._return[row] = model.plan, model.plan_return
+        self._distance[row] = model.distance
 
     @property
     def dest_points(self) -> NDArray:
-        return np.where(np.asarray(self._row_of, dtype=np.intp) >= 0,
-                        np.asarray(self._points, dtype=np.intp), -1)
+        return np.where(self._row_of >= 0, self._points, -1)
 
     @property
     def all_points(self) -> list[int]:
         """The destination of every slot ever given, dropped ones included."""
-        return list(self._points)
+        return self._points.tolist()
 
     @property
     def live_slots(self) -> list[int]:
-        return [s for s, r in enumerate(self._row_of) if r >= 0]
+        return np.flatnonzero(self._row_of >= 0).tolist()
 
     def add_destination(self, point: int) -> int:
         """A new slot for destination ``point`` (flat), planned on the last replan's map;
@@ -149,7 +142,7 @@ class CUModel:
         """Forget slot ``slot``'s plan (its states must not be asked for again)."""
         if not 0 <= slot < len(self._row_of) or self._row_of[slot] < 0:
             raise ValueError(f"no live destination slot {slot}")
-        self._free.append(self._row_of[slot])
+        self._free.append(int(self._row_of[slot]))
         self._row_of[slot] = -1
 
     def replan(self, maps: SharedRadioMap, plans: bool = True) -> None:
@@ -157,7 +150,7 @@ class CUModel:
         plan on it too (else only destinations added from now on are planned on it)."""
         cfg = self.config
         self._plan_map = maps.experienced if cfg.continuation == "experienced" else maps.level(1)
-        self._costs = self._cost_model.map_costs(self._plan_map)
+        self._costs = learned_costs(self.problem.rule, cfg, self._plan_map)
         if plans:
             for slot in self.live_slots:
                 self._plan_slot(slot)
@@ -171,6 +164,8 @@ class CUModel:
         return self._plan[self._row_of[0]]
 
     def _rows(self, n: int, dest) -> NDArray:
+        """The stacked rows of destination slots ``dest`` (n,); None: the fixed destination's
+        (slot 0)."""
         if dest is None:
             if self.varying:
                 raise ValueError("states need their destination's index: the CU plans for "
@@ -179,7 +174,7 @@ class CUModel:
         dest = np.asarray(dest, dtype=np.intp).reshape(-1)
         if dest.size != n:
             raise ValueError(f"dest must hold {n} destination slots, got {dest.size}")
-        row_of = np.asarray(self._row_of, dtype=np.intp)
+        row_of = self._row_of
         if dest.size and (dest.min() < 0 or dest.max() >= row_of.size
                           or (row_of[dest] < 0).any()):
             raise ValueError(f"dest names a destination slot that is not live: "
@@ -218,9 +213,7 @@ class CUModel:
         share = self.share_of(b2, nxt, np.repeat(load, a, axis=0))
         level = np.minimum(share, self.level_cost.shape[0]) - 1
         rate_cost = self.level_cost[level, b2, nxt]
-        d_here = self._distance[rows, p]
         d_next = self._distance[rows, nxt]
-        w = dict(zip(REWARD_TERMS, self.weights, strict=True))
-        reward = (-w["time"] - w["rate"] * rate_cost - w["switch"] * sw
-                  + w["progress"] * (d_here - d_next) + w["arrival"] * (d_next == 0))
+        reward = expected_reward(self.weights, self._distance[rows, p] - d_next, d_next == 0,
+                                 sw, rate_cost)
         return (reward + self._return[rows, b2, nxt]).reshape(n, a)

@@ -14,15 +14,37 @@ import numpy as np
 from numpy.typing import NDArray
 
 from multiuav.sim.band_rules import ExpectedCosts, plan_objective
-from multiuav.sim.planners import plan_smart_graph
 from multiuav.sim.problem import DecisionProblem
 from multiuav.sim.reward import REWARD_TERMS, reward_weights
 from train.dyna.config import DynaConfig
 from train.dyna.radio_map import RadioMapEstimate
 
-__all__ = ["LearnedModel"]
+__all__ = ["LearnedModel", "expected_reward", "learned_costs"]
 
 _COLUMN = {term: j for j, term in enumerate(REWARD_TERMS)}
+
+
+def learned_costs(rule, config, radio: RadioMapEstimate) -> ExpectedCosts:
+    """A band rule's expected costs of a learned map (``config``'s prior for rarely seen
+    points); they do not depend on the destination."""
+    rate = radio.cost(config.prior_weight, config.optimism, config.prior_block)
+    stat = radio.cost(config.prior_weight, config.optimism, config.prior_block, failures=True)
+    return rule.learned_costs(rate, stat)
+
+
+def expected_reward(weights: NDArray, progress_steps, arrived, switched, rate_cost) -> NDArray:
+    """The env's reward (MODEL §10; ``weights`` in :data:`REWARD_TERMS` order, shaping
+    included) of steps that make ``progress_steps`` lattice steps towards the destination,
+    arrive or not, switch (a probability allowed) and pay ``rate_cost`` (an expected one
+    allowed): the expected reward of each."""
+    rate_cost = np.asarray(rate_cost)
+    terms = np.empty((len(rate_cost), len(REWARD_TERMS)))
+    terms[:, _COLUMN["time"]] = -1.0
+    terms[:, _COLUMN["rate"]] = -rate_cost
+    terms[:, _COLUMN["switch"]] = -np.asarray(switched, dtype=float)
+    terms[:, _COLUMN["progress"]] = progress_steps
+    terms[:, _COLUMN["arrival"]] = arrived
+    return terms @ weights
 
 
 class LearnedModel:
@@ -60,11 +82,8 @@ class LearnedModel:
             radio.update(band, point, cost, stat)
 
     def map_costs(self, radio: RadioMapEstimate) -> ExpectedCosts:
-        """The rule's expected costs of the learned map (prior for rarely seen points)."""
-        cfg = self.config
-        rate = radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block)
-        stat = radio.cost(cfg.prior_weight, cfg.optimism, cfg.prior_block, failures=True)
-        return self.rule.learned_costs(rate, stat)
+        """The rule's expected costs of the learned map (:func:`learned_costs`)."""
+        return learned_costs(self.rule, self.config, radio)
 
     def replan(self, radio: RadioMapEstimate, costs: ExpectedCosts | None = None,
                graph: bool = False) -> None:
@@ -73,16 +92,10 @@ class LearnedModel:
         ``smart`` plan by Dijkstra (:func:`~multiuav.sim.planners.plan_smart_graph`, ~10x
         faster on the paper lattice) instead of the rule's sweeps."""
         self.costs = self.map_costs(radio) if costs is None else costs
-        nxt, dest, objective = self.problem.lattice.next_point, self.problem.dest_point, \
-            self.objective
-        if graph:
-            if self.rule.name != "smart":
-                raise ValueError(f"the graph planner plans the smart rule, not "
-                                 f"{self.rule.name!r}")
-            sol = plan_smart_graph(nxt, dest, objective.step_weight * self.costs.term(objective),
-                                   objective.time_cost, objective.switch_cost)
-        else:
-            sol = self.rule.plan(nxt, dest, self.costs, objective)
+        if graph and self.rule.name != "smart":
+            raise ValueError(f"the graph planner plans the smart rule, not {self.rule.name!r}")
+        sol = self.rule.plan(self.problem.lattice.next_point, self.problem.dest_point,
+                             self.costs, self.objective, **({"method": "graph"} if graph else {}))
         self.plan, self.value = np.asarray(sol.action, dtype=np.int64), np.asarray(sol.value)
         arrive = np.arange(self.problem.lattice.n_points) != self.problem.dest_point
         self.plan_return = (-self.value + self.reward.progress * self.distance
@@ -93,13 +106,8 @@ class LearnedModel:
         """The env's reward (MODEL §10 with the config's F4 / F5 weights) of the given steps
         (``switched`` may be a switch probability, ``rate_cost`` an expected one: the expected
         reward)."""
-        terms = np.empty((len(point), len(REWARD_TERMS)))
-        terms[:, _COLUMN["time"]] = -1.0
-        terms[:, _COLUMN["rate"]] = -np.asarray(rate_cost)
-        terms[:, _COLUMN["switch"]] = -np.asarray(switched, dtype=float)
-        terms[:, _COLUMN["progress"]] = self.distance[point] - self.distance[next_point]
-        terms[:, _COLUMN["arrival"]] = next_point == self.problem.dest_point
-        return terms @ self.weights
+        return expected_reward(self.weights, self.distance[point] - self.distance[next_point],
+                               next_point == self.problem.dest_point, switched, rate_cost)
 
     def targets(self, point: NDArray, state: NDArray) -> NDArray:
         """(n, n_actions) model return of every action from each (point, model state): the

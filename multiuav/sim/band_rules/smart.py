@@ -17,7 +17,7 @@ from multiuav.sim.band_rules.base import (
     StepOutcomes,
 )
 from multiuav.sim.lattice import ActionCodec
-from multiuav.sim.planners import plan_smart
+from multiuav.sim.planners import plan_smart, plan_smart_graph
 
 
 class Smart(BandRule):
@@ -35,9 +35,21 @@ class Smart(BandRule):
     def expected_costs(self, costs) -> ExpectedCosts:
         return ExpectedCosts(rate=np.asarray(costs.c_rate), fail=np.asarray(costs.p_fail))
 
-    def plan(self, next_point, dest_point, costs, objective: PlanObjective, horizon=None):
-        sol = plan_smart(next_point, dest_point, objective.step_weight * costs.term(objective),
-                         objective.time_cost, objective.switch_cost, horizon=horizon)
+    def plan(self, next_point, dest_point, costs, objective: PlanObjective, horizon=None,
+             method: str = "sweeps"):
+        """The base planner's contract; ``method`` ``"graph"``: the stationary plan by
+        Dijkstra (:func:`~multiuav.sim.planners.plan_smart_graph`, scipy, ~10x faster on the
+        paper lattice, the sweeps' values to rounding) instead of the sweeps."""
+        args = (next_point, dest_point, objective.step_weight * costs.term(objective),
+                objective.time_cost, objective.switch_cost)
+        if method == "graph":
+            if horizon is not None:
+                raise ValueError("the graph planner plans the stationary problem (no horizon)")
+            sol = plan_smart_graph(*args)
+        elif method == "sweeps":
+            sol = plan_smart(*args, horizon=horizon)
+        else:
+            raise ValueError(f"method must be 'sweeps' or 'graph', got {method!r}")
         return PlanSolution(np.asarray(sol.value), np.asarray(sol.action), sol.iterations)
 
     def outcomes(self, next_point, point, state, action, costs) -> StepOutcomes:
