@@ -5,7 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv test run reproduce reproduce-dyna study study-joint maps lint imports bench docs clean-cache
+.PHONY: venv test run reproduce reproduce-dyna reproduce-mf study study-joint maps lint imports bench docs clean-cache
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -55,6 +55,23 @@ reproduce-dyna: $(STAMP)
 	  | tee $(DYNA_RUNS)/against_optimum.txt
 	$(PY) -m eval.optimum_claims --runs $(DYNA_RUNS) > $(DYNA_RUNS)/claims.json
 	@echo "written: $(DYNA_RUNS)/against_optimum.txt, $(DYNA_RUNS)/claims.json"
+
+# The model-free Double DQN with the advantage-learning target (README "Training") on the nine
+# one-UAV tasks, MF_SEEDS training seeds each (python -m train, resumable: a finished run is kept,
+# an interrupted one continues), against their exact optima: the table of REPRODUCTION.md.
+MF_SEEDS ?= 0 1 2
+MF_RUNS  ?= results/model-free
+reproduce-mf: $(STAMP)
+	@for s in $(MF_SEEDS); do for m in smart blind optimal; do for t in T1 T2 T3; do \
+	  name=mf_paper_$${m}_$${t}_seed$$s; \
+	  if [ -f $(MF_RUNS)/$$name/manifest.json ]; then echo "$(MF_RUNS)/$$name: done"; continue; fi; \
+	  resume=$$([ -d $(MF_RUNS)/$$name ] && echo --resume); \
+	  $(PY) -m train --config mf_paper_$${m}_$$t --name $$name --set seed=$$s \
+	    --runs-dir $(MF_RUNS) --no-progress $$resume || exit 1; \
+	done; done; done
+	$(PY) -m eval.against_optimum $(MF_RUNS)/mf_paper_* --episodes 200 --table \
+	  | tee $(MF_RUNS)/against_optimum.md
+	@echo "written: $(MF_RUNS)/against_optimum.md"
 
 # The multi-UAV study: N = 1..16, transfer, neighbour features, both couplings; then the
 # learners beside the N-UAV yardsticks (study-joint).

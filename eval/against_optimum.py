@@ -1,6 +1,7 @@
 """A trained run against the exact optimum of the same task (one UAV, fixed destination).
 
     python -m eval.against_optimum runs/dyna_paper_smart_T3 [runs/...] [--episodes 200] [--json]
+        [--table]
 
 For each run folder (``python -m train`` or ``python -m train.dyna``): its final greedy
 network (``train.policy.TrainedPolicy``) and the exact optimum of its band policy and
@@ -30,7 +31,7 @@ from multiuav.sim.band_rules import SMART
 from train.envs import make_env_fn
 from train.policy import TrainedPolicy
 
-__all__ = ["against_optimum", "main"]
+__all__ = ["against_optimum", "main", "markdown_table", "training_record"]
 
 
 def against_optimum(run_dir, episodes: int = 200, progress: bool = False,
@@ -54,7 +55,7 @@ def against_optimum(run_dir, episodes: int = 200, progress: bool = False,
         return failure_pct(sum(r.failures for r in records), sum(r.steps for r in records))
 
     out = {"run": str(run_dir), "method": config.band_policy, "threshold": config.threshold,
-           "episodes": episodes,
+           "seed": getattr(config, "seed", None), "episodes": episodes,
            "learned_failure_pct": pct(learned), "optimum_failure_pct": pct(optimum),
            "learned_arrival": sum(r.arrived for r in learned) / len(learned),
            "optimum_arrival": sum(r.arrived for r in optimum) / len(optimum)}
@@ -76,6 +77,58 @@ def against_optimum(run_dir, episodes: int = 200, progress: bool = False,
         if "optimum_exact" in out:
             out["exact_ratio"] = exact["failure_pct"] / out["optimum_exact"]["failure_pct"]
     return out
+
+
+def training_record(run_dir) -> dict:
+    """What a run's ``eval.csv`` says of its training: ``wall_s`` (at the last evaluation),
+    ``first_arrival`` (slot-steps of the first evaluation with arrival ≥ 0.99, None if none)
+    and ``arrival_after`` (the lowest arrival from that evaluation on: < 0.99 is a collapse)."""
+    import csv
+
+    with (Path(run_dir) / "eval.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows:
+        raise ValueError(f"{run_dir}: eval.csv has no evaluation")
+    arrival = [float(r["arrival_rate"]) for r in rows]
+    first = next((i for i, a in enumerate(arrival) if a >= 0.99), None)
+    return {"wall_s": float(rows[-1]["wall_s"]), "evaluations": len(rows),
+            "first_arrival": None if first is None else int(float(rows[first]["timesteps"])),
+            "arrival_after": None if first is None else min(arrival[first:])}
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The runs of each (method, threshold) pooled over their seeds: the agreed table
+    (learned and optimum % failures pooled over every seed's episodes, their ratio), then one
+    line per run with its training record (:func:`training_record`)."""
+    order = {"smart": 0, "blind": 1, "optimal": 2}
+    groups: dict = {}
+    for row in rows:
+        groups.setdefault((row["method"], row["threshold"]), []).append(row)
+    keys = sorted(groups, key=lambda k: (order.get(k[0], 9), k[0], k[1]))
+    lines = ["| method | threshold | learned % failures | exact optimum % failures | ratio |",
+             "|---|---|---|---|---|"]
+    for key in keys:
+        group = groups[key]
+        learned = sum(r["learned_failure_pct"] for r in group) / len(group)
+        optimum = sum(r["optimum_failure_pct"] for r in group) / len(group)
+        lines.append(f"| {key[0]} | {key[1]} | {learned:.2f} | {optimum:.2f} | "
+                     f"{learned / max(optimum, 1e-12):.2f} |")
+    lines += ["", "| method | threshold | seed | learned % failures | ratio | arrival | "
+              "first ≥ 0.99 at (slot-steps) | lowest arrival after | wall (min) |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for key in keys:
+        for r in sorted(groups[key], key=lambda r: r.get("seed", 0)):
+            t = r.get("training", {})
+            first = t.get("first_arrival")
+            after = t.get("arrival_after")
+            wall = t.get("wall_s")
+            lines.append(
+                f"| {key[0]} | {key[1]} | {r.get('seed', '')} | {r['learned_failure_pct']:.2f} "
+                f"| {r['ratio']:.2f} | {r['learned_arrival']:.3f} | "
+                f"{'never' if first is None else f'{first:,}'.replace(',', ' ')} | "
+                f"{'—' if after is None else f'{after:.2f}'} | "
+                f"{'—' if wall is None else f'{wall / 60:.1f}'} |")
+    return "\n".join(lines)
 
 
 def _line(row: dict) -> str:
@@ -102,11 +155,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=200,
                         help="evaluation episodes (seeds 2 000 000 + i), default 200")
     parser.add_argument("--json", action="store_true", help="one JSON object per line")
+    parser.add_argument("--table", action="store_true",
+                        help="at the end, a markdown table of the runs pooled over seeds per "
+                             "method and threshold, and each run's training record")
     parser.add_argument("--allow-unfinished", action="store_true",
                         help="score a run that has not finished (no manifest.json), saying so")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
+    rows: list[dict] = []
     for run in args.runs:
         try:
             row = against_optimum(Path(run), args.episodes,
@@ -114,7 +171,13 @@ def main(argv: list[str] | None = None) -> int:
         except (ValueError, FileNotFoundError) as exc:
             print(f"error: {run}: {exc}", file=sys.stderr)
             return 2
+        if args.table:
+            row["training"] = training_record(run)
+        rows.append(row)
         print(json.dumps(row) if args.json else _line(row), flush=True)
+    if args.table:
+        print()
+        print(markdown_table(rows))
     return 0
 
 

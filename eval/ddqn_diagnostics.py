@@ -1,7 +1,8 @@
 """What the paper's Double DQN does as it trains: its Q-network, target network and replay
 buffer inspected every ``--every`` slot-steps against the exact optimum (one-UAV tasks whose
-network sees (position, band), so the greedy policy is a function of (band, point) and can be
-followed on the lattice without fading).
+network sees (position, band), and possibly the time, so the greedy policy is a function of
+(band, point, moves done) and can be followed on the lattice without fading; the lattice-wide
+Q-values are those at the start, 0 moves done).
 
     python -m eval.ddqn_diagnostics --config tiny_smart --total 310000 --every 10000
 
@@ -13,8 +14,10 @@ and checkpoints). At every snapshot, on the scenario's lattice:
   the destination of the points where the other paths end (where they loop);
 * near the destination (1–3 lattice steps, both bands): ``gap_near`` the mean action gap of the
   network (best − second best Q), ``wrong_near`` the share whose greedy action is not an
-  optimal one of the exact Q*, ``q_error_near`` the mean |max Q − max Q*|; ``q_error_start`` the
-  same over the start region; ``q_near`` / ``q_star_near`` the mean max Q and max Q*;
+  optimal one of the exact Q*, ``q_error_near`` the mean |max Q − max Q*|, ``gap_star_near``
+  the mean action gap of Q* (what the errors must stay below); ``q_error_start`` the same
+  error over the start region and ``q_bias_start`` its signed mean (max Q − max Q*);
+  ``q_near`` / ``q_star_near`` the mean max Q and max Q*;
 * ``target_gap``: mean |Q − Q_target| of the greedy action over the start region, and
   ``target_age`` the env steps since the target network was last copied;
 * on up to 20 000 replay transitions, the TD error δ = r + (1 − d) Q_target(s', argmax Q(s'))
@@ -24,6 +27,8 @@ and checkpoints). At every snapshot, on the scenario's lattice:
   ``replay_distance`` their mean distance.
 
 Writes ``diagnostics.csv`` and ``diagnostics.png`` (the curves) into ``--out``.
+``--compare DIR ...`` trains nothing and draws several such folders' curves in one figure
+(``--out/comparison.png``).
 """
 
 from __future__ import annotations
@@ -37,7 +42,7 @@ import numpy as np
 
 from multiuav.fileio import atomic_write_text, cli_errors, save_figure
 
-__all__ = ["Diagnostics", "main"]
+__all__ = ["Diagnostics", "compare_figure", "main", "read_rows"]
 
 NEAR = 3  # lattice steps: "near the destination"
 
@@ -52,9 +57,13 @@ class Diagnostics:
         from train.envs import make_env_fn
 
         env = make_env_fn(config)()
-        if tuple(env.obs_codec.features) != ("position", "band") or env.n_uavs != 1:
+        features = tuple(env.obs_codec.features)
+        if features not in (("position", "band"), ("position", "band", "time")) \
+                or env.n_uavs != 1:
             raise ValueError("the diagnostics need a one-UAV task whose network sees (position, "
-                             f"band); got {env.n_uavs} UAVs, {list(env.obs_codec.features)}")
+                             f"band) and possibly the time; got {env.n_uavs} UAVs, "
+                             f"{list(features)}")
+        self.timed = "time" in features
         self.config, self.env = config, env
         problem = env.sim.problem
         self.problem, self.lattice = problem, problem.lattice
@@ -64,8 +73,7 @@ class Diagnostics:
         self.distance = np.abs(coords - coords[self.dest]).sum(axis=1)
         band = np.repeat([0, 1], n)
         point = np.tile(np.arange(n), 2)
-        self.obs = env.obs_codec.encode(coords[point], coords[np.full(2 * n, self.dest)], band,
-                                        None, 0, np.ones(2 * n, dtype=bool))
+        self.obs = self.encode(point, band, 0)
         # the exact Q* in the env's reward units (its shaping included): Q*(s, a) = r(s, a) +
         # G*(s'), G* = the optimum's return to the destination
         scenario = env.scenario
@@ -88,9 +96,17 @@ class Diagnostics:
         self.band, self.point = band, point
         d = self.distance[point]
         self.near = (d >= 1) & (d <= NEAR)
+        top2 = np.sort(self.q_star[self.near], axis=1)[:, -2:]
+        self.gap_star_near = float((top2[:, 1] - top2[:, 0]).mean())
         starts = problem.start_points()
         self.start_rows = problem.initial_band * n + starts
         self.gamma = config.gamma
+
+    def encode(self, point, band, t: int) -> np.ndarray:
+        """Observations of (point, band) states after ``t`` moves."""
+        coords = self.lattice.coords
+        return self.env.obs_codec.encode(coords[point], coords[np.full(len(point), self.dest)],
+                                         band, None, t, np.ones(len(point), dtype=bool))
 
     def q_values(self, net, obs) -> np.ndarray:
         import torch as th
@@ -110,8 +126,14 @@ class Diagnostics:
         n = self.lattice.n_points
         rows = self.start_rows.copy()
         arrived = np.zeros(rows.size, dtype=bool)
-        for _ in range(self.problem.max_moves):
-            move, switch = self.problem.actions.decode(greedy[rows])
+        for t in range(self.problem.max_moves):
+            if self.timed:  # the greedy action after t moves
+                with th.no_grad():
+                    act = model.q_net._predict(th.as_tensor(
+                        self.encode(rows % n, rows // n, t))).numpy()
+            else:
+                act = greedy[rows]
+            move, switch = self.problem.actions.decode(act)
             b = rows // n ^ switch.astype(int)
             p = self.lattice.next_point[rows % n, move]
             rows = np.where(arrived, rows, b * n + p)
@@ -131,12 +153,16 @@ class Diagnostics:
         row["q_near"] = float(q[near].max(axis=1).mean())
         row["q_star_near"] = float(best_star[near].mean())
         row["q_error_near"] = float(np.abs(q[near].max(axis=1) - best_star[near]).mean())
+        row["gap_star_near"] = self.gap_star_near
         sr = self.start_rows
         row["q_error_start"] = float(np.abs(q[sr].max(axis=1) - best_star[sr]).mean())
+        row["q_bias_start"] = float((q[sr].max(axis=1) - best_star[sr]).mean())
         idx = np.arange(len(greedy))
         row["target_gap"] = float(np.abs(q[idx, greedy] - qt[idx, greedy])[sr].mean())
-        interval = getattr(model, "target_update_interval", 1)
-        row["target_age"] = float((model._n_calls % interval) * model.n_envs)
+        # SB3 keeps target_update_interval in slot-steps and copies every interval // n_envs
+        # calls
+        calls = max(int(getattr(model, "target_update_interval", 1)) // model.n_envs, 1)
+        row["target_age"] = float((model._n_calls % calls) * model.n_envs)
         row.update(self._replay(model, rng))
         return row
 
@@ -178,6 +204,7 @@ def run(config, total: int, every: int, progress: bool = True) -> list[dict]:
     """Train ``config`` for ``total`` slot-steps, a :meth:`Diagnostics.snapshot` every
     ``every`` (and the greedy evaluation of :func:`multiuav.evaluation.
     evaluate_greedy_batched` on the config's evaluation seeds)."""
+    import torch
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm.auto import tqdm
 
@@ -185,6 +212,7 @@ def run(config, total: int, every: int, progress: bool = True) -> list[dict]:
     from train.envs import env_kwargs, make_train_vec_env
     from train.model import build_model
 
+    torch.set_num_threads(config.torch_threads)  # as train.run: two runs share two cores
     diag = Diagnostics(config)
     venv = make_train_vec_env(config)
     model = build_model(config, venv)
@@ -237,15 +265,17 @@ def figure(rows: list[dict], path: Path, title: str) -> None:
     ax.set_title("arrival")
     ax.legend(fontsize=8)
     ax = axes[0, 1]
-    ax.plot(x, [r["gap_near"] for r in rows], label="action gap near destination")
-    ax.plot(x, [r["wrong_near"] for r in rows], label="non-optimal greedy action near dest.")
-    ax.plot(x, [r["target_gap"] for r in rows], label="|Q − Q_target| (starts)")
+    ax.plot(x, [r["gap_near"] for r in rows], label="action gap of Q")
+    ax.plot(x, [r["gap_star_near"] for r in rows], "--", label="action gap of Q*")
+    ax.plot(x, [r["q_error_near"] for r in rows], label="|max Q − max Q*|")
+    ax.plot(x, [r["wrong_near"] for r in rows], label="non-optimal greedy action (share)")
     ax.set_title(f"within {NEAR} steps of the destination")
     ax.legend(fontsize=8)
     ax = axes[1, 0]
     ax.plot(x, [r["q_near"] for r in rows], label="max Q near destination")
     ax.plot(x, [r["q_star_near"] for r in rows], "--", label="max Q* near destination")
     ax.plot(x, [r["q_error_start"] for r in rows], label="|max Q − max Q*| (starts)")
+    ax.plot(x, [r["target_gap"] for r in rows], ":", label="|Q − Q_target| (starts)")
     ax.set_title("values")
     ax.set_xlabel("slot-steps (thousands)")
     ax.legend(fontsize=8)
@@ -257,6 +287,55 @@ def figure(rows: list[dict], path: Path, title: str) -> None:
     ax.set_xlabel("slot-steps (thousands)")
     ax.legend(fontsize=8)
     fig.suptitle(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def read_rows(folder: Path) -> list[dict]:
+    """The rows of ``folder/diagnostics.csv`` (floats); a missing or unreadable file is a
+    ValueError naming it."""
+    import csv
+
+    path = Path(folder) / "diagnostics.csv"
+    if not path.is_file():
+        raise ValueError(f"no diagnostics.csv in {folder}")
+    try:
+        with path.open() as fh:
+            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{path} is not a diagnostics table: {exc}") from None
+    if not rows or "greedy_arrival" not in rows[0]:
+        raise ValueError(f"{path} is not a diagnostics table (no greedy_arrival column)")
+    return rows
+
+
+def compare_figure(runs: dict[str, list[dict]], path: Path) -> None:
+    """Several runs' curves in one figure: greedy arrival, the error of max Q near the
+    destination (against the action gap of Q*) and over the start region."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5), sharex=True)
+    for name, rows in runs.items():
+        x = np.array([r["timesteps"] for r in rows]) / 1e3
+        line, = axes[0].plot(x, [r["greedy_arrival"] for r in rows], label=name)
+        axes[1].plot(x, [r["q_error_near"] for r in rows], color=line.get_color())
+        axes[2].plot(x, [r["q_error_start"] for r in rows], color=line.get_color())
+    gaps = [r.get("gap_star_near") for rows in runs.values() for r in rows[:1]]
+    if gaps and gaps[0] == gaps[0] and gaps[0] is not None:
+        axes[1].axhline(gaps[0], color="black", ls="--", lw=1, label="mean action gap of Q*")
+        axes[1].legend(fontsize=8)
+    axes[1].set_yscale("log")
+    axes[2].set_yscale("log")
+    axes[0].set_title("greedy paths arriving (start region)")
+    axes[1].set_title(f"|max Q − max Q*| within {NEAR} steps of the destination")
+    axes[2].set_title("|max Q − max Q*| over the start region")
+    for ax in axes:
+        ax.set_xlabel("slot-steps (thousands)")
+    axes[0].legend(fontsize=7)
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)
@@ -276,7 +355,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="override a config field (JSON value)")
     parser.add_argument("--out", default=None)
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--compare", nargs="+", metavar="DIR",
+                        help="train nothing: draw the curves of these diagnostics folders in "
+                             "one figure (--out/comparison.png)")
     args = parser.parse_args(argv)
+    if args.compare:
+        try:
+            runs = {Path(d).name: read_rows(Path(d)) for d in args.compare}
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        out = Path(args.out or "results/ddqn-diagnostics")
+        out.mkdir(parents=True, exist_ok=True)
+        compare_figure(runs, out / "comparison.png")
+        print(f"written: {out / 'comparison.png'}")
+        return 0
     config = TrainConfig.from_file(args.config)
     overrides = parse_set(args.set)
     if overrides:

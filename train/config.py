@@ -121,6 +121,16 @@ class TrainConfig:
     """Gradient steps per update."""
     n_steps: int = 1
     """n-step returns (1 = one-step TD), accumulated per slot by ``SlotReplayBuffer``."""
+    advantage_learning: float = 0.0
+    """α ∈ [0, 1) of the advantage-learning TD target (``DoubleDQN.double_q_target``): the
+    action gaps grow by 1 / (1 − α) at the fixed point, greedy actions unchanged; 0 = the
+    paper's Double DQN target."""
+    prioritized_replay: bool = False
+    """Proportional prioritised replay (``train.prioritized``) instead of uniform sampling."""
+    priority_alpha: float = 0.6
+    """Prioritised replay: P(i) ∝ p_i^α (Schaul et al. 2016's 0.6)."""
+    priority_beta: float = 0.4
+    """Prioritised replay: importance-weight exponent at the start, rising linearly to 1."""
     target_update_interval: int = 20_000
     """Slot-steps between hard target-network updates (C, not given by the paper). With 2 000
     (≈ 125 gradient steps) the paper runs learned to arrive and then unlearned it; 20 000
@@ -201,6 +211,13 @@ class TrainConfig:
         if self.learning_rate_final is not None and not 0 <= self.learning_rate_final < 1:
             raise ValueError(f"train config learning_rate_final must be None or in [0, 1), got "
                              f"{self.learning_rate_final!r}")
+        if not 0 <= self.advantage_learning < 1:
+            raise ValueError(f"train config advantage_learning must be in [0, 1), got "
+                             f"{self.advantage_learning!r}")
+        for name in ("priority_alpha", "priority_beta"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"train config {name} must be in [0, 1], got "
+                                 f"{getattr(self, name)!r}")
         if not 0 < self.target_tau <= 1:
             raise ValueError(f"train config target_tau must be in (0, 1], got "
                              f"{self.target_tau!r}")

@@ -92,6 +92,10 @@ class DoubleDQN(DQN):
     """
 
     _explore_rng: np.random.Generator
+    advantage_learning: float = 0.0
+    """α of the advantage-learning operator (Baird 1999; Bellemare et al., AAAI 2016) in the TD
+    target (:meth:`double_q_target`); 0 = plain Double DQN. Set after construction
+    (``train.model.build_model``); saved with the model."""
 
     # ------------------------------------------------------------------ saving
     def save(self, path, exclude=None, include=None) -> None:
@@ -129,6 +133,12 @@ class DoubleDQN(DQN):
         ``replay_data``: a ``ReplayBufferSamples`` (``next_observations``, ``rewards`` and
         ``dones`` of shape ``(batch, 1)``; ``discounts``, when not None (n-step buffers),
         replaces ``gamma``).
+
+        With :attr:`advantage_learning` α > 0 the target is the advantage-learning one,
+        y − α (max_b Q_target(s, b) − Q_target(s, a)): every non-greedy action's value is lowered
+        by α times its gap, so at the fixed point the action gaps are 1 / (1 − α) times those of
+        Q* while the greedy actions stay optimal (Bellemare et al. 2016 prove the operator
+        optimality-preserving and gap-increasing).
         """
         discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
         with th.no_grad():
@@ -136,21 +146,34 @@ class DoubleDQN(DQN):
             next_q_values = th.gather(
                 self.q_net_target(replay_data.next_observations), dim=1, index=next_actions
             )
-            return replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
+            target = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
+            alpha = self.advantage_learning
+            if alpha:
+                q_here = self.q_net_target(replay_data.observations)
+                gap = q_here.max(dim=1, keepdim=True).values - th.gather(
+                    q_here, dim=1, index=replay_data.actions.long())
+                target = target - alpha * gap
+            return target
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
-        # A copy of stable_baselines3 2.9.2 DQN.train (stable_baselines3/dqn/dqn.py); the only
-        # change is the TD target, computed by ``double_q_target`` instead of the max over the
-        # target network.
+        # A copy of stable_baselines3 2.9.2 DQN.train (stable_baselines3/dqn/dqn.py); the
+        # changes: the TD target, computed by ``double_q_target`` instead of the max over the
+        # target network, and prioritised replay (``train.prioritized``) when the buffer has
+        # priorities: importance-weighted losses, |TD error| as the new priorities.
         # Switch to train mode (this affects batch norm / dropout)
         self.policy.set_training_mode(True)
         # Update learning rate according to schedule
         self._update_learning_rate(self.policy.optimizer)
 
         losses = []
+        prioritized = hasattr(self.replay_buffer, "update_priorities")
+        if prioritized:
+            self.replay_buffer.set_progress(1.0 - self._current_progress_remaining)
         for _ in range(gradient_steps):
-            # Sample replay buffer
+            # Sample replay buffer (prioritised replay also returns the importance weights)
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            if prioritized:
+                replay_data, weights = replay_data
 
             # Double DQN: online argmax, target evaluation (the changed line)
             target_q_values = self.double_q_target(replay_data)
@@ -162,7 +185,14 @@ class DoubleDQN(DQN):
             current_q_values = th.gather(current_q_values, dim=1, index=replay_data.actions.long())
 
             # Compute Huber loss (less sensitive to outliers)
-            loss = F.smooth_l1_loss(current_q_values, target_q_values)
+            if prioritized:  # importance-weighted; the TD errors become the new priorities
+                loss = (weights * F.smooth_l1_loss(current_q_values, target_q_values,
+                                                   reduction="none")).mean()
+                self.replay_buffer.update_priorities(
+                    self.replay_buffer.last_indices,
+                    (target_q_values - current_q_values).detach().numpy())
+            else:
+                loss = F.smooth_l1_loss(current_q_values, target_q_values)
             losses.append(loss.item())
 
             # Optimize the policy

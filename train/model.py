@@ -5,7 +5,8 @@
 :class:`train.networks.QPolicy` for a dueling head, a fixed output offset / scale or masked
 blocked moves; the input encoding (:mod:`train.features`); the replay buffer of the env backend
 (:class:`train.bridge.SlotReplayBuffer`, or :class:`train.vector.FlatSlotReplayBuffer` for the
-batched one); the learning-rate schedule; CPU.
+batched one; :class:`train.prioritized.PrioritizedSlotReplayBuffer` for prioritised replay);
+the learning-rate schedule; CPU.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from train.double_dqn import DoubleDQN
 from train.envs import env_kwargs
 from train.features import FourierFeatures, LatticeOneHot
 from train.networks import QPolicy
+from train.prioritized import PrioritizedSlotReplayBuffer
 from train.vector import FlatSlotReplayBuffer
 
 __all__ = ["build_model", "policy_kwargs"]
@@ -72,7 +74,15 @@ def build_model(config: TrainConfig, venv, q_policy: bool = False) -> DoubleDQN:
     learning_rate = config.learning_rate if config.learning_rate_final is None else \
         LinearSchedule(config.learning_rate, config.learning_rate_final, 1.0)
     kwargs = policy_kwargs(config, q_policy)
-    return DoubleDQN(
+    replay_kwargs: dict = {"n_steps": config.n_steps, "gamma": config.gamma}
+    if config.prioritized_replay:
+        replay_class = PrioritizedSlotReplayBuffer
+        replay_kwargs.update(alpha=config.priority_alpha, beta=config.priority_beta,
+                             seed=config.seed)
+    else:
+        replay_class = FlatSlotReplayBuffer if config.env_backend == "batched" \
+            else SlotReplayBuffer
+    model = DoubleDQN(
         QPolicy if "dueling" in kwargs else "MlpPolicy", venv,
         learning_rate=learning_rate, buffer_size=config.buffer_size,
         learning_starts=config.learning_starts, batch_size=config.batch_size,
@@ -82,9 +92,9 @@ def build_model(config: TrainConfig, venv, q_policy: bool = False) -> DoubleDQN:
         exploration_fraction=config.exploration_fraction,
         exploration_initial_eps=config.exploration_initial_eps,
         exploration_final_eps=config.exploration_final_eps,
-        replay_buffer_class=FlatSlotReplayBuffer if config.env_backend == "batched"
-        else SlotReplayBuffer,
-        replay_buffer_kwargs={"n_steps": config.n_steps, "gamma": config.gamma},
+        replay_buffer_class=replay_class, replay_buffer_kwargs=replay_kwargs,
         policy_kwargs=kwargs,
         seed=config.seed, device="cpu", verbose=0,
     )
+    model.advantage_learning = float(config.advantage_learning)
+    return model

@@ -47,7 +47,8 @@ class _Net:
 def test_a_network_at_q_star_arrives_from_every_start_and_is_never_wrong(diag):
     model = type("M", (), {})()
     model.q_net, model.q_net_target = _Net(diag), _Net(diag)
-    model._n_calls, model.n_envs, model.target_update_interval = 7, 2, 5
+    # SB3 keeps the interval in slot-steps (10) and copies every 10 // 2 = 5 calls
+    model._n_calls, model.n_envs, model.target_update_interval = 7, 2, 10
     model.replay_buffer = type("B", (), {"full": False, "pos": 0, "buffer_size": 10})()
     row = diag.snapshot(model, np.random.default_rng(0))
     assert row["greedy_arrival"] == 1.0
@@ -55,6 +56,10 @@ def test_a_network_at_q_star_arrives_from_every_start_and_is_never_wrong(diag):
     assert row["q_error_near"] == pytest.approx(0.0, abs=1e-4)
     assert row["target_gap"] == pytest.approx(0.0, abs=1e-4)
     assert row["target_age"] == 4.0  # (7 % 5) env calls of 2 envs
+    assert row["q_bias_start"] == pytest.approx(0.0, abs=1e-4)
+    near = np.sort(diag.q_star[diag.near], axis=1)
+    assert row["gap_star_near"] == pytest.approx((near[:, -1] - near[:, -2]).mean())
+    assert row["gap_star_near"] > 0
 
 
 def test_a_short_run_logs_every_snapshot():
@@ -64,3 +69,20 @@ def test_a_short_run_logs_every_snapshot():
     for r in rows:
         assert 0.0 <= r["greedy_arrival"] <= 1.0
         assert r["n_other"] > 0.0 and np.isfinite(r["td_abs_other"])
+
+
+def test_compare_draws_several_runs_and_names_a_bad_folder(tmp_path):
+    from eval.ddqn_diagnostics import main
+
+    for name, arrival in (("a", 1.0), ("b", 0.5)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "diagnostics.csv").write_text(
+            "timesteps,greedy_arrival,q_error_near,q_error_start,gap_star_near\n"
+            f"10000,{arrival},2.0,30.0,0.3\n20000,{arrival},1.0,20.0,0.3\n")
+    out = tmp_path / "out"
+    assert main(["--compare", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(out)]) == 0
+    assert (out / "comparison.png").stat().st_size > 0
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "diagnostics.csv").write_text("x,y\n1,2\n")
+    assert main(["--compare", str(tmp_path / "c"), "--out", str(out)]) == 2
+    assert main(["--compare", str(tmp_path / "missing"), "--out", str(out)]) == 2

@@ -51,11 +51,18 @@ ONLINE = [[1, 5, 2], [3, 0, 1], [0, 0, 9], [2, 1, 0]]  # argmax: 1, 0, 2, 0
 TARGET = [[4, 2, 7], [6, 1, 3], [8, 8, 8], [1, 9, 5]]  # argmax: 2, 0, -, 1
 
 
-def test_double_q_target_hand_built_batch(monkeypatch):
+@pytest.fixture
+def fixed_model(monkeypatch):
+    """A model with γ = 0.9 whose networks are FixedQ(ONLINE) and FixedQ(TARGET)."""
     model = new_model()
     model.gamma = 0.9
     monkeypatch.setattr(model, "q_net", FixedQ(ONLINE))
     monkeypatch.setattr(model, "q_net_target", FixedQ(TARGET))
+    return model
+
+
+def test_double_q_target_hand_built_batch(fixed_model):
+    model = fixed_model
     data = batch(rewards=[1.0, -2.0, 3.0, 0.5], dones=[0, 0, 1, 0])
     y = model.double_q_target(data)
     assert y.shape == (4, 1)
@@ -79,6 +86,25 @@ def test_double_q_target_uses_nstep_discounts(monkeypatch):
                  discounts=[0.5, 0.25, 1.0, 0.5])
     y = model.double_q_target(data).squeeze(1).numpy()
     np.testing.assert_allclose(y, [0.5 * 2, 0.25 * 6, 1.0 * 8, 0.0])
+
+
+def test_advantage_learning_lowers_each_action_by_alpha_times_its_target_gap(fixed_model):
+    from train.config import TrainConfig
+    from train.envs import make_train_vec_env
+    from train.model import build_model
+
+    model = fixed_model
+    data = batch(rewards=[1.0, -2.0, 3.0, 0.5], dones=[0, 0, 1, 0])
+    data = data._replace(actions=th.tensor([[0], [1], [2], [0]]))
+    plain = model.double_q_target(data).squeeze(1).numpy()
+    model.advantage_learning = 0.5
+    y = model.double_q_target(data).squeeze(1).numpy()
+    # Q_target(s, ·) is TARGET (FixedQ ignores the observations): gaps 7−4, 6−1, 8−8, 9−1
+    np.testing.assert_allclose(y, plain - 0.5 * np.array([3.0, 5.0, 0.0, 8.0]), rtol=1e-6)
+    config = TrainConfig(scenario="tiny", advantage_learning=0.8, n_copies=1, net_arch=[8])
+    assert build_model(config, make_train_vec_env(config)).advantage_learning == 0.8
+    with pytest.raises(ValueError, match="advantage_learning must be in"):
+        TrainConfig(advantage_learning=1.0)
 
 
 def test_double_q_target_with_real_networks():

@@ -97,10 +97,12 @@ def test_kill_during_checkpoint_then_resume_reproduces_the_run(tmp_path, referen
     assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == ["000000000800",
                                                                           "000000001200"]
 
-def test_batched_backend_resumes_exactly(tmp_path):
+@pytest.mark.parametrize("extra", [{}, {"prioritized_replay": True, "n_steps": 3}])
+def test_batched_backend_resumes_exactly(tmp_path, extra):
     """The batched env backend's state (every row's episode, RNGs, copy seeds) is in the
-    checkpoint too: killed mid-checkpoint and resumed, it ends as the uninterrupted run."""
-    config = short("batched", env_backend="batched")
+    checkpoint too, and so are prioritised replay's priorities and generator: killed
+    mid-checkpoint and resumed, it ends as the uninterrupted run."""
+    config = short("batched", env_backend="batched", **extra)
     ref = train(config, runs_dir=tmp_path / "ref", progress=False)
     proc = cli(config, tmp_path, "--no-progress", fault="files@2")
     _, err = proc.communicate(timeout=120)
