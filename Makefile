@@ -56,7 +56,7 @@ reproduce-dyna: $(STAMP)
 	$(PY) -m eval.optimum_claims --runs $(DYNA_RUNS) > $(DYNA_RUNS)/claims.json
 	@echo "written: $(DYNA_RUNS)/against_optimum.txt, $(DYNA_RUNS)/claims.json"
 
-# The model-free Double DQN with the advantage-learning target (README "Training") on the nine
+# The model-free Double DQN with the advantage-learning target (docs/training.md) on the nine
 # one-UAV tasks, MF_SEEDS training seeds each (python -m train, resumable: a finished run is kept,
 # an interrupted one continues), against their exact optima: the table of REPRODUCTION.md.
 MF_SEEDS ?= 0 1 2
