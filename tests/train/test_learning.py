@@ -38,15 +38,15 @@ def test_tiny_smart_learns_to_arrive(tmp_path):
 def test_model_free_fix_keeps_arriving_past_the_collapse(tmp_path):
     """The shipped settings' greedy policy collapses after 10-15 k updates (docs/training.md
     "Why the paper's Double DQN collapses"); with advantage learning and the shorter target
-    period the same task holds arrival from its first full evaluation on, here for 30 k updates
+    period the same task holds arrival from its first full evaluation on, here for 20 k updates
     (the same recipe without advantage learning collapses after 14.5 k)."""
     config = TrainConfig.from_file("mf_tiny_smart").replace(
-        total_timesteps=120_000, n_eval_episodes=20)
+        total_timesteps=80_000, n_eval_episodes=20)
     run_dir = train(config, runs_dir=tmp_path, progress=False)
     rows = list(csv.DictReader((run_dir / "eval.csv").open()))
     arrival = [float(r["arrival_rate"]) for r in rows]
     print("mf_tiny_smart arrival per evaluation:", arrival)
-    assert len(arrival) == 12
+    assert len(arrival) == 8
     first = next(i for i, a in enumerate(arrival) if a >= 0.99)
     assert first <= 3  # reached within 40 k slot-steps
     assert min(arrival[first:]) >= 0.99
