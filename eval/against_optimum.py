@@ -83,23 +83,23 @@ def training_record(run_dir) -> dict:
     """What a run's ``eval.csv`` says of its training: ``wall_s`` (at the last evaluation),
     ``first_arrival`` (slot-steps of the first evaluation with arrival ≥ 0.99, None if none)
     and ``arrival_after`` (the lowest arrival from that evaluation on: < 0.99 is a collapse)."""
-    import csv
+    from train.checkpoint import read_eval_csv
+    from train.plot import first_at_level
 
-    with (Path(run_dir) / "eval.csv").open() as fh:
-        rows = list(csv.DictReader(fh))
+    rows = read_eval_csv(Path(run_dir) / "eval.csv")
     if not rows:
         raise ValueError(f"{run_dir}: eval.csv has no evaluation")
-    arrival = [float(r["arrival_rate"]) for r in rows]
-    first = next((i for i, a in enumerate(arrival) if a >= 0.99), None)
-    return {"wall_s": float(rows[-1]["wall_s"]), "evaluations": len(rows),
+    arrival = [r["arrival_rate"] for r in rows]
+    first = first_at_level(arrival)
+    return {"wall_s": rows[-1]["wall_s"], "evaluations": len(rows),
             "first_arrival": None if first is None else int(float(rows[first]["timesteps"])),
             "arrival_after": None if first is None else min(arrival[first:])}
 
 
 def markdown_table(rows: list[dict]) -> str:
-    """The runs of each (method, threshold) pooled over their seeds: the agreed table
-    (learned and optimum % failures pooled over every seed's episodes, their ratio), then one
-    line per run with its training record (:func:`training_record`)."""
+    """The runs of each (method, threshold) over their seeds: the agreed table (learned and
+    optimum % failures averaged over the seeds' runs, their ratio), then one line per run with
+    its training record (:func:`training_record`)."""
     order = {"smart": 0, "blind": 1, "optimal": 2}
     groups: dict = {}
     for row in rows:

@@ -295,14 +295,13 @@ def figure(rows: list[dict], path: Path, title: str) -> None:
 def read_rows(folder: Path) -> list[dict]:
     """The rows of ``folder/diagnostics.csv`` (floats); a missing or unreadable file is a
     ValueError naming it."""
-    import csv
+    from train.checkpoint import read_eval_csv  # any CSV of numbers with a header
 
     path = Path(folder) / "diagnostics.csv"
     if not path.is_file():
         raise ValueError(f"no diagnostics.csv in {folder}")
     try:
-        with path.open() as fh:
-            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+        rows = read_eval_csv(path)
     except (ValueError, TypeError) as exc:
         raise ValueError(f"{path} is not a diagnostics table: {exc}") from None
     if not rows or "greedy_arrival" not in rows[0]:
@@ -324,9 +323,9 @@ def compare_figure(runs: dict[str, list[dict]], path: Path) -> None:
         line, = axes[0].plot(x, [r["greedy_arrival"] for r in rows], label=name)
         axes[1].plot(x, [r["q_error_near"] for r in rows], color=line.get_color())
         axes[2].plot(x, [r["q_error_start"] for r in rows], color=line.get_color())
-    gaps = [r.get("gap_star_near") for rows in runs.values() for r in rows[:1]]
-    if gaps and gaps[0] == gaps[0] and gaps[0] is not None:
-        axes[1].axhline(gaps[0], color="black", ls="--", lw=1, label="mean action gap of Q*")
+    gap = next(iter(runs.values()))[0].get("gap_star_near")  # the task's, the same in each
+    if gap is not None and np.isfinite(gap):
+        axes[1].axhline(gap, color="black", ls="--", lw=1, label="mean action gap of Q*")
         axes[1].legend(fontsize=8)
     axes[1].set_yscale("log")
     axes[2].set_yscale("log")

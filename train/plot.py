@@ -25,7 +25,8 @@ from pathlib import Path
 from multiuav.fileio import cli_errors
 from train.checkpoint import read_eval_csv
 
-__all__ = ["arrival_holds", "optimum_failure_pct", "plot_learning_curves", "read_eval"]
+__all__ = ["arrival_holds", "first_at_level", "optimum_failure_pct", "plot_learning_curves",
+           "read_eval"]
 
 
 def read_eval(run_dir: str | Path) -> dict[str, list[float]]:
@@ -37,11 +38,17 @@ def read_eval(run_dir: str | Path) -> dict[str, list[float]]:
     return {key: [r[key] for r in rows] for key in rows[0]} if rows else {}
 
 
+def first_at_level(arrival: list[float], level: float = 0.99) -> int | None:
+    """The index of the first evaluation whose greedy arrival rate is ≥ ``level`` (None if
+    none is)."""
+    return next((i for i, a in enumerate(arrival) if a >= level), None)
+
+
 def arrival_holds(data: dict[str, list[float]], level: float = 0.99) -> bool:
     """True when the greedy arrival rate, from its first evaluation ≥ ``level`` to the last,
     never falls below ``level`` (vacuously true when it never reaches it: check that too)."""
     arrival = data.get("arrival_rate", [])
-    first = next((i for i, a in enumerate(arrival) if a >= level), None)
+    first = first_at_level(arrival, level)
     return first is None or all(a >= level for a in arrival[first:])
 
 
