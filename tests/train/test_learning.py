@@ -18,7 +18,10 @@ from train.run import train
 
 @pytest.mark.slow
 def test_tiny_smart_learns_to_arrive(tmp_path):
-    config = TrainConfig.from_file("tiny_smart")
+    # The shipped config cut to 100 k slot-steps (its exploration and learning-rate schedules
+    # scale with the budget); its greedy policy arrives from 60 k on.
+    config = TrainConfig.from_file("tiny_smart").replace(total_timesteps=100_000,
+                                                         eval_every=20_000)
     run_dir = train(config, runs_dir=tmp_path, progress=False)
     env_fn = make_env_fn(config)
     seeds = range(config.eval_seed_base, config.eval_seed_base + config.n_eval_episodes)
