@@ -83,27 +83,31 @@ study: $(STAMP)
 # `paper-multi` (a start and a destination per UAV): the CU learner (train.cu, about 5-15 min a
 # run on one core; on `paper` trained under network_band and, for N > 1, under full_buffer: for
 # one UAV the couplings are the same) and the pure parameter-shared DDQN (python -m train,
-# resumable), then both beside the yardsticks alone / selfish / reactive / coordinated under
-# both couplings (eval.multi_joint, one folder per scenario; the plans are cached on disk, the
+# resumable), for the smart rule and the optimal oracle, then both beside the yardsticks
+# alone / selfish / reactive / coordinated of their rule under both couplings
+# (eval.multi_joint, one folder per scenario and rule; the plans are cached on disk, the
 # coordinated plans of N = 16 take about 10 min each). A finished CU run (its manifest.json is
 # written last) is kept; an unfinished one is trained again under its name.
 JOINT_N         ?= 1 2 4 8 16
 JOINT_SCENARIOS ?= paper paper-multi
+JOINT_RULES     ?= smart optimal
 CU_RUNS         ?= results/cu
 DDQN_RUNS       ?= results/ddqn-joint
 study-joint: $(STAMP)
-	@for s in $(JOINT_SCENARIOS); do for n in $(JOINT_N); do for c in "" _full_buffer; do \
-	  run=$(CU_RUNS)/cu_$${s}_smart_n$$n$$c; \
-	  [ -f train/configs/cu/$${s}_smart_n$$n$$c.json ] || continue; \
+	@for r in $(JOINT_RULES); do for s in $(JOINT_SCENARIOS); do for n in $(JOINT_N); do \
+	  for c in "" _full_buffer; do \
+	  run=$(CU_RUNS)/cu_$${s}_$${r}_n$$n$$c; \
+	  [ -f train/configs/cu/$${s}_$${r}_n$$n$$c.json ] || continue; \
 	  if [ -f $$run/manifest.json ]; then echo "$$run: done"; else \
-	    $(PY) -m train.cu --config cu/$${s}_smart_n$$n$$c --runs-dir $(CU_RUNS) || exit 1; fi; \
+	    $(PY) -m train.cu --config cu/$${s}_$${r}_n$$n$$c --runs-dir $(CU_RUNS) || exit 1; fi; \
 	  done; \
-	  $(PY) -m train --config $${s}_smart_n$$n --runs-dir $(DDQN_RUNS) --resume || exit 1; \
+	  $(PY) -m train --config $${s}_$${r}_n$$n --runs-dir $(DDQN_RUNS) --resume || exit 1; \
+	done; done; done
+	@for r in $(JOINT_RULES); do for s in $(JOINT_SCENARIOS); do \
+	  out=results/multi-joint/$$s$$([ $$r = smart ] || echo -$$r); \
+	  $(PY) -m eval.multi_joint --scenario $$s --band-policy $$r --n $(JOINT_N) \
+	    --runs $(CU_RUNS) $(DDQN_RUNS) --out $$out || exit 1; \
 	done; done
-	@for s in $(JOINT_SCENARIOS); do \
-	  $(PY) -m eval.multi_joint --scenario $$s --n $(JOINT_N) --runs $(CU_RUNS) $(DDQN_RUNS) \
-	    --out results/multi-joint/$$s || exit 1; \
-	done
 
 maps: $(STAMP)
 	$(PY) -m multiuav.maps --scenario paper --height 100 --out results/maps

@@ -63,6 +63,10 @@ from multiuav.optimum import (
 __all__ = ["DEFAULT_EPISODES", "main", "study", "summary_markdown"]
 
 COUPLINGS = NetworkConfig.COUPLINGS
+#: The band rules the study has yardsticks for.
+STUDY_RULES = ("smart", "optimal")
+#: The yardstick rows, in table order (``reactive`` for ``smart`` only).
+YARDSTICKS = ("alone", "selfish", "reactive", "coordinated")
 TABLE_HEADER = ("| scenario | coupling | N | method | learned % failures | coordinated % failures "
                 "| alone % failures | ratio | arrival |")
 #: Evaluation episodes per N (the coordinated plan costs minutes at N = 16).
@@ -173,9 +177,11 @@ def _cu_rule(run: Path, model, uavs, seeds, n_boot: int, rules: dict | None = No
             "arrival": float(np.mean(np.concatenate([a for _, _, a in per])))}
 
 
-def _run_facts(run: Path) -> tuple[str, int]:
+def _run_facts(run: Path) -> tuple[str, int, str]:
+    """A run's (scenario, N, band policy)."""
     cfg = json.loads((run / "config.json").read_text())
-    return cfg.get("scenario", "paper"), int(cfg.get("n_uavs", 1))
+    return (cfg.get("scenario", "paper"), int(cfg.get("n_uavs", 1)),
+            cfg.get("band_policy", "smart"))
 
 
 def _trained_coupling(run: Path) -> str:
@@ -199,11 +205,15 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
           episodes: dict[int, int] | None = None, runs: Sequence[str] = (),
           couplings: Sequence[str] = COUPLINGS, threshold: str = "T3", n_boot: int = 2000,
           cache_dir=None, progress: bool = True, log=print,
-          allow_unfinished: bool = False) -> dict:
+          allow_unfinished: bool = False, band_policy: str = "smart") -> dict:
     """Every number of the module docstring as a dict (``rows``: one per coupling, N and
     method; ``values``: the value of coordination and of band switching per coupling and N).
     Unfinished runs: see :func:`_runs`; with ``allow_unfinished`` their method says
-    UNFINISHED."""
+    UNFINISHED. ``band_policy``: the rule of the yardsticks and of the runs flown (``smart``
+    or ``optimal``; ``reactive`` and ``cu rule`` exist for ``smart`` only)."""
+    if band_policy not in STUDY_RULES:
+        raise ValueError(f"band_policy must be one of {STUDY_RULES}, got {band_policy!r}")
+    smart = band_policy == "smart"
     episodes = {**DEFAULT_EPISODES, **(episodes or {})}
     run_dirs = _runs(runs, log, allow_unfinished)
     rows, values = [], []
@@ -212,25 +222,29 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
         for n in n_values:
             e = episodes.get(n, 2)
             seeds = list(range(EVAL_SEED_BASE, EVAL_SEED_BASE + e))
-            sc, uavs = draw_episodes(scenario, n, seeds, "smart", threshold,
+            sc, uavs = draw_episodes(scenario, n, seeds, band_policy, threshold,
                                      {"network": {"coupling": coupling}}, cache_dir)
             model = JointModel(sc, "reward", cache_dir=cache_dir)
-            yard = {"alone": [], "selfish": [], "reactive": [], "coordinated": [],
-                    "blind alone": []}
+            yard = {"alone": [], "selfish": [], "coordinated": [], "blind alone": []}
+            if smart:
+                yard["reactive"] = []
             info = []
             for seed in seeds:
                 mine = [u for u in uavs if u["episode_seed"] == seed]
                 starts = [u["start_m"] for u in mine]
                 dests = [u["destination_m"] for u in mine]
-                selfish = selfish_plan(sc, starts, dests, model=model, cache_dir=cache_dir)
-                coord = coordinated_plan(sc, starts, dests, model=model, cache_dir=cache_dir,
-                                         progress=progress)
-                react = reactive_plan(sc, starts, dests, model=model, cache_dir=cache_dir)
+                selfish = selfish_plan(sc, starts, dests, band_policy, model=model,
+                                       cache_dir=cache_dir)
+                coord = coordinated_plan(sc, starts, dests, band_policy, model=model,
+                                         cache_dir=cache_dir, progress=progress)
+                plans = {"selfish": selfish.expected, "coordinated": coord.expected}
+                if smart:
+                    plans["reactive"] = reactive_plan(sc, starts, dests, model=model,
+                                                      cache_dir=cache_dir).expected
                 alone = selfish.info["alone"]
                 blind = single_uav_reference(sc, starts, dests, "blind", cache_dir=cache_dir,
                                              progress=False)
-                for name, ex in (("alone", alone), ("selfish", selfish.expected),
-                                 ("reactive", react.expected), ("coordinated", coord.expected)):
+                for name, ex in (("alone", alone), *plans.items()):
                     yard[name].append((float(ex["failures"].sum()), float(ex["steps"].sum())))
                 yard["blind alone"].append((float(blind.failures.sum()),
                                             float(blind.steps.sum())))
@@ -240,14 +254,14 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
             pct = {k: _pct(v) for k, v in yard.items()}
             base = {"scenario": scenario, "coupling": coupling, "n_uavs": n, "episodes": e,
                     "yardsticks": pct, "yardstick_episodes": yard, "coordinated_info": info}
-            for name in ("alone", "selfish", "reactive", "coordinated"):
+            for name in (n_ for n_ in YARDSTICKS if n_ in yard):
                 rows.append({**base, "method": name, "learned_pct": pct[name],
                              "learned_ci": _ci(yard[name], seeds, n_boot), "arrival": 1.0,
                              "kind": "yardstick"})
             for run in run_dirs:
-                if _run_facts(run) != (scenario, n):
+                if _run_facts(run) != (scenario, n, band_policy):
                     continue
-                if (run / "cu.json").is_file():
+                if smart and (run / "cu.json").is_file():
                     rows.append({**base, **_cu_rule(run, model, uavs, seeds, n_boot,
                                                     rule_cache)})
                 flown = _fly_run(run, coupling, seeds)
@@ -266,22 +280,26 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
                 + "".join(f", {r['method']} {r['learned_pct']:.2f}" for r in rows
                           if r["coupling"] == coupling and r["n_uavs"] == n
                           and r["kind"] != "yardstick"))
-    return {"scenario": scenario, "threshold": threshold, "rows": rows, "values": values}
+    return {"scenario": scenario, "threshold": threshold, "band_policy": band_policy,
+            "rows": rows, "values": values}
 
 
 def summary_markdown(result: dict) -> str:
     """The study's tables (module docstring) as Markdown."""
+    rule = result.get("band_policy", "smart")
+    suffix = "" if rule == "smart" else f" ({rule})"
     lines = [TABLE_HEADER, "|---|---|---|---|---|---|---|---|---|"]
     for r in result["rows"]:
         coord = r["yardsticks"]["coordinated"]
         lo, hi = r["learned_ci"]
         ci = "" if np.isnan(lo) else f" [{lo:.1f}, {hi:.1f}]"
         ratio = r["learned_pct"] / coord if coord > 0 else float("nan")
-        lines.append(f"| {r['scenario']} | {r['coupling']} | {r['n_uavs']} | {r['method']} | "
+        lines.append(f"| {r['scenario']} | {r['coupling']} | {r['n_uavs']} | "
+                     f"{r['method']}{suffix} | "
                      f"{r['learned_pct']:.2f}{ci} | {coord:.2f} | "
                      f"{r['yardsticks']['alone']:.2f} | {ratio:.2f} | {r['arrival']:.3f} |")
     lines += ["", "| coupling | N | episodes | coordination: selfish − coordinated (points) | "
-              "band switching: smart − blind, alone (points) |", "|---|---|---|---|---|"]
+              f"band switching: {rule} − blind, alone (points) |", "|---|---|---|---|---|"]
     for v in result["values"]:
         c, s = v["coordination"], v["band_switching"]
         lines.append(f"| {v['coupling']} | {v['n_uavs']} | {v['episodes']} | "
@@ -305,6 +323,8 @@ def figure(result: dict, path: Path) -> None:
         for name, style in (("alone", ":"), ("selfish", "--"), ("reactive", "-."),
                             ("coordinated", "-")):
             pts = sorted((r["n_uavs"], r["learned_pct"]) for r in rows if r["method"] == name)
+            if not pts:
+                continue
             ax.plot(*zip(*pts, strict=True), style, color="k" if name == "coordinated"
                     else "grey", label=name)
         for i, method in enumerate(sorted({r["method"] for r in rows if r["kind"] == "learned"})):
@@ -319,7 +339,8 @@ def figure(result: dict, path: Path) -> None:
         ax.set_xticks(ticks, [str(n) for n in ticks])
         ax.set_xlabel("N (UAVs)")
         ax.set_ylabel("% radio failures")
-        ax.set_title(f"{result['scenario']} {result['threshold']}, {coupling}")
+        ax.set_title(f"{result['scenario']} {result['threshold']} "
+                     f"{result.get('band_policy', 'smart')}, {coupling}")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, framealpha=0.6, loc="upper left")
     fig.tight_layout()
@@ -352,7 +373,7 @@ def learning_curves(result: dict, path: Path) -> bool:
         for name, style in (("selfish", "--"), ("reactive", "-."), ("coordinated", "-")):
             for coupling, colour in (("network_band", "k"), ("full_buffer", "tab:red")):
                 got = [r["yardsticks"][name] for r in result["rows"] if r["n_uavs"] == n
-                       and r["coupling"] == coupling]
+                       and r["coupling"] == coupling and name in r["yardsticks"]]
                 if got and any(trained[run] == coupling for m, run in runs if m == n):
                     ax.axhline(got[0], ls=style, color=colour, lw=1,
                                label=f"{name}, {coupling}")
@@ -374,6 +395,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      description=__doc__.split("\n")[0])
     parser.add_argument("--scenario", default="paper")
     parser.add_argument("--threshold", default="T3")
+    parser.add_argument("--band-policy", choices=STUDY_RULES, default="smart",
+                        help="the rule of the yardsticks and of the runs flown")
     parser.add_argument("--n", type=int, nargs="+", default=[1, 2, 4, 8, 16])
     parser.add_argument("--episodes", type=int, nargs="+", default=None,
                         help="episodes per N, one per --n value (default: "
@@ -399,7 +422,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         result = study(args.scenario, args.n, episodes, args.runs, args.coupling,
                        args.threshold, args.n_boot, args.cache_dir, not args.no_progress,
                        log=lambda s: print(s, file=sys.stderr, flush=True),
-                       allow_unfinished=args.allow_unfinished)
+                       allow_unfinished=args.allow_unfinished, band_policy=args.band_policy)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -51,6 +51,27 @@ def test_command_writes_the_table_the_rows_and_the_figure(cu_run, tmp_path, caps
     assert TABLE_HEADER in capsys.readouterr().out
 
 
+def test_the_oracle_study_flies_the_oracle_runs_beside_the_oracle_yardsticks(cu_run, tmp_path):
+    config = CUConfig.from_file("cu/tiny_optimal_n3").replace(
+        name="cu_tiny_optimal_n2", measurements=2000, n_flights=32, eval_every=2000,
+        replan_every=1000, updates_per_step=1, polish_updates=2,
+        ddqn={"n_uavs": 2, "n_eval_episodes": 2, "batch_size": 32})
+    optimal_run = train_cu(config, runs_dir=tmp_path, progress=False)
+    result = study("tiny", (2,), {2: 2}, [str(cu_run), str(optimal_run)], n_boot=100,
+                   couplings=("full_buffer",), progress=False, log=lambda s: None,
+                   band_policy="optimal")
+    rows = result["rows"]
+    # the smart run is left out; no reactive or rule rows for the oracle
+    assert [r["method"] for r in rows] == ["alone", "selfish", "coordinated", "cu"]
+    assert rows[-1]["run"] == str(optimal_run)
+    y = rows[0]["yardsticks"]
+    assert y["coordinated"] <= y["selfish"] + 1e-9
+    md = summary_markdown(result)
+    assert "| cu (optimal) |" in md and "band switching: optimal − blind" in md
+    with pytest.raises(ValueError, match="band_policy must be one of"):
+        study("tiny", (2,), band_policy="blind", progress=False, log=lambda s: None)
+
+
 def test_command_refuses_bad_input(tmp_path, capsys):
     assert main(["--scenario", "tiny", "--n", "2", "--runs", str(tmp_path / "none"),
                  "--out", str(tmp_path)]) == 2

@@ -10,7 +10,7 @@ import pytest
 
 import multiuav
 from train.cu import CU_FEATURES, CUConfig, train_cu
-from train.cu.maps import SharedRadioMap
+from train.cu.maps import OracleShareMap, SharedRadioMap
 from train.cu.model import CUModel
 from train.dyna import DynaConfig
 from train.dyna.model import LearnedModel
@@ -98,6 +98,136 @@ def test_shared_map_levels_are_the_full_buffer_costs_at_every_share(tmp_path):
                                    rtol=1e-9)
         np.testing.assert_array_equal(
             maps.level_costs(0.0, 0.0, 5, failures=True)[m - 1][band[ok], p[ok]], pf)
+
+
+def _oracle_by_hand(x, share, band, threshold, cap):
+    """The oracle's (rate cost, switch, both fail) of each sample: full-time ratios ``x``
+    (S, 2), ``share`` (2,) UAVs per band's cell, arriving on ``band``."""
+    from multiuav.sim.band_rules.optimal import oracle_band
+
+    rates = x * threshold / share
+    arrived = np.full(len(x), band)
+    chosen = oracle_band(rates, arrived, threshold, np.ones(len(x), dtype=bool))
+    rows = np.arange(len(x))
+    cost = np.minimum(threshold[chosen] / rates[rows, chosen], cap)
+    return cost, chosen != band, (rates < threshold).all(axis=1)
+
+
+def test_oracle_map_gives_the_oracle_at_every_pair_of_shares():
+    from multiuav.sim.band_rules import band_rule
+
+    rng = np.random.default_rng(0)
+    th, cap, points, draws = np.array([2e6, 8e6]), 5.0, 3, 40_000
+    maps = OracleShareMap((points, 1, 1), cap, levels=6)
+    point = np.repeat(np.arange(points), draws)
+    scale = np.array([[1.0, 0.5], [3.0, 2.0], [0.3, 6.0]])  # mean full-time R / R_TH
+    x = rng.exponential(scale[point]) * rng.lognormal(0.0, 0.5, size=(point.size, 2))
+    # measured by UAVs sharing with 1 (sub-6) and 2 (mmWave) others: the map takes it out
+    share = np.tile([1 / 2, 1 / 3], (point.size, 1))
+    maps.update(point, x * th * share, share, th, band_rule("optimal"))
+    with pytest.raises(RuntimeError, match="prepare"):
+        maps.oracle(np.zeros(1, int), np.zeros(1, int), [1], [1])
+    maps.prepare(prior_weight=0.0, optimism=0.0, block=5)
+    for n_b, n_o in ((1, 1), (2, 1), (1, 4), (3, 6), (6, 6)):
+        for band in (0, 1):
+            got = maps.oracle(np.full(points, band), np.arange(points), np.full(points, n_b),
+                              np.full(points, n_o))
+            share_pair = np.array([n_b, n_o] if band == 0 else [n_o, n_b], dtype=float)
+            want = _oracle_by_hand(x, share_pair, band, th, cap)
+            for name, g, w in zip(("rate cost", "switch", "fail"), got, want, strict=True):
+                mean = np.bincount(point, weights=w.astype(float)) / draws
+                # keep / fail parts exact, the both-fail term on the cost grid; the two
+                # bands' samples at a point are independent here, as the map takes them
+                tol = 0.01 + 3 * np.sqrt(mean * (1 - np.minimum(mean, 1)) / draws)
+                assert np.all(np.abs(g - mean) <= tol), (name, n_b, n_o, band, g, mean)
+    # shares above the fleet are the fleet's
+    np.testing.assert_array_equal(
+        maps.oracle([0], [1], [9], [1])[0], maps.oracle([0], [1], [6], [1])[0])
+    # an unseen point takes the block prior; with full optimism it looks free
+    empty = OracleShareMap((2, 1, 1), cap, levels=2)
+    empty.update(np.zeros(10, dtype=np.intp), np.full((10, 2), 1e9), np.ones((10, 2)), th,
+                 band_rule("optimal"))
+    empty.prepare(prior_weight=1.0, optimism=1.0, block=5)
+    cost, _, fail = empty.oracle([0], [1], [1], [1])
+    assert cost[0] == pytest.approx(0.0) and fail[0] == pytest.approx(0.0)
+    with pytest.raises(ValueError, match="levels"):
+        OracleShareMap((2, 1, 1), cap, levels=0)
+
+
+def test_oracle_map_is_the_exact_oracle_under_full_buffer(tmp_path):
+    # full_buffer, no fading: x is the one-UAV ratio exactly, so the map's oracle at any shares
+    # is the exact one (multiuav.optimum's), up to the both-fail cost grid
+    from multiuav.optimum import JointModel
+    from multiuav.optimum.joint_oracle import oracle_terms
+    from multiuav.sim.band_rules import band_rule
+
+    sc = multiuav.get_scenario("tiny", {"channel": {"fading": False},
+                                        "network": {"coupling": "full_buffer"}})
+    jm = JointModel(sc, cache_dir=tmp_path)
+    p = np.arange(0, jm.lattice.n_points, 5)
+    th = np.asarray(jm.links.threshold_bps)
+    cost = np.stack([jm.step_terms(np.full(p.size, b), p, np.ones(p.size, dtype=int))[1]
+                     for b in (0, 1)], axis=1)
+    ok = (cost < jm.cap).all(axis=1)  # the rate is readable from its cost below the cap
+    p, rates = p[ok], th / cost[ok]
+    maps = OracleShareMap(sc.area.shape, sc.reward.rate_cost_cap, 4)
+    maps.update(p, rates, np.ones_like(rates), th, band_rule("optimal"))
+    maps.prepare(0.0, 0.0, 5)
+    for n0, n1 in ((1, 1), (2, 1), (1, 3), (4, 2)):
+        fail, keep, rate = oracle_terms(jm, p, np.full(p.size, n0), np.full(p.size, n1))
+        for b in (0, 1):
+            n_b, n_o = (n0, n1) if b == 0 else (n1, n0)
+            got_rate, got_switch, got_fail = maps.oracle(np.full(p.size, b), p,
+                                                         np.full(p.size, n_b),
+                                                         np.full(p.size, n_o))
+            np.testing.assert_allclose(got_fail, fail[0] * fail[1], atol=1e-9)  # both fail
+            single = fail[0] * fail[1] == 0  # not both failing: exact
+            np.testing.assert_allclose(got_rate[single], rate[b][single], rtol=1e-5)
+            np.testing.assert_allclose(got_switch[single], 1 - keep[b][single], atol=1e-9)
+            # both failing: min(c_b, c_o) from the histograms interpolated within a bin,
+            # which spreads a rate without fading over its bin (2^(1/4) wide): here within
+            # 10 %; with fading the distributions are smooth (0.4 % in the test above)
+            both = ~single
+            err = np.abs(got_rate[both] / rate[b][both] - 1)
+            assert both.any() and err.max() < 0.1, err.max()
+
+
+def test_oracle_targets_of_one_uav_are_the_one_uav_learners():
+    """For one UAV (shares 1) the CU's optimal targets are the one-UAV learner's, up to the
+    both-fail grid and the independence of the two bands' draws that the map assumes."""
+    sc = multiuav.get_scenario("tiny")
+    sim = multiuav.sim.core.Simulator(sc, 1, "optimal")
+    problem = sim.problem
+    config = CUConfig.from_file("cu/tiny_optimal_n3")
+    assert config.continuation == "experienced"
+    rng = np.random.default_rng(1)
+    th = np.asarray(sim.threshold_bps)
+    q = rng.integers(problem.lattice.n_points, size=30)
+    # measured at the asked points and every point a move takes them to (elsewhere the two
+    # maps' priors differ: a block mean of costs, a block mean of rate distributions)
+    p = np.repeat(np.unique(problem.lattice.next_point[q]), 3000)
+    rates = rng.exponential(1.0, size=(p.size, 2)) * th * rng.uniform(0.3, 3, size=(p.size, 2))
+    maps = OracleShareMap(sc.area.shape, sc.reward.rate_cost_cap, 1)
+    maps.update(p, rates, np.ones_like(rates), th, problem.rule)
+    cu = CUModel(problem, config, sc.reward, sim.links.serving_cell)
+    with pytest.raises(TypeError, match="OracleShareMap"):
+        cu.replan(SharedRadioMap(sc.area.shape, sc.reward.rate_cost_cap, 1))
+    cu.replan(maps)
+    dyna = LearnedModel(problem, DynaConfig.from_file("dyna/tiny_smart").replace(
+        prior_weight=config.prior_weight, optimism=config.optimism,
+        prior_block=config.prior_block), sc.reward)
+    radio = RadioMapEstimate(sc.area.shape, sc.reward.rate_cost_cap)
+    for band, pt, cost, stat in problem.rule.measurements(rates, p, None, th,
+                                                           sc.reward.rate_cost_cap):
+        radio.update(band, pt, cost, stat)
+    dyna.replan(radio)
+    band = rng.integers(2, size=q.size)
+    load = np.zeros((q.size, 2, sc.network.n_cells), dtype=np.int64)
+    got, want = cu.targets(q, band, load), dyna.targets(q, band)
+    assert got.shape == want.shape == (q.size, 6)
+    # the same plan on the same experienced map; the first step's terms within sampling
+    np.testing.assert_allclose(got, want, atol=0.05)
+    assert np.abs(got - want).max() > 0  # the step terms are the map's own
 
 
 # ---------------------------------------------------------------- targets
@@ -211,7 +341,7 @@ def test_cu_config_checks_its_fields():
 
 def test_train_cu_refuses_what_it_cannot_learn(tmp_path):
     config = CUConfig.from_file("cu/tiny_smart_n3")
-    with pytest.raises(ValueError, match="smart rule"):
+    with pytest.raises(ValueError, match=r"band rules .'smart', 'optimal'.*got 'blind'"):
         train_cu(config.replace(ddqn={"band_policy": "blind"}), tmp_path, progress=False)
     with pytest.raises(ValueError, match="network sees"):
         train_cu(config.replace(ddqn={"obs_features": ["position", "band"]}), tmp_path,
@@ -261,6 +391,32 @@ def test_train_cu_runs_is_deterministic_and_logs_arrival(tmp_path):
         train_cu(config.replace(name="a"), runs_dir=tmp_path, progress=False)
 
 
+def test_train_cu_learns_the_oracle_rule_and_is_deterministic(tmp_path):
+    from multiuav.optimum import JointModel
+    from train.cu.diagnostic import load_rule, rule_plan
+
+    config = CUConfig.from_file("cu/tiny_optimal_n3").replace(
+        **QUICK_CU, ddqn={"n_eval_episodes": 3, "batch_size": 32})
+    runs = [train_cu(config.replace(name=n), runs_dir=tmp_path, progress=False)
+            for n in ("a", "b")]
+    rows = [_rows(r / "eval.csv") for r in runs]
+    assert rows[0] == rows[1] and len(rows[0]) == 3
+    assert all(0.0 <= float(r["arrival_rate"]) <= 1.0 for r in rows[0])
+    data = np.load(runs[0] / "radio_map_estimate.npz")
+    # both bands' full-time ratios of every measured step
+    assert data["count"].sum() >= 2 * QUICK_CU["measurements"]
+    assert data["histogram"].shape[:2] == (2, 41 * 41 * 3)  # per band and point
+    from train.policy import TrainedPolicy
+
+    policy = TrainedPolicy.load(runs[0])
+    assert policy.config.band_policy == "optimal" and policy.config.n_uavs == 3
+    model = JointModel(multiuav.get_scenario("tiny"), use_disk=False)
+    cu = load_rule(runs[0], model)  # the saved map loads back
+    assert not cu.smart
+    with pytest.raises(ValueError, match="smart only"):
+        rule_plan(model, cu, np.zeros(3, dtype=np.intp))
+
+
 def test_the_runs_rule_without_its_network_is_flown_exactly(tmp_path):
     from multiuav.optimum import JointModel
     from train.cu.diagnostic import load_rule, rule_plan
@@ -290,13 +446,14 @@ def test_every_shipped_cu_config_loads_and_builds_its_env():
     from train.envs import make_env_fn
 
     names = sorted(p.stem for p in CU_CONFIG_DIR.glob("*.json"))
-    assert {f"{s}_smart_n{n}" for n in (1, 2, 4, 8, 16) for s in ("paper", "paper-multi")
-            } <= set(names)
+    assert {f"{s}_{rule}_n{n}" for n in (1, 2, 4, 8, 16) for s in ("paper", "paper-multi")
+            for rule in ("smart", "optimal")} <= set(names)
     for name in names:
         config = CUConfig.from_file(f"cu/{name}")
         tc = config.train_config()
         own = {"offset"} if tc.scenario == "paper-multi" else set()
-        assert set(tc.obs_features) == set(CU_FEATURES) | own and tc.band_policy == "smart"
+        assert set(tc.obs_features) == set(CU_FEATURES) | own
+        assert tc.band_policy in ("smart", "optimal")
         env = make_env_fn(tc)()
         assert env.n_uavs == tc.n_uavs
         if name.endswith("_full_buffer"):

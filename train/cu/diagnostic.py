@@ -16,9 +16,10 @@ import numpy as np
 
 from multiuav.envs.codec import ObservationCodec
 from multiuav.optimum.joint_model import JointModel, JointPlan, make_plan
+from multiuav.sim.problem import DecisionProblem
 from train.cu.config import CUConfig
 from train.cu.loop import CU_FEATURES
-from train.cu.maps import SharedRadioMap
+from train.cu.maps import OracleShareMap, SharedRadioMap
 from train.cu.model import CUModel
 
 __all__ = ["load_rule", "rule_plan"]
@@ -35,17 +36,17 @@ def load_rule(run_dir: str | Path, model: JointModel, destinations=None) -> CUMo
     sc = model.scenario
     try:
         data = np.load(run_dir / "radio_map_estimate.npz")
-        maps = SharedRadioMap(sc.area.shape, sc.reward.rate_cost_cap, n)
-        maps.count[:], maps.cost_sum[:], maps.fail_sum[:] = (
-            data["count"], data["cost_sum"], data["failures_sum"])
-        ex = maps.experienced
-        ex.count[:], ex.cost_sum[:], ex.fail_sum[:] = (
-            data["experienced_count"], data["experienced_cost_sum"],
-            data["experienced_failures_sum"])
+        kind = SharedRadioMap if config.train_config().band_policy == "smart" \
+            else OracleShareMap
+        maps = kind(sc.area.shape, sc.reward.rate_cost_cap, n)
+        maps.load_arrays(data)
     except (OSError, KeyError, ValueError) as exc:
         raise ValueError(f"{run_dir / 'radio_map_estimate.npz'}: not a CU map of this "
                          f"scenario and fleet ({exc})") from None
-    cu = CUModel(model.problem, config, sc.reward, model.links.serving_cell,
+    rule = config.train_config().band_policy
+    problem = model.problem if model.problem.rule.name == rule else DecisionProblem(
+        sc, rule, model.problem.dest_point)
+    cu = CUModel(problem, config, sc.reward, model.links.serving_cell,
                  None if destinations is None else np.unique(np.asarray(destinations)))
     cu.replan(maps)
     return cu
@@ -55,6 +56,9 @@ def rule_plan(model: JointModel, cu: CUModel, start: np.ndarray, dest=None) -> J
     """The joint paths of the rule from flat ``start`` (N,) to flat ``dest`` (N,) (default:
     the problem's fixed destination; each one of ``cu``'s destinations), evaluated exactly in
     ``model`` (deterministic: smart decisions on points and bands)."""
+    if not cu.smart:
+        raise ValueError("the CU rule without its network is flown exactly for smart only: "
+                         "the oracle's band is random (fly it through the env instead)")
     codec = ObservationCodec(model.scenario, CU_FEATURES, 0, model.links.serving_cell, start.size)
     if dest is None:
         dest = np.full(start.size, int(model.problem.dest_point))

@@ -34,8 +34,8 @@ from multiuav.fileio import atomic_write, atomic_write_text
 from multiuav.sim.core import Simulator
 from train.checkpoint import write_eval_csv
 from train.cu.config import CUConfig
-from train.cu.maps import SharedRadioMap
-from train.cu.model import CUModel
+from train.cu.maps import OracleShareMap, SharedRadioMap
+from train.cu.model import CU_RULES, CUModel
 from train.envs import env_kwargs, make_env_fn
 from train.rundir import train_in_folder
 
@@ -130,9 +130,9 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
     from train.model import build_model
 
     tc = config.train_config()
-    if tc.band_policy != "smart":
-        raise ValueError(f"the CU learner learns the smart rule (ddqn.band_policy 'smart'); "
-                         f"got {tc.band_policy!r}")
+    if tc.band_policy not in CU_RULES:
+        raise ValueError(f"the CU learner learns the band rules {list(CU_RULES)} "
+                         f"(ddqn.band_policy); got {tc.band_policy!r}")
     features = tuple(tc.obs_features or ())
     varying = multiuav.get_scenario(tc.scenario, tc.scenario_overrides
                                     ).episode.destination_m is None
@@ -157,7 +157,7 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
     model = build_model(tc, venv, q_policy=config.normalise_q)
     model.set_logger(configure(str(run_dir), ["csv"]))
 
-    sim = Simulator(scenario, n_uavs, "smart", radio_map=env.sim.radio_map)
+    sim = Simulator(scenario, n_uavs, tc.band_policy, radio_map=env.sim.radio_map)
     problem = sim.problem
     lattice = problem.lattice
     n_cells = int(scenario.network.n_cells)
@@ -165,7 +165,9 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
     flight_rng = np.random.default_rng(seeds_flights)
     state = sim.batch_state(b, fading_rng=np.random.default_rng(seeds_fading))
     rng = np.random.default_rng([tc.seed, 2])
-    maps = SharedRadioMap(scenario.area.shape, scenario.reward.rate_cost_cap, n_uavs)
+    smart = tc.band_policy == "smart"
+    maps = (SharedRadioMap if smart else OracleShareMap)(
+        scenario.area.shape, scenario.reward.rate_cost_cap, n_uavs)
     cu = CUModel(problem, config, scenario.reward, sim.links.serving_cell,
                  [] if varying else None)
     cu.replan(maps)
@@ -302,10 +304,14 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
         move, switch = problem.actions.decode(actions)
         result = sim.step_batch(state, move, switch)
         acted = np.flatnonzero(result.acted)
-        band_now = state.band[acted]
-        share = state.link.share[acted, band_now]
-        maps.update(band_now, state.point[acted], result.rate_bps[acted],
-                    np.rint(1.0 / share).astype(np.int64), threshold)
+        if smart:
+            band_now = state.band[acted]
+            share = state.link.share[acted, band_now]
+            maps.update(band_now, state.point[acted], result.rate_bps[acted],
+                        np.rint(1.0 / share).astype(np.int64), threshold)
+        else:  # the oracle read both bands: both rates, each with its time share
+            maps.update(state.point[acted], state.link.rate_bps[acted],
+                        state.link.share[acted], threshold, problem.rule)
         done_steps += acted.size
         flight_step += 1
         if pool is not None:
@@ -348,10 +354,7 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
 
     def save_map(tmp: str) -> None:
         with open(tmp, "wb") as fh:
-            np.savez(fh, count=maps.count, cost_sum=maps.cost_sum, failures_sum=maps.fail_sum,
-                     experienced_count=maps.experienced.count,
-                     experienced_cost_sum=maps.experienced.cost_sum,
-                     experienced_failures_sum=maps.experienced.fail_sum,
+            np.savez(fh, **maps.arrays(),
                      training_destinations=np.asarray(cu.all_points, dtype=np.intp))
 
     atomic_write(run_dir / "radio_map_estimate.npz", save_map)

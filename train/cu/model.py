@@ -13,6 +13,12 @@ return of the one-UAV plan from (b', p') to the UAV's destination on the ``exper
 (what UAVs met among the fleet) or on the ``alone`` map (config ``continuation``). For one UAV
 (n = 1 always) this is the one-UAV learner's target (:class:`train.dyna.model.LearnedModel`).
 
+For the ``optimal`` rule (the failure-aware oracle picks the band after the move; the action
+is the move) the step at p' is charged with the oracle's expected rate cost and switch
+probability at the shares n_b, n_o the UAV meets there on its band and on the other one
+(:class:`~train.cu.maps.OracleShareMap`), and the cost to go is the plan's return from the
+band it keeps or takes, weighted by the switch probability.
+
 Where the scenario draws a destination per UAV (``paper-multi``) the CU plans for a set of
 destinations (the run's training destinations, or an episode's for the rule without its
 network): one plan per destination on the same map, and a state's targets use the plan of its
@@ -27,10 +33,13 @@ from numpy.typing import NDArray
 from multiuav.sim.problem import DecisionProblem
 from multiuav.sim.reward import reward_weights
 from train.cu.config import CUConfig
-from train.cu.maps import SharedRadioMap
+from train.cu.maps import OracleShareMap, SharedRadioMap
 from train.dyna.model import LearnedModel, expected_reward, learned_costs
 
-__all__ = ["CUModel"]
+__all__ = ["CU_RULES", "CUModel"]
+
+#: The band rules the CU learner learns: the agent's switch (``smart``) and the oracle's.
+CU_RULES = ("smart", "optimal")
 
 
 class CUModel:
@@ -54,8 +63,11 @@ class CUModel:
 
     def __init__(self, problem: DecisionProblem, config: CUConfig, reward, serving_cell: NDArray,
                  destinations=None) -> None:
-        if problem.rule.name != "smart":
-            raise ValueError(f"the CU learner learns the smart rule; got {problem.rule.name!r}")
+        if problem.rule.name not in CU_RULES:
+            raise ValueError(f"the CU learner learns the band rules {list(CU_RULES)}; got "
+                             f"{problem.rule.name!r}")
+        self.smart = problem.rule.name == "smart"
+        self._maps = None
         self.problem, self.config, self.reward = problem, config, reward
         self.varying = problem.dest_point is None
         if self.varying and destinations is None:
@@ -110,9 +122,9 @@ class CUModel:
 
     def _plan_slot(self, slot: int) -> None:
         """The slot's one-UAV plan on the last replan's map, by the graph planner."""
-        model = LearnedModel(DecisionProblem(self.problem.scenario, "smart",
+        model = LearnedModel(DecisionProblem(self.problem.scenario, self.problem.rule.name,
                                              int(self._points[slot])), self.config, self.reward)
-        model.replan(self._plan_map, self._costs, graph=True)
+        model.replan(self._plan_map, self._costs, graph=self.smart)
         row = self._row_of[slot]
         self._plan[row], self._return[row] = model.plan, model.plan_return
         self._distance[row] = model.distance
@@ -145,16 +157,32 @@ class CUModel:
         self._free.append(int(self._row_of[slot]))
         self._row_of[slot] = -1
 
-    def replan(self, maps: SharedRadioMap, plans: bool = True) -> None:
+    def replan(self, maps: SharedRadioMap | OracleShareMap, plans: bool = True) -> None:
         """The share-level costs and the continuation's map; with ``plans`` every live slot's
-        plan on it too (else only destinations added from now on are planned on it)."""
+        plan on it too (else only destinations added from now on are planned on it).
+        ``maps``: a :class:`SharedRadioMap` for ``smart``, an :class:`OracleShareMap` for
+        ``optimal``."""
         cfg = self.config
-        self._plan_map = maps.experienced if cfg.continuation == "experienced" else maps.level(1)
-        self._costs = learned_costs(self.problem.rule, cfg, self._plan_map)
+        want = SharedRadioMap if self.smart else OracleShareMap
+        if not isinstance(maps, want):
+            raise TypeError(f"the {self.problem.rule.name} rule plans on a {want.__name__}, "
+                            f"got {type(maps).__name__}")
+        if self.smart:
+            self._plan_map = maps.experienced if cfg.continuation == "experienced" \
+                else maps.level(1)
+            self._costs = learned_costs(self.problem.rule, cfg, self._plan_map)
+            self.level_cost = maps.level_costs(cfg.prior_weight, cfg.optimism, cfg.prior_block)
+        else:
+            maps.prepare(cfg.prior_weight, cfg.optimism, cfg.prior_block)
+            self._maps = maps
+            if cfg.continuation == "experienced":
+                self._plan_map = maps.experienced
+                self._costs = learned_costs(self.problem.rule, cfg, self._plan_map)
+            else:
+                self._plan_map, self._costs = None, maps.alone_costs()
         if plans:
             for slot in self.live_slots:
                 self._plan_slot(slot)
-        self.level_cost = maps.level_costs(cfg.prior_weight, cfg.optimism, cfg.prior_block)
 
     @property
     def plan(self) -> NDArray:
@@ -204,7 +232,11 @@ class CUModel:
         env's reward of the step (MODEL §10, the run's weights) at the share-level rate cost,
         plus the plan's return from where it lands."""
         n, a = len(point), self.n_actions
+        if self._costs is None:
+            raise RuntimeError("CUModel.targets needs replan() first")
         rows = np.repeat(self._rows(n, dest), a)
+        if not self.smart:
+            return self._oracle_targets(point, band, load, rows).reshape(n, a)
         move, switch = self.problem.actions.decode(np.arange(a))
         p = np.repeat(point, a)
         nxt = self.problem.lattice.next_point[p, np.tile(move, n)]
@@ -217,3 +249,22 @@ class CUModel:
         reward = expected_reward(self.weights, self._distance[rows, p] - d_next, d_next == 0,
                                  sw, rate_cost)
         return (reward + self._return[rows, b2, nxt]).reshape(n, a)
+
+    def _oracle_targets(self, point, band, load, rows) -> NDArray:
+        """The ``optimal`` rule's model returns, flat (n · 6,): each move's step with the
+        oracle's expected rate cost and switch probability at the shares it meets on both
+        bands (:meth:`OracleShareMap.oracle`), then the plan's return from the band it keeps
+        or takes."""
+        a = self.n_actions
+        n = len(point)
+        p = np.repeat(point, a)
+        b = np.repeat(band, a)
+        nxt = self.problem.lattice.next_point[p, np.tile(np.arange(a), n)]
+        load = np.repeat(load, a, axis=0)
+        rate_cost, switch, _ = self._maps.oracle(b, nxt, self.share_of(b, nxt, load),
+                                                 self.share_of(1 - b, nxt, load))
+        d_next = self._distance[rows, nxt]
+        reward = expected_reward(self.weights, self._distance[rows, p] - d_next, d_next == 0,
+                                 switch, rate_cost)
+        return reward + (1.0 - switch) * self._return[rows, b, nxt] \
+            + switch * self._return[rows, 1 - b, nxt]
