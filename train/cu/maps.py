@@ -181,7 +181,8 @@ class OracleShareMap:
             k = np.searchsorted(self.edges, x[:, b], side="right")
             np.add.at(self.count[b], point, 1.0)
             np.add.at(self.hist[b], (point, k), 1.0)
-            np.add.at(self.inv_sum[b], (point, k), 1.0 / np.maximum(x[:, b], 1e-300))
+            # 1 / x is read above x = 1 only; below the lowest edge it is capped (float32)
+            np.add.at(self.inv_sum[b], (point, k), 1.0 / np.maximum(x[:, b], self.edges[0]))
 
     def prepare(self, prior_weight: float, optimism: float, block: int) -> None:
         """The estimated cumulative histograms (with the prior) that :meth:`oracle` reads: a
