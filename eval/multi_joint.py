@@ -3,6 +3,13 @@
     python -m eval.multi_joint --runs results/cu results/ddqn-joint --out results/multi-joint/paper
     python -m eval.multi_joint --scenario paper-multi --runs results/cu results/ddqn-joint \
         --out results/multi-joint/paper-multi
+    python -m eval.multi_joint --band-policy optimal --runs results/cu results/ddqn-joint \
+        --out results/multi-joint/paper-optimal
+
+``--band-policy`` (``smart``, the default, or ``optimal``: the failure-aware oracle picks the
+band) sets the rule of the yardsticks and of the runs flown (runs of the other rule are left
+out); the oracle has no ``reactive`` and no ``cu rule`` rows, and its method names carry
+"(optimal)" in the table.
 
 For each N and coupling (``network_band``, ``full_buffer``), on the study's evaluation episodes
 (:func:`eval.multi_reference.draw_episodes`: ``multiuav.parallel_env(<scenario>, n_uavs=N)``
