@@ -186,7 +186,7 @@ def test_oracle_map_is_the_exact_oracle_under_full_buffer(tmp_path):
             np.testing.assert_allclose(got_switch[single], 1 - keep[b][single], atol=1e-9)
             # both failing: min(c_b, c_o) from the histograms interpolated within a bin,
             # which spreads a rate without fading over its bin (2^(1/4) wide): here within
-            # 10 %; with fading the distributions are smooth (0.4 % in the test above)
+            # 10 %; with fading the distributions are smooth (the test above)
             both = ~single
             err = np.abs(got_rate[both] / rate[b][both] - 1)
             assert both.any() and err.max() < 0.1, err.max()
