@@ -19,7 +19,7 @@ from multiuav.optimum.joint_model import JointModel, JointPlan, make_plan
 from multiuav.sim.problem import DecisionProblem
 from train.cu.config import CUConfig
 from train.cu.loop import CU_FEATURES
-from train.cu.maps import OracleShareMap, SharedRadioMap
+from train.cu.maps import cu_map
 from train.cu.model import CUModel
 
 __all__ = ["load_rule", "rule_plan"]
@@ -32,18 +32,15 @@ def load_rule(run_dir: str | Path, model: JointModel, destinations=None) -> CUMo
     episode's), not for the run's training destinations."""
     run_dir = Path(run_dir)
     config = CUConfig.from_dict(json.loads((run_dir / "cu.json").read_text()))
-    n = config.train_config().n_uavs
+    tc = config.train_config()
+    n, rule = tc.n_uavs, tc.band_policy
     sc = model.scenario
     try:
-        data = np.load(run_dir / "radio_map_estimate.npz")
-        kind = SharedRadioMap if config.train_config().band_policy == "smart" \
-            else OracleShareMap
-        maps = kind(sc.area.shape, sc.reward.rate_cost_cap, n)
-        maps.load_arrays(data)
+        maps = cu_map(rule, sc.area.shape, sc.reward.rate_cost_cap, n)
+        maps.load_arrays(np.load(run_dir / "radio_map_estimate.npz"))
     except (OSError, KeyError, ValueError) as exc:
         raise ValueError(f"{run_dir / 'radio_map_estimate.npz'}: not a CU map of this "
                          f"scenario and fleet ({exc})") from None
-    rule = config.train_config().band_policy
     problem = model.problem if model.problem.rule.name == rule else DecisionProblem(
         sc, rule, model.problem.dest_point)
     cu = CUModel(problem, config, sc.reward, model.links.serving_cell,

@@ -5,7 +5,7 @@
 1. **Flights**: B episodes of N UAVs each, in the simulator's fresh-fading batch (the env's own
    step, MODEL §6–§10 with the N-UAV coupling of §8), every UAV acting ε-greedily on the
    shared network (on the plan before the first fit). Every UAV's measurement of every step
-   goes to the CU's :class:`~train.cu.maps.SharedRadioMap`, its time share taken out.
+   goes to the CU's map (:func:`~train.cu.maps.cu_map`), its time share taken out.
 2. **Planning** every ``replan_every`` slot-steps: the one-UAV plan on the map (the cost to go)
    and the share-level costs (:class:`~train.cu.model.CUModel`).
 3. **Double DQN fits** (:meth:`train.double_dqn.DoubleDQN.fit_q_values`): states sampled from
@@ -34,7 +34,7 @@ from multiuav.fileio import atomic_write, atomic_write_text
 from multiuav.sim.core import Simulator
 from train.checkpoint import write_eval_csv
 from train.cu.config import CUConfig
-from train.cu.maps import OracleShareMap, SharedRadioMap
+from train.cu.maps import cu_map
 from train.cu.model import CU_RULES, CUModel
 from train.envs import env_kwargs, make_env_fn
 from train.rundir import train_in_folder
@@ -166,8 +166,7 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
     state = sim.batch_state(b, fading_rng=np.random.default_rng(seeds_fading))
     rng = np.random.default_rng([tc.seed, 2])
     smart = tc.band_policy == "smart"
-    maps = (SharedRadioMap if smart else OracleShareMap)(
-        scenario.area.shape, scenario.reward.rate_cost_cap, n_uavs)
+    maps = cu_map(tc.band_policy, scenario.area.shape, scenario.reward.rate_cost_cap, n_uavs)
     cu = CUModel(problem, config, scenario.reward, sim.links.serving_cell,
                  [] if varying else None)
     cu.replan(maps)

@@ -21,9 +21,16 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from train.dyna.radio_map import RadioMapEstimate
+from train.dyna.radio_map import RadioMapEstimate, block_cells
 
-__all__ = ["OracleShareMap", "SharedRadioMap"]
+__all__ = ["OracleShareMap", "SharedRadioMap", "cu_map"]
+
+
+def cu_map(band_policy: str, shape: tuple[int, int, int], cost_cap: float, levels: int):
+    """The CU's map for a band rule's learner: :class:`SharedRadioMap` for ``smart``,
+    :class:`OracleShareMap` for ``optimal``."""
+    return (SharedRadioMap if band_policy == "smart" else OracleShareMap)(shape, cost_cap,
+                                                                          levels)
 
 
 class SharedRadioMap:
@@ -164,6 +171,12 @@ class OracleShareMap:
         self._t = ratio ** np.arange(n_t)
         self._n_cost = t_points + 1
         self._t_mid = np.sqrt(self._t[:t_points] * self._t[1:self._n_cost])
+        # where n / t falls among the edges, for every share n and grid value t: the bin k
+        # (clipped to the interior) and the position in it, linear in log x
+        u = np.log(m)[:, None] - np.log(self._t)[None]
+        k = np.clip(np.searchsorted(self._log_edges, u, side="right"), 1, self.n_bins - 2)
+        lo, hi = self._log_edges[k - 1], self._log_edges[k]
+        self._grid_bin, self._grid_frac = k, np.clip((u - lo) / (hi - lo), 0.0, 1.0)
         self._cdf = self._cinv = None
 
     def update(self, point: NDArray, rates_bps: NDArray, share: NDArray,
@@ -177,12 +190,14 @@ class OracleShareMap:
         for band, pt, cost, stat in rule.measurements(rates, point, None, th, self.cost_cap):
             self.experienced.update(band, pt, cost, stat)
         x = rates / np.asarray(share, dtype=float) / th[None]
-        for b in range(2):
-            k = np.searchsorted(self.edges, x[:, b], side="right")
-            np.add.at(self.count[b], point, 1.0)
-            np.add.at(self.hist[b], (point, k), 1.0)
-            # 1 / x is read above x = 1 only; below the lowest edge it is capped (float32)
-            np.add.at(self.inv_sum[b], (point, k), 1.0 / np.maximum(x[:, b], self.edges[0]))
+        self.count += np.bincount(point, minlength=self.n_points)  # both bands, every step
+        # one flat (band, point, bin) index for both bands
+        flat = ((np.arange(2)[None] * self.n_points + point[:, None]) * self.n_bins
+                + np.searchsorted(self.edges, x, side="right")).ravel()
+        cell, times = np.unique(flat, return_counts=True)  # counts: exact in any order
+        self.hist.reshape(-1)[cell] += times
+        # 1 / x is read above x = 1 only; below the lowest edge it is capped (float32)
+        np.add.at(self.inv_sum.reshape(-1), flat, 1.0 / np.maximum(x, self.edges[0]).ravel())
 
     def prepare(self, prior_weight: float, optimism: float, block: int) -> None:
         """The estimated cumulative histograms (with the prior) that :meth:`oracle` reads: a
@@ -190,57 +205,38 @@ class OracleShareMap:
         if prior_weight < 0 or not 0 <= optimism <= 1 or block < 1:
             raise ValueError(f"need prior_weight >= 0, optimism in [0, 1], block >= 1; got "
                              f"{prior_weight!r}, {optimism!r}, {block!r}")
-        nx, ny, nh = self.shape
-        by = -(-ny // block)
-        ix, iy = np.arange(nx) // block, np.arange(ny) // block
-        cell = ((ix[:, None, None] * by + iy[None, :, None]) * nh
-                + np.arange(nh)[None, None, :]).reshape(-1)
-        n_cells = int(cell.max()) + 1
-        cdf = np.empty((2, self.n_points, self.n_bins + 1), dtype=np.float32)
-        cinv = np.empty_like(cdf)
+        cell, n_cells = block_cells(self.shape, block)
+        free = np.zeros(self.n_bins)
+        free[-1] = 1.0  # x above every edge: cost 0
+        nothing = np.zeros(self.n_bins)
+        nothing[0] = 1.0  # a band with no measurement at all: a failure at the cap
+        cdf = np.zeros((2, self.n_points, self.n_bins + 1), dtype=np.float32)
+        cinv = np.zeros_like(cdf)
         for b in range(2):
             seen = self.count[b]
-            hist, inv = self.hist[b].astype(float), self.inv_sum[b].astype(float)
             block_n = np.bincount(cell, weights=seen, minlength=n_cells)
-            block_h = np.zeros((n_cells, self.n_bins))
-            block_i = np.zeros((n_cells, self.n_bins))
-            np.add.at(block_h, cell, hist)
-            np.add.at(block_i, cell, inv)
-            total = seen.sum()
-            if total > 0:  # the band's overall histogram where a block has no measurement
-                fallback_h, fallback_i = hist.sum(axis=0) / total, inv.sum(axis=0) / total
-            else:  # nothing measured on the band: a failure at the cap
-                fallback_h = np.zeros(self.n_bins)
-                fallback_h[0] = 1.0
-                fallback_i = np.zeros(self.n_bins)
-            has = block_n > 0
-            prior_h = np.where(has[:, None], block_h / np.maximum(block_n, 1)[:, None],
-                               fallback_h[None])[cell] * (1.0 - optimism)
-            prior_i = np.where(has[:, None], block_i / np.maximum(block_n, 1)[:, None],
-                               fallback_i[None])[cell] * (1.0 - optimism)
-            prior_h[:, -1] += optimism  # "free": x above every edge, cost 0
+            has = (block_n > 0)[:, None]
             norm = np.maximum(seen + prior_weight, 1e-12)[:, None]
-            cdf[b, :, 0] = cinv[b, :, 0] = 0.0
-            cdf[b, :, 1:] = np.cumsum((hist + prior_weight * prior_h) / norm, axis=1)
-            cinv[b, :, 1:] = np.cumsum((inv + prior_weight * prior_i) / norm, axis=1)
+            for sums, out, default, shift in ((self.hist[b], cdf, nothing, free),
+                                              (self.inv_sum[b], cinv, np.zeros(self.n_bins),
+                                               0.0)):
+                sums = sums.astype(float)
+                block_sums = np.stack([np.bincount(cell, weights=sums[:, k], minlength=n_cells)
+                                       for k in range(self.n_bins)], axis=1)
+                # the band's overall histogram where a block has no measurement
+                fallback = sums.sum(axis=0) / seen.sum() if seen.sum() > 0 else default
+                prior = np.where(has, block_sums / np.maximum(block_n, 1)[:, None],
+                                 fallback[None])[cell] * (1.0 - optimism) + optimism * shift
+                out[b, :, 1:] = np.cumsum((sums + prior_weight * prior) / norm, axis=1)
         self._cdf, self._cinv = cdf, cinv
 
-    def _below(self, band: NDArray, point: NDArray, edge: NDArray) -> tuple[NDArray, NDArray]:
-        """P(x < edges[edge]) and E[1 / x; x < edges[edge]] at (band, point)."""
-        return (self._cdf[band, point, edge + 1].astype(float),
-                self._cinv[band, point, edge + 1].astype(float))
-
-    def _survival(self, band: NDArray, point: NDArray, n: NDArray) -> NDArray:
-        """(q, len(t)) P(n / x > t) = P(x < n / t) on the grid t (interpolated in log x
-        within a bin)."""
-        u = np.log(n.astype(float))[:, None] - np.log(self._t)[None]
-        k = np.clip(np.searchsorted(self._log_edges, u, side="right"), 1, self.n_bins - 2)
-        lo, hi = self._log_edges[k - 1], self._log_edges[k]
-        frac = np.clip((u - lo) / (hi - lo), 0.0, 1.0)
-        b, p = band[:, None], point[:, None]
-        below = self._cdf[b, p, k].astype(float)
-        mass = self._cdf[b, p, k + 1].astype(float) - below
-        return below + frac * mass
+    @staticmethod
+    def _survival(cdf: NDArray, k: NDArray, frac: NDArray) -> NDArray:
+        """(q, len(t)) P(n / x > t) = P(x < n / t) on the grid t from the rows ``cdf``
+        (q, bins + 1) of the queried (band, point)s, the grid's bins ``k`` and positions
+        ``frac`` (q, len(t)) of their shares n (interpolated in log x within a bin)."""
+        below = np.take_along_axis(cdf, k, axis=1)
+        return below + frac * (np.take_along_axis(cdf, k + 1, axis=1) - below)
 
     def oracle(self, band: NDArray, point: NDArray, n_band: NDArray, n_other: NDArray
                ) -> tuple[NDArray, NDArray, NDArray]:
@@ -255,14 +251,17 @@ class OracleShareMap:
         other = 1 - band
         n = [np.clip(np.asarray(v, dtype=np.int64), 1, self.levels) for v in (n_band, n_other)]
         cap = self.cost_cap
-        fail, keep_cost = [], []
+        fail, keep_cost, survival = [], [], []
         for bb, nn in zip((band, other), n, strict=True):
-            f, inv_below = self._below(bb, point, self._level_edge[nn - 1])
-            _, inv_total = self._below(bb, point, np.full(nn.size, self.edges.size))
-            fail.append(f)
-            keep_cost.append(nn * (inv_total - inv_below))  # E[n / x; x >= n]
-        s_b = self._survival(band, point, n[0])  # P(n / x > t), t beyond c_max too
-        s_o = self._survival(other, point, n[1])
+            cdf = self._cdf[bb, point].astype(float)  # (q, bins + 1) each queried row once
+            edge = self._level_edge[nn - 1] + 1  # P(x < n), E[1 / x; x < n]
+            fail.append(cdf[np.arange(nn.size), edge])
+            # E[n / x; x >= n]
+            keep_cost.append(nn * (self._cinv[bb, point, -1].astype(float)
+                                   - self._cinv[bb, point, edge].astype(float)))
+            # P(n / x > t), t beyond c_max too
+            survival.append(self._survival(cdf, self._grid_bin[nn - 1], self._grid_frac[nn - 1]))
+        s_b, s_o = survival
         both = s_b[:, :self._n_cost] * s_o[:, :self._n_cost]  # P(both costs > t), t <= c_max
         # E[min; both fail] = P(both fail)·1 + Σ_j (t_mid_j − 1) P(min in bin j) + (c_max − 1)
         # P(both capped)

@@ -168,18 +168,16 @@ class CUModel:
             raise TypeError(f"the {self.problem.rule.name} rule plans on a {want.__name__}, "
                             f"got {type(maps).__name__}")
         if self.smart:
-            self._plan_map = maps.experienced if cfg.continuation == "experienced" \
-                else maps.level(1)
-            self._costs = learned_costs(self.problem.rule, cfg, self._plan_map)
             self.level_cost = maps.level_costs(cfg.prior_weight, cfg.optimism, cfg.prior_block)
         else:
             maps.prepare(cfg.prior_weight, cfg.optimism, cfg.prior_block)
             self._maps = maps
-            if cfg.continuation == "experienced":
-                self._plan_map = maps.experienced
-                self._costs = learned_costs(self.problem.rule, cfg, self._plan_map)
-            else:
-                self._plan_map, self._costs = None, maps.alone_costs()
+        if cfg.continuation == "experienced":
+            self._plan_map = maps.experienced
+        else:  # alone: smart's level-1 map; the oracle's from its histograms at shares 1
+            self._plan_map = maps.level(1) if self.smart else None
+        self._costs = maps.alone_costs() if self._plan_map is None else \
+            learned_costs(self.problem.rule, cfg, self._plan_map)
         if plans:
             for slot in self.live_slots:
                 self._plan_slot(slot)
@@ -235,36 +233,24 @@ class CUModel:
         if self._costs is None:
             raise RuntimeError("CUModel.targets needs replan() first")
         rows = np.repeat(self._rows(n, dest), a)
-        if not self.smart:
-            return self._oracle_targets(point, band, load, rows).reshape(n, a)
         move, switch = self.problem.actions.decode(np.arange(a))
         p = np.repeat(point, a)
-        nxt = self.problem.lattice.next_point[p, np.tile(move, n)]
-        sw = np.tile(switch, n).astype(bool)
-        b2 = np.where(sw, 1 - np.repeat(band, a), np.repeat(band, a))
-        share = self.share_of(b2, nxt, np.repeat(load, a, axis=0))
-        level = np.minimum(share, self.level_cost.shape[0]) - 1
-        rate_cost = self.level_cost[level, b2, nxt]
-        d_next = self._distance[rows, nxt]
-        reward = expected_reward(self.weights, self._distance[rows, p] - d_next, d_next == 0,
-                                 sw, rate_cost)
-        return (reward + self._return[rows, b2, nxt]).reshape(n, a)
-
-    def _oracle_targets(self, point, band, load, rows) -> NDArray:
-        """The ``optimal`` rule's model returns, flat (n · 6,): each move's step with the
-        oracle's expected rate cost and switch probability at the shares it meets on both
-        bands (:meth:`OracleShareMap.oracle`), then the plan's return from the band it keeps
-        or takes."""
-        a = self.n_actions
-        n = len(point)
-        p = np.repeat(point, a)
         b = np.repeat(band, a)
-        nxt = self.problem.lattice.next_point[p, np.tile(np.arange(a), n)]
+        nxt = self.problem.lattice.next_point[p, np.tile(move, n)]
         load = np.repeat(load, a, axis=0)
-        rate_cost, switch, _ = self._maps.oracle(b, nxt, self.share_of(b, nxt, load),
+        if self.smart:
+            sw = np.tile(switch, n).astype(bool)
+            b2 = np.where(sw, 1 - b, b)
+            level = np.minimum(self.share_of(b2, nxt, load), self.level_cost.shape[0]) - 1
+            rate_cost = self.level_cost[level, b2, nxt]
+        else:  # the oracle's expected cost and switch at the shares it meets on both bands
+            rate_cost, sw, _ = self._maps.oracle(b, nxt, self.share_of(b, nxt, load),
                                                  self.share_of(1 - b, nxt, load))
         d_next = self._distance[rows, nxt]
         reward = expected_reward(self.weights, self._distance[rows, p] - d_next, d_next == 0,
-                                 switch, rate_cost)
-        return reward + (1.0 - switch) * self._return[rows, b, nxt] \
-            + switch * self._return[rows, 1 - b, nxt]
+                                 sw, rate_cost)
+        if self.smart:
+            return (reward + self._return[rows, b2, nxt]).reshape(n, a)
+        # the oracle: the plan's return from the band it keeps or takes
+        return (reward + (1.0 - sw) * self._return[rows, b, nxt]
+                + sw * self._return[rows, 1 - b, nxt]).reshape(n, a)

@@ -12,7 +12,17 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["RadioMapEstimate"]
+__all__ = ["RadioMapEstimate", "block_cells"]
+
+
+def block_cells(shape: tuple[int, int, int], block: int) -> tuple[NDArray, int]:
+    """The prior's blocks: for every flat point of a lattice of ``shape`` (nx, ny, nh) the
+    index of its block × block × 1 horizontal block, and the number of blocks."""
+    nx, ny, nh = shape
+    bx, by = -(-nx // block), -(-ny // block)
+    ix, iy = np.arange(nx) // block, np.arange(ny) // block
+    cell = (ix[:, None, None] * by + iy[None, :, None]) * nh + np.arange(nh)[None, None, :]
+    return cell.reshape(-1), bx * by * nh
 
 
 class RadioMapEstimate:
@@ -52,16 +62,11 @@ class RadioMapEstimate:
     def _block_prior(self, total: NDArray, block: int, fallback: NDArray) -> NDArray:
         """(2, P): per band, the measured mean over the block × block × 1 horizontal block
         around each point (the band's overall mean where a block has no measurement)."""
-        nx, ny, nh = self.shape
-        bx, by = -(-nx // block), -(-ny // block)
-        ix = np.arange(nx) // block
-        iy = np.arange(ny) // block
-        cell = (ix[:, None, None] * by + iy[None, :, None]) * nh + np.arange(nh)[None, None, :]
-        cell = cell.reshape(-1)
+        cell, n_cells = block_cells(self.shape, block)
         out = np.empty((2, self.n_points))
         for b in range(2):
-            n = np.bincount(cell, weights=self.count[b], minlength=bx * by * nh)
-            s = np.bincount(cell, weights=total[b], minlength=bx * by * nh)
+            n = np.bincount(cell, weights=self.count[b], minlength=n_cells)
+            s = np.bincount(cell, weights=total[b], minlength=n_cells)
             mean = np.where(n > 0, s / np.maximum(n, 1), fallback[b])
             out[b] = mean[cell]
         return out
