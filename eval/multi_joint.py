@@ -8,8 +8,8 @@
 
 ``--band-policy`` (``smart``, the default, or ``optimal``: the failure-aware oracle picks the
 band) sets the rule of the yardsticks and of the runs flown (runs of the other rule are left
-out); the oracle has no ``reactive`` and no ``cu rule`` rows, and its method names carry
-"(optimal)" in the table.
+out); the oracle has no ``reactive`` row, its ``cu rule`` is flown (below), and its method
+names carry "(optimal)" in the table.
 
 For each N and coupling (``network_band``, ``full_buffer``), on the study's evaluation episodes
 (:func:`eval.multi_reference.draw_episodes`: ``multiuav.parallel_env(<scenario>, n_uavs=N)``
@@ -29,7 +29,8 @@ reset with the seeds 2 000 000 + i):
   learning;
 * for a CU run also ``cu rule``: the run's final targets as a rule without the network, on the
   exact model (:mod:`train.cu.diagnostic`; where destinations vary, planned on the run's map
-  for each episode's own destinations);
+  for each episode's own destinations); for the oracle, whose band is random, the rule is
+  flown in the env with that coupling on the same episodes (``cu rule, flown``);
 * ``alone`` for the ``blind`` rule (the one-UAV exact optimum of blind, each UAV alone).
 
 Writes ``summary.md`` (the table ``| scenario | coupling | N | method | learned % failures |
@@ -184,6 +185,28 @@ def _cu_rule(run: Path, model, uavs, seeds, n_boot: int, rules: dict | None = No
             "arrival": float(np.mean(np.concatenate([a for _, _, a in per])))}
 
 
+def _cu_rule_flown(run: Path, coupling: str, model, uavs, seeds, n_boot: int) -> dict:
+    """The oracle CU run's rule without its network, flown greedily in the env with
+    ``coupling`` on the episodes ``seeds`` (:func:`train.cu.diagnostic.fly_rule`)."""
+    from train.config import TrainConfig
+    from train.cu.diagnostic import fly_rule, load_rule
+    from train.envs import env_kwargs
+
+    varying = model.problem.dest_point is None
+    dests = model.flat_points([u["destination_m"] for u in uavs if u["episode_seed"] in seeds],
+                              "destinations") if varying else None
+    cu = load_rule(run, model, dests)
+    tc = TrainConfig.from_dict(json.loads((run / "config.json").read_text()))
+    kwargs = env_kwargs(tc)
+    kwargs["network"] = {**kwargs.get("network", {}), "coupling": coupling}
+    per = fly_rule(cu, multiuav.parallel_env(**kwargs), seeds)
+    pairs = [(f, s) for f, s, _ in per]
+    return {"method": _label(run, "cu rule, flown"), "run": str(run),
+            "learned_pct": _pct(pairs), "learned_ci": _ci(pairs, seeds, n_boot),
+            "kind": "diagnostic", "learned_episodes": pairs,
+            "arrival": float(sum(a for _, _, a in per) / (tc.n_uavs * len(per)))}
+
+
 def _run_facts(run: Path) -> tuple[str, int, str]:
     """A run's (scenario, N, band policy)."""
     cfg = json.loads((run / "config.json").read_text())
@@ -217,7 +240,8 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
     method; ``values``: the value of coordination and of band switching per coupling and N).
     Unfinished runs: see :func:`_runs`; with ``allow_unfinished`` their method says
     UNFINISHED. ``band_policy``: the rule of the yardsticks and of the runs flown (``smart``
-    or ``optimal``; ``reactive`` and ``cu rule`` exist for ``smart`` only)."""
+    or ``optimal``; ``reactive`` exists for ``smart`` only, the oracle's ``cu rule`` is
+    flown)."""
     if band_policy not in STUDY_RULES:
         raise ValueError(f"band_policy must be one of {STUDY_RULES}, got {band_policy!r}")
     smart = band_policy == "smart"
@@ -271,6 +295,9 @@ def study(scenario: str = "paper", n_values: Sequence[int] = (1, 2, 4, 8, 16),
                 if smart and (run / "cu.json").is_file():
                     rows.append({**base, **_cu_rule(run, model, uavs, seeds, n_boot,
                                                     rule_cache)})
+                elif (run / "cu.json").is_file():
+                    rows.append({**base, **_cu_rule_flown(run, coupling, model, uavs, seeds,
+                                                          n_boot)})
                 flown = _fly_run(run, coupling, seeds)
                 got = _pct(flown["per_episode"])
                 rows.append({**base, "method": flown["method"], "run": flown["run"],

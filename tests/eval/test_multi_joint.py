@@ -61,15 +61,37 @@ def test_the_oracle_study_flies_the_oracle_runs_beside_the_oracle_yardsticks(cu_
                    couplings=("full_buffer",), progress=False, log=lambda s: None,
                    band_policy="optimal")
     rows = result["rows"]
-    # the smart run is left out; no reactive or rule rows for the oracle
-    assert [r["method"] for r in rows] == ["alone", "selfish", "coordinated", "cu"]
-    assert rows[-1]["run"] == str(optimal_run)
+    # the smart run is left out; no reactive row for the oracle, its rule is flown
+    assert [r["method"] for r in rows] == ["alone", "selfish", "coordinated",
+                                           "cu rule, flown", "cu"]
+    assert rows[-1]["run"] == rows[-2]["run"] == str(optimal_run)
+    assert 0.0 <= rows[-2]["arrival"] <= 1.0 and len(rows[-2]["learned_episodes"]) == 2
     y = rows[0]["yardsticks"]
     assert y["coordinated"] <= y["selfish"] + 1e-9
     md = summary_markdown(result)
     assert "| cu (optimal) |" in md and "band switching: optimal − blind" in md
     with pytest.raises(ValueError, match="band_policy must be one of"):
         study("tiny", (2,), band_policy="blind", progress=False, log=lambda s: None)
+
+
+def test_the_flown_rule_is_the_exact_rule_without_fading(cu_run):
+    import multiuav
+    from multiuav.optimum.joint_model import JointModel
+    from train.cu.diagnostic import fly_rule, load_rule, rule_plan
+
+    still = {"channel": {"fading": False}}
+    env = multiuav.parallel_env("tiny", n_uavs=2, threshold="T3", **still)
+    model = JointModel(env.scenario, "reward")
+    cu = load_rule(cu_run, model)
+    seeds = [7, 8, 9]
+    flown = fly_rule(cu, env, seeds)
+    for seed, (failures, steps, arrived) in zip(seeds, flown, strict=True):
+        env.reset(seed=seed)  # the same starts, planned exactly
+        start = env.sim.lattice.flat(env.state.pos)
+        exact = rule_plan(model, cu, start).expected
+        assert failures == pytest.approx(float(exact["failures"].sum()))
+        assert steps == pytest.approx(float(exact["steps"].sum()))
+        assert arrived == pytest.approx(float(exact["arrival"].sum()))
 
 
 def test_command_refuses_bad_input(tmp_path, capsys):

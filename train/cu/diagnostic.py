@@ -1,6 +1,8 @@
 """The CU learner's own rule without its network: every UAV takes the best action of the run's
 final targets (:meth:`train.cu.model.CUModel.targets` on the saved map), all at once, on the
-exact model — the CU learner's analogue of the one-UAV learner's ``plan_*`` columns.
+exact model (:func:`rule_plan`, ``smart``) or flown in the env (:func:`fly_rule`, either rule;
+the oracle's band is random, so its rule has no exact plan) — the CU learner's analogue of the
+one-UAV learner's ``plan_*`` columns.
 
 Beside the network and :func:`multiuav.optimum.reactive_plan` (the same rule on the exact map
 with the one-UAV continuation) it splits the learner's gap: network − rule is what the network's
@@ -22,7 +24,7 @@ from train.cu.loop import CU_FEATURES
 from train.cu.maps import cu_map
 from train.cu.model import CUModel
 
-__all__ = ["load_rule", "rule_plan"]
+__all__ = ["fly_rule", "load_rule", "rule_plan"]
 
 
 def load_rule(run_dir: str | Path, model: JointModel, destinations=None) -> CUModel:
@@ -83,3 +85,47 @@ def rule_plan(model: JointModel, cu: CUModel, start: np.ndarray, dest=None) -> J
         bds.append(b.copy())
     return make_plan(model, "smart", start, dest, np.array(pts).T,
                      np.array(bds).T, {"method": "cu rule"})
+
+
+def fly_rule(cu: CUModel, env, seeds) -> list[tuple[float, float, float]]:
+    """Fly the rule of ``cu`` in ``env`` (a :func:`multiuav.parallel_env` of the run's scenario
+    and fleet, any coupling) on each episode seed: every flying UAV takes the best action of
+    the targets at its point, band and the cell loads of that step, all at once (for the
+    oracle the env then picks the band). Where destinations vary, ``cu`` must plan for every
+    episode's destinations (:func:`load_rule` with them). Returns per episode (failures, steps,
+    UAVs arrived), summed over its UAVs."""
+    lattice = env.sim.lattice
+    codec = ObservationCodec(env.scenario, CU_FEATURES, 0, env.sim.links.serving_cell,
+                             env.max_num_agents)
+    index = {int(d): i for i, d in enumerate(cu.dest_points) if d >= 0}
+    out = []
+    for seed in seeds:
+        env.reset(seed=int(seed))
+        state = env.state
+        which = None
+        if cu.varying:
+            dest = lattice.flat(state.dest)
+            missing = sorted({int(d) for d in dest} - set(index))
+            if missing:
+                raise ValueError(f"episode {seed}: the CU model has no plan for destinations "
+                                 f"{missing[:5]} (give load_rule the episodes' destinations)")
+            which = np.array([index[int(d)] for d in dest], dtype=np.intp)
+        last, steps = {}, 0
+        while env.agents:
+            live = [env.possible_agents.index(a) for a in env.agents]
+            point, band = lattice.flat(state.pos), np.asarray(state.band, dtype=np.intp)
+            flying = np.zeros(point.size, dtype=bool)
+            flying[live] = True
+            counts = codec.load_counts(point, band, flying)[live]
+            q = cu.targets(point[live], band[live], counts,
+                           None if which is None else which[live])
+            actions = q.argmax(axis=1)
+            _, _, _, _, infos = env.step({env.possible_agents[u]: int(a)
+                                          for u, a in zip(live, actions, strict=True)})
+            last.update(infos)
+            steps += len(live)
+            state = env.state
+        failures = sum(float(i["n_failures"]) for i in last.values())
+        arrived = sum(float(i["arrived"]) for i in last.values())
+        out.append((failures, float(steps), arrived))
+    return out
