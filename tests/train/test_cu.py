@@ -529,3 +529,11 @@ def test_the_runs_rule_plans_for_each_episodes_destinations(tmp_path):
     np.testing.assert_array_equal(flown["failures"][:, 0], plan.expected["failures"])
     with pytest.raises(ValueError, match="one destination per start"):
         rule_plan(model, cu, start, np.roll(dest, 1) + 1)
+    from train.cu.diagnostic import fly_rule
+
+    env = multiuav.parallel_env(sc, n_uavs=3, threshold="T3")  # the rule flown: the same
+    (failures, steps, arrived), = fly_rule(cu, env, [8])
+    assert failures == plan.expected["failures"].sum()
+    assert steps == plan.expected["steps"].sum() and arrived == plan.expected["arrival"].sum()
+    with pytest.raises(ValueError, match="no plan for destinations"):
+        fly_rule(load_rule(run, model, dest[:1]), env, [8])
