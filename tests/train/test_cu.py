@@ -537,3 +537,50 @@ def test_the_runs_rule_plans_for_each_episodes_destinations(tmp_path):
     assert steps == plan.expected["steps"].sum() and arrived == plan.expected["arrival"].sum()
     with pytest.raises(ValueError, match="no plan for destinations"):
         fly_rule(load_rule(run, model, dest[:1]), env, [8])
+
+
+def test_loop_period_finds_the_cycle_a_path_ends_in():
+    from train.cu.diagnostic import loop_period
+
+    assert loop_period([1, 2, 3, 4, 3, 4, 3, 4]) == 2
+    assert loop_period([5, 6, 7, 5, 6, 7]) == 3
+    assert loop_period([1, 1]) == 1
+    assert loop_period([1, 2, 3, 4, 5]) == 0
+    assert loop_period([9, 1, 2, 1, 2, 1, 2], max_period=1) == 0
+
+
+def test_greedy_loops_reports_every_uav_the_network_leaves_short(tmp_path):
+    from multiuav.evaluation import evaluate_greedy_batched
+    from train.cu.diagnostic import greedy_loops
+    from train.envs import env_kwargs
+    from train.policy import TrainedPolicy
+
+    config = CUConfig.from_file("cu/tiny_smart_n3").replace(
+        **QUICK_CU, destinations=3, destination_every=500,
+        ddqn={"n_eval_episodes": 3, "batch_size": 32, **TINY_MULTI})
+    run = train_cu(config.replace(name="loops"), runs_dir=tmp_path, progress=False)
+    seeds = range(2_000_000, 2_000_006)
+    records = greedy_loops(run, seeds)
+    policy = TrainedPolicy.load(run)
+    result = evaluate_greedy_batched(policy, env_kwargs(policy.config), seeds)
+    assert len(records) == round((1 - result.arrival_rate) * 3 * len(seeds))
+    for r in records:
+        assert r["episode_seed"] in seeds and r["agent"].startswith("uav_")
+        assert r["steps_to_dest"] >= 1 and 1 <= r["points"] <= 20
+        assert 0.0 <= r["best_share"] <= 1.0 and r["gap"] >= 0.0
+        assert 0 <= r["period"] <= 8
+
+
+def test_loop_summary_and_its_command_line(tmp_path, capsys):
+    from train.cu.diagnostic import main, summarise_loops
+
+    assert summarise_loops([]) == "every UAV arrived"
+    records = [{"period": 2, "steps_to_dest": 1, "gap": 0.5, "best_share": 0.5},
+               {"period": 2, "steps_to_dest": 40, "gap": 1.5, "best_share": 0.0},
+               {"period": 0, "steps_to_dest": 2, "gap": 0.1, "best_share": 1.0}]
+    text = summarise_loops(records)
+    assert text.startswith("3 UAVs did not arrive; cycle periods (0: none) 0: 1, 2: 2")
+    assert "within 3 steps of the destination: 2, gap of the network's action median 0.30" \
+        in text and "farther than 3 steps: 1" in text
+    assert main([str(tmp_path / "nope")]) == 2
+    assert "error:" in capsys.readouterr().out

@@ -1,22 +1,30 @@
-"""The CU learner's own rule without its network: every UAV takes the best action of the run's
-final targets (:meth:`train.cu.model.CUModel.targets` on the saved map), all at once, on the
-exact model (:func:`rule_plan`, ``smart``) or flown in the env (:func:`fly_rule`, either rule;
-the oracle's band is random, so its rule has no exact plan) — the CU learner's analogue of the
-one-UAV learner's ``plan_*`` columns.
+"""The CU learner's own rule without its network, and where its network fails to arrive.
+
+The rule: every UAV takes the best action of the run's final targets
+(:meth:`train.cu.model.CUModel.targets` on the saved map), all at once, on the exact model
+(:func:`rule_plan`, ``smart``) or flown in the env (:func:`fly_rule`, either rule; the oracle's
+band is random, so its rule has no exact plan) — the CU learner's analogue of the one-UAV
+learner's ``plan_*`` columns.
 
 Beside the network and :func:`multiuav.optimum.reactive_plan` (the same rule on the exact map
 with the one-UAV continuation) it splits the learner's gap: network − rule is what the network's
-fit loses, rule − reactive what the learned map loses.
+fit loses, rule − reactive what the learned map loses. :func:`greedy_loops` looks at the UAVs
+that the network does not bring home: the cycle their greedy path ends in, how far from the
+destination, and how much worse the network's action is there than the targets' best
+(``python -m train.cu.diagnostic RUN --episodes 100``).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from multiuav.envs.codec import ObservationCodec
+from multiuav.fileio import atomic_write_text, cli_errors
 from multiuav.optimum.joint_model import JointModel, JointPlan, make_plan
 from multiuav.sim.problem import DecisionProblem
 from train.cu.config import CUConfig
@@ -24,7 +32,7 @@ from train.cu.loop import CU_FEATURES
 from train.cu.maps import cu_map
 from train.cu.model import CUModel
 
-__all__ = ["fly_rule", "load_rule", "rule_plan"]
+__all__ = ["fly_rule", "greedy_loops", "load_rule", "loop_period", "rule_plan"]
 
 
 def load_rule(run_dir: str | Path, model: JointModel, destinations=None) -> CUModel:
@@ -129,3 +137,140 @@ def fly_rule(cu: CUModel, env, seeds) -> list[tuple[float, float, float]]:
         arrived = sum(float(i["arrived"]) for i in last.values())
         out.append((failures, float(steps), arrived))
     return out
+
+
+def loop_period(points, max_period: int = 8) -> int:
+    """The period p ≤ ``max_period`` of the cycle a path ends in (its last 2p points repeat
+    with period p), 0 if it ends in none. ``points``: the path's flat lattice points."""
+    points = np.asarray(points).reshape(-1)
+    for p in range(1, max_period + 1):
+        if points.size >= 2 * p and (points[-p:] == points[-2 * p:-p]).all():
+            return p
+    return 0
+
+
+def greedy_loops(run_dir: str | Path, seeds, coupling: str | None = None,
+                 tail: int = 20) -> list[dict]:
+    """Fly the run's network greedily (each UAV on its own observation, as evaluated) on each
+    episode seed of its scenario and fleet (``coupling``: the run's, or another); for every
+    UAV that does not arrive, one record over the last ``tail`` states of its path:
+
+    ``episode_seed``, ``agent``; ``period`` (:func:`loop_period`: 2 for a back-and-forth);
+    ``steps_to_dest`` (the fewest lattice steps, L1, to its destination over those states);
+    ``points`` (distinct points); ``best_share`` (the share of those states on which the
+    network's action is a best action of the run's targets, :func:`load_rule` planned for the
+    episodes' destinations); ``gap`` (the mean of best target − the target of the network's
+    action, in the reward's units; the network's error where it loops).
+    """
+    from train.envs import env_kwargs
+    from train.policy import TrainedPolicy
+
+    policy = TrainedPolicy.load(run_dir)
+    kwargs = env_kwargs(policy.config)
+    if coupling is not None:
+        kwargs["network"] = {**kwargs.get("network", {}), "coupling": coupling}
+    import multiuav
+
+    env = multiuav.parallel_env(**kwargs)
+    lattice = env.sim.lattice
+    codec = ObservationCodec(env.scenario, CU_FEATURES, 0, env.sim.links.serving_cell,
+                             env.max_num_agents)
+    stuck = []  # (seed, agent index, destination, points, bands, counts, actions)
+    for seed in seeds:
+        obs, _ = env.reset(seed=int(seed))
+        agents = list(env.possible_agents)
+        dest = lattice.flat(env.state.dest)
+        paths: dict[int, list] = {u: [] for u in range(len(agents))}
+        arrived = np.zeros(len(agents), dtype=bool)
+        while env.agents:
+            live = [agents.index(a) for a in env.agents]
+            point = lattice.flat(env.state.pos)
+            band = np.asarray(env.state.band, dtype=np.intp)
+            flying = np.zeros(point.size, dtype=bool)
+            flying[live] = True
+            counts = codec.load_counts(point, band, flying)
+            actions, _ = policy.predict(np.stack([obs[agents[u]] for u in live]))
+            for u, a in zip(live, actions, strict=True):
+                paths[u].append((int(point[u]), int(band[u]), counts[u], int(a)))
+            obs, _, _, _, infos = env.step({agents[u]: int(a)
+                                            for u, a in zip(live, actions, strict=True)})
+            for agent, info in infos.items():
+                arrived[agents.index(agent)] |= bool(info.get("arrived", False))
+        for u in np.flatnonzero(~arrived):
+            rows = paths[int(u)][-tail:]
+            stuck.append((int(seed), agents[u], int(dest[u]),
+                          np.array([r[0] for r in rows]), np.array([r[1] for r in rows]),
+                          np.stack([r[2] for r in rows]), np.array([r[3] for r in rows])))
+    env.close()
+    if not stuck:
+        return []
+    model = JointModel(env.scenario, "reward")
+    cu = load_rule(run_dir, model, [s[2] for s in stuck] if env.sim.fixed_dest is None
+                   else None)
+    index = {int(d): i for i, d in enumerate(cu.dest_points)}
+    out = []
+    for seed, agent, d, points, bands, counts, actions in stuck:
+        which = None if not cu.varying else np.full(points.size, index[d], dtype=np.intp)
+        q = cu.targets(points, bands, counts.astype(np.int64), which)
+        chosen = q[np.arange(points.size), actions]
+        steps = np.abs(lattice.coords[points] - lattice.coords[d]).sum(axis=1)
+        out.append({"episode_seed": seed, "agent": agent, "period": loop_period(points),
+                    "steps_to_dest": int(steps.min()), "points": int(np.unique(points).size),
+                    "best_share": float((chosen >= q.max(axis=1) - 1e-9).mean()),
+                    "gap": float((q.max(axis=1) - chosen).mean())})
+    return out
+
+
+def summarise_loops(records: list[dict], near: int = 3) -> str:
+    """Lines of text: how many UAVs did not arrive, the periods of their cycles, and, within
+    ``near`` lattice steps of the destination and beyond, the median gap and the share of
+    states on which the network's action is a best one."""
+    if not records:
+        return "every UAV arrived"
+    periods: dict[int, int] = {}
+    for r in records:
+        periods[r["period"]] = periods.get(r["period"], 0) + 1
+    lines = [f"{len(records)} UAVs did not arrive; cycle periods (0: none) "
+             + ", ".join(f"{p}: {c}" for p, c in sorted(periods.items()))]
+    for name, group in ((f"within {near} steps of the destination",
+                         [r for r in records if r["steps_to_dest"] <= near]),
+                        (f"farther than {near} steps",
+                         [r for r in records if r["steps_to_dest"] > near])):
+        if group:
+            lines.append(f"{name}: {len(group)}, gap of the network's action median "
+                         f"{np.median([r['gap'] for r in group]):.2f}, a best action on "
+                         f"{np.mean([r['best_share'] for r in group]):.0%} of the states")
+    return "\n".join(lines)
+
+
+@cli_errors
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m train.cu.diagnostic",
+        description="Where a CU run's network does not bring its UAVs home: fly it greedily "
+                    "and, for every UAV that does not arrive, the cycle its path ends in and "
+                    "the network's error against the run's targets there.")
+    parser.add_argument("run", help="a finished train.cu run folder")
+    parser.add_argument("--episodes", type=int, default=100,
+                        help="evaluation episodes, seeds 2 000 000 + i (default 100)")
+    parser.add_argument("--coupling", choices=("network_band", "full_buffer"), default=None,
+                        help="fly under this coupling (default: the run's)")
+    parser.add_argument("--out", default=None, help="write the records to this JSON file")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    try:
+        records = greedy_loops(args.run, range(2_000_000, 2_000_000 + args.episodes),
+                               args.coupling)
+    except ValueError as exc:
+        print(f"error: {exc}")
+        return 2
+    print(summarise_loops(records))
+    if args.out:
+        atomic_write_text(args.out, json.dumps(records, indent=1))
+        print(f"written: {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
