@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+import multiuav
 from multiuav.envs.codec import ObservationCodec
 from multiuav.fileio import atomic_write_text, cli_errors
 from multiuav.optimum.joint_model import JointModel, JointPlan, make_plan
@@ -95,6 +97,35 @@ def rule_plan(model: JointModel, cu: CUModel, start: np.ndarray, dest=None) -> J
                      np.array(bds).T, {"method": "cu rule"})
 
 
+def _codec(env) -> ObservationCodec:
+    """The CU's load counts of ``env``'s fleet (:data:`train.cu.loop.CU_FEATURES`)."""
+    return ObservationCodec(env.scenario, CU_FEATURES, 0, env.sim.links.serving_cell,
+                            env.max_num_agents)
+
+
+def _fly(env, codec: ObservationCodec, obs: dict, act) -> tuple[dict, list]:
+    """Fly ``env`` from its reset (``obs``) to the episode's end, every flying UAV at once on
+    ``act(obs, live, point, band, counts)`` → its actions: ``live`` the flying UAVs' indices,
+    ``point``, ``band`` and ``counts`` (the cell loads the CU broadcasts) theirs. Returns each
+    agent's last info and the steps as (live, point, band, counts, actions)."""
+    lattice, agents = env.sim.lattice, env.possible_agents
+    index = {a: u for u, a in enumerate(agents)}
+    last, trace = {}, []
+    while env.agents:
+        live = np.array([index[a] for a in env.agents], dtype=np.intp)
+        point = lattice.flat(env.state.pos)
+        band = np.asarray(env.state.band, dtype=np.intp)
+        flying = np.zeros(point.size, dtype=bool)
+        flying[live] = True
+        counts = codec.load_counts(point, band, flying)[live]
+        actions = np.asarray(act(obs, live, point[live], band[live], counts))
+        trace.append((live, point[live], band[live], counts, actions))
+        obs, _, _, _, infos = env.step({agents[u]: int(a)
+                                        for u, a in zip(live, actions, strict=True)})
+        last.update(infos)
+    return last, trace
+
+
 def fly_rule(cu: CUModel, env, seeds) -> list[tuple[float, float, float]]:
     """Fly the rule of ``cu`` in ``env`` (a :func:`multiuav.parallel_env` of the run's scenario
     and fleet, any coupling) on each episode seed: every flying UAV takes the best action of
@@ -102,40 +133,28 @@ def fly_rule(cu: CUModel, env, seeds) -> list[tuple[float, float, float]]:
     oracle the env then picks the band). Where destinations vary, ``cu`` must plan for every
     episode's destinations (:func:`load_rule` with them). Returns per episode (failures, steps,
     UAVs arrived), summed over its UAVs."""
-    lattice = env.sim.lattice
-    codec = ObservationCodec(env.scenario, CU_FEATURES, 0, env.sim.links.serving_cell,
-                             env.max_num_agents)
+    lattice, codec = env.sim.lattice, _codec(env)
     index = {int(d): i for i, d in enumerate(cu.dest_points) if d >= 0}
     out = []
     for seed in seeds:
-        env.reset(seed=int(seed))
-        state = env.state
+        obs, _ = env.reset(seed=int(seed))
         which = None
         if cu.varying:
-            dest = lattice.flat(state.dest)
+            dest = lattice.flat(env.state.dest)
             missing = sorted({int(d) for d in dest} - set(index))
             if missing:
                 raise ValueError(f"episode {seed}: the CU model has no plan for destinations "
                                  f"{missing[:5]} (give load_rule the episodes' destinations)")
             which = np.array([index[int(d)] for d in dest], dtype=np.intp)
-        last, steps = {}, 0
-        while env.agents:
-            live = [env.possible_agents.index(a) for a in env.agents]
-            point, band = lattice.flat(state.pos), np.asarray(state.band, dtype=np.intp)
-            flying = np.zeros(point.size, dtype=bool)
-            flying[live] = True
-            counts = codec.load_counts(point, band, flying)[live]
-            q = cu.targets(point[live], band[live], counts,
-                           None if which is None else which[live])
-            actions = q.argmax(axis=1)
-            _, _, _, _, infos = env.step({env.possible_agents[u]: int(a)
-                                          for u, a in zip(live, actions, strict=True)})
-            last.update(infos)
-            steps += len(live)
-            state = env.state
+
+        def act(_obs, live, point, band, counts, which=which):
+            return cu.targets(point, band, counts,
+                              None if which is None else which[live]).argmax(axis=1)
+
+        last, trace = _fly(env, codec, obs, act)
         failures = sum(float(i["n_failures"]) for i in last.values())
         arrived = sum(float(i["arrived"]) for i in last.values())
-        out.append((failures, float(steps), arrived))
+        out.append((failures, float(sum(step[0].size for step in trace)), arrived))
     return out
 
 
@@ -169,38 +188,25 @@ def greedy_loops(run_dir: str | Path, seeds, coupling: str | None = None,
     kwargs = env_kwargs(policy.config)
     if coupling is not None:
         kwargs["network"] = {**kwargs.get("network", {}), "coupling": coupling}
-    import multiuav
-
     env = multiuav.parallel_env(**kwargs)
-    lattice = env.sim.lattice
-    codec = ObservationCodec(env.scenario, CU_FEATURES, 0, env.sim.links.serving_cell,
-                             env.max_num_agents)
-    stuck = []  # (seed, agent index, destination, points, bands, counts, actions)
+    lattice, agents, codec = env.sim.lattice, env.possible_agents, _codec(env)
+
+    def act(obs, live, _point, _band, _counts):
+        return policy.predict(np.stack([obs[agents[u]] for u in live]))[0]
+
+    stuck = []  # (seed, agent, destination, points, bands, counts, actions) of the last states
     for seed in seeds:
         obs, _ = env.reset(seed=int(seed))
-        agents = list(env.possible_agents)
         dest = lattice.flat(env.state.dest)
-        paths: dict[int, list] = {u: [] for u in range(len(agents))}
-        arrived = np.zeros(len(agents), dtype=bool)
-        while env.agents:
-            live = [agents.index(a) for a in env.agents]
-            point = lattice.flat(env.state.pos)
-            band = np.asarray(env.state.band, dtype=np.intp)
-            flying = np.zeros(point.size, dtype=bool)
-            flying[live] = True
-            counts = codec.load_counts(point, band, flying)
-            actions, _ = policy.predict(np.stack([obs[agents[u]] for u in live]))
-            for u, a in zip(live, actions, strict=True):
-                paths[u].append((int(point[u]), int(band[u]), counts[u], int(a)))
-            obs, _, _, _, infos = env.step({agents[u]: int(a)
-                                            for u, a in zip(live, actions, strict=True)})
-            for agent, info in infos.items():
-                arrived[agents.index(agent)] |= bool(info.get("arrived", False))
-        for u in np.flatnonzero(~arrived):
-            rows = paths[int(u)][-tail:]
-            stuck.append((int(seed), agents[u], int(dest[u]),
-                          np.array([r[0] for r in rows]), np.array([r[1] for r in rows]),
-                          np.stack([r[2] for r in rows]), np.array([r[3] for r in rows])))
+        last, trace = _fly(env, codec, obs, act)
+        for u, agent in enumerate(agents):
+            if last[agent]["arrived"]:
+                continue
+            mine = [(step, int(np.flatnonzero(step[0] == u)[0]))
+                    for step in trace if u in step[0]][-tail:]
+            points, bands, counts, actions = (np.array([step[k][i] for step, i in mine])
+                                              for k in (1, 2, 3, 4))
+            stuck.append((int(seed), agent, int(dest[u]), points, bands, counts, actions))
     env.close()
     if not stuck:
         return []
@@ -227,9 +233,7 @@ def summarise_loops(records: list[dict], near: int = 3) -> str:
     states on which the network's action is a best one."""
     if not records:
         return "every UAV arrived"
-    periods: dict[int, int] = {}
-    for r in records:
-        periods[r["period"]] = periods.get(r["period"], 0) + 1
+    periods = Counter(r["period"] for r in records)
     lines = [f"{len(records)} UAVs did not arrive; cycle periods (0: none) "
              + ", ".join(f"{p}: {c}" for p, c in sorted(periods.items()))]
     for name, group in ((f"within {near} steps of the destination",
