@@ -18,6 +18,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import sys
 import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -26,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch as th
 from stable_baselines3 import DQN
-from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.logger import HumanOutputFormat, Logger
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
@@ -125,6 +126,17 @@ class DoubleDQN(DQN):
         super()._setup_model()
         if isinstance(saved_rng, np.random.Generator) and saved_seed == self.seed:
             self._explore_rng = saved_rng
+
+    # ------------------------------------------------------------------ logging
+    def _setup_learn(self, *args, **kwargs):
+        """SB3's, except that without a logger of the caller's (``set_logger``) or a
+        ``tensorboard_log`` folder the default logger writes nowhere but stdout (``verbose``
+        >= 1): SB3's own default makes an empty ``SB3-<date>`` folder in the temp directory at
+        every ``learn``."""
+        if not self._custom_logger and self.tensorboard_log is None:
+            formats = [HumanOutputFormat(sys.stdout)] if self.verbose >= 1 else []
+            self.set_logger(Logger(folder=None, output_formats=formats))
+        return super()._setup_learn(*args, **kwargs)
 
     # ------------------------------------------------------------------ target
     def double_q_target(self, replay_data) -> th.Tensor:

@@ -230,6 +230,20 @@ def test_learn_updates_the_exploration_rate():
     assert model.exploration_rate == pytest.approx(0.1)
 
 
+def test_learn_without_a_logger_leaves_nothing_in_the_temp_directory(tmp_path, monkeypatch,
+                                                                     capsys):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    new_model().learn(200)
+    assert list(tmp_path.glob("SB3-*")) == []  # (torch may keep its own folders there)
+    assert capsys.readouterr().out == ""  # verbose 0: silent
+    new_model(verbose=1).learn(200, log_interval=1)
+    assert list(tmp_path.glob("SB3-*")) == []
+    assert "total_timesteps" in capsys.readouterr().out  # verbose 1: SB3's table on stdout
+
+
 def test_dueling_scaled_network_fit_q_values_save_and_load(tmp_path):
     import torch as th
 
