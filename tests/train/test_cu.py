@@ -322,6 +322,52 @@ def test_targets_for_several_destinations_are_each_destinations_own():
         CUModel(fixed.problem, config, sc.reward, fixed.links.serving_cell, dests)
 
 
+def test_plans_made_ahead_in_the_worker_are_the_plans_made_here():
+    from train.cu.planning import PlanAhead
+
+    sc = multiuav.get_scenario("tiny", {"episode": {"destination_m": None}})
+    sim = multiuav.sim.core.Simulator(sc, 2, "smart")
+    config = CUConfig.from_file("cu/tiny_smart_n3")
+    rng = np.random.default_rng(5)
+    maps = SharedRadioMap(sc.area.shape, sc.reward.rate_cost_cap, 2)
+    n_pts = sim.lattice.n_points
+
+    def measure():
+        p, b = rng.integers(n_pts, size=2000), rng.integers(2, size=2000)
+        maps.update(b, p, rng.exponential(2e6, size=2000), rng.integers(1, 3, size=2000),
+                    np.asarray(sim.threshold_bps))
+
+    measure()
+    here = CUModel(sim.problem, config, sc.reward, sim.links.serving_cell, [])
+    ahead_cu = CUModel(sim.problem, config, sc.reward, sim.links.serving_cell, [])
+    with PlanAhead() as ahead:
+        ahead_cu.use_plan_ahead(ahead)
+        for cu in (here, ahead_cu):
+            cu.replan(maps)
+        ahead_cu.plan_ahead([17, 2500, 17])  # a destination drawn twice is planned twice
+        assert ahead.pending() == 3
+        slots = [(here.add_destination(d), ahead_cu.add_destination(d)) for d in (17, 2500, 17)]
+        assert ahead.pending() == 0  # all three came from the worker
+        ahead_cu.plan_ahead([4000])
+        measure()
+        for cu in (here, ahead_cu):
+            cu.replan(maps, plans=False)  # a new map: the plan asked on the old one is void
+        assert ahead.pending() == 0
+        slots.append((here.add_destination(4000), ahead_cu.add_destination(4000)))
+        q, band = rng.integers(n_pts, size=80), rng.integers(2, size=80)
+        load = rng.integers(0, 2, size=(80, 2, sc.network.n_cells))
+        for a, b in slots:
+            np.testing.assert_array_equal(ahead_cu.targets(q, band, load, np.full(80, b)),
+                                          here.targets(q, band, load, np.full(80, a)))
+            np.testing.assert_array_equal(ahead_cu.plan_actions(band, q, np.full(80, b)),
+                                          here.plan_actions(band, q, np.full(80, a)))
+        with pytest.raises(ValueError, match="flat lattice points"):
+            ahead_cu.plan_ahead([n_pts])
+    fixed = multiuav.sim.core.Simulator(multiuav.get_scenario("tiny"), 2, "smart")
+    with PlanAhead() as spare, pytest.raises(ValueError, match="nothing to plan ahead"):
+        CUModel(fixed.problem, config, sc.reward, fixed.links.serving_cell).use_plan_ahead(spare)
+
+
 # ---------------------------------------------------------------- configs and runs
 
 def test_cu_config_checks_its_fields():
@@ -470,9 +516,11 @@ def test_train_cu_with_a_destination_per_uav_flies_to_its_training_destinations(
     config = CUConfig.from_file("cu/tiny_smart_n3").replace(
         **QUICK_CU, destinations=3, destination_every=500,
         ddqn={"n_eval_episodes": 3, "batch_size": 32, **TINY_MULTI})
-    runs = [train_cu(config.replace(name=n), runs_dir=tmp_path, progress=False)
-            for n in ("a", "b")]
+    # planned ahead in a worker process or here: bitwise the same run
+    runs = [train_cu(config.replace(name=n), runs_dir=tmp_path, progress=False,
+                     plan_ahead=ahead) for n, ahead in (("a", True), ("b", False))]
     assert _rows(runs[0] / "eval.csv") == _rows(runs[1] / "eval.csv")  # same seed, same run
+    assert (runs[0] / "model.zip").read_bytes() == (runs[1] / "model.zip").read_bytes()
     pool = np.load(runs[0] / "radio_map_estimate.npz")["training_destinations"]
     assert pool.shape == (3 + 3000 // 500,)
     # the map was measured by flights to those destinations: their starts lie around them

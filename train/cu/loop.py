@@ -22,7 +22,9 @@ evaluation seeds (``eval.csv``, with the arrival at every evaluation and the net
 from __future__ import annotations
 
 import json
+import os
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +38,7 @@ from train.checkpoint import write_eval_csv
 from train.cu.config import CUConfig
 from train.cu.maps import cu_map
 from train.cu.model import CU_RULES, CUModel
+from train.cu.planning import PlanAhead
 from train.envs import env_kwargs, make_env_fn
 from train.rundir import train_in_folder
 
@@ -81,17 +84,37 @@ class _Destinations:
     new flights fly to, drawn as the scenario draws them (uniform over the lattice). At every
     :meth:`rotate` the oldest is retired (no new flights) and a fresh one, planned on the CU's
     current map, takes its place; a retired one's plan is dropped ``drop_after`` flight steps
-    later, when no flight can still fly to it (an episode lasts at most K moves)."""
+    later, when no flight can still fly to it (an episode lasts at most K moves).
+
+    The destinations to come are drawn in the same order whenever they are drawn, so
+    :meth:`plan_ahead` can draw the next ones early and have the CU plan them ahead."""
 
     def __init__(self, cu: CUModel, rng: np.random.Generator, lattice, size: int,
                  drop_after: int) -> None:
         self.cu, self.rng, self.lattice, self.drop_after = cu, rng, lattice, drop_after
+        self.upcoming: deque[int] = deque()  # drawn, not yet added
+        self.asked = 0  # how many of the upcoming ones the CU plans ahead on its current map
         self.active = [self._new() for _ in range(size)]
         self.retired: list[tuple[int, int]] = []  # (slot, flight step retired)
 
+    def _draw(self) -> int:
+        return int(self.lattice.flat(self.rng.integers(0, self.lattice.shape)))
+
     def _new(self) -> int:
-        idx = self.rng.integers(0, self.lattice.shape)
-        return self.cu.add_destination(int(self.lattice.flat(idx)))
+        point = self.upcoming.popleft() if self.upcoming else self._draw()
+        self.asked = max(self.asked - 1, 0)
+        return self.cu.add_destination(point)
+
+    def plan_ahead(self, n: int, new_map: bool = False) -> None:
+        """Have the CU plan the next ``n`` destinations ahead (``new_map``: it replanned, so
+        what it was asked before is void)."""
+        if new_map:
+            self.asked = 0
+        while len(self.upcoming) < n:
+            self.upcoming.append(self._draw())
+        if n > self.asked:
+            self.cu.plan_ahead(list(self.upcoming)[self.asked:n])
+            self.asked = n
 
     def pick(self, rng: np.random.Generator, n: int) -> np.ndarray:
         return np.asarray(self.active)[rng.integers(len(self.active), size=n)]
@@ -105,8 +128,12 @@ class _Destinations:
             self.cu.drop_destination(self.retired.pop(0)[0])
 
 
+#: Destinations the CU plans ahead at most (each plan held is about 6 MB on the paper lattice).
+PLAN_AHEAD = 8
+
+
 def train_cu(config: CUConfig, runs_dir: str = "runs", progress: bool = True,
-             force: bool = False) -> Path:
+             force: bool = False, plan_ahead: bool | None = None) -> Path:
     """Run ``config``; return the run directory (``cu.json``, ``config.json`` — the DDQN part
     as a TrainConfig —, ``eval.csv``, ``model.zip`` — the run's network, loadable by
     ``train.policy.TrainedPolicy`` —, and ``radio_map_estimate.npz``, the CU's map, written
@@ -115,14 +142,33 @@ def train_cu(config: CUConfig, runs_dir: str = "runs", progress: bool = True,
     The run-folder protocol (:mod:`train.rundir`): the folder is locked while the run trains,
     ``manifest.json`` is written last; an unfinished run of the same config (killed) is trained
     again from the start under its name, one of another config is refused unless ``force``,
-    and a finished one is refused."""
+    and a finished one is refused.
+
+    ``plan_ahead``: where destinations vary, plan the coming training destinations in a
+    second process (:class:`~train.cu.planning.PlanAhead`; the same results either way).
+    None: when this process may run on more than one CPU."""
+    if plan_ahead is None:
+        plan_ahead = len(os.sched_getaffinity(0)) > 1 if hasattr(os, "sched_getaffinity") \
+            else (os.cpu_count() or 1) > 1
     return train_in_folder(runs_dir, config.name, "cu", "cu.json",
                            json.dumps(config.to_dict(), indent=1), _OUTPUTS, force,
-                           lambda run_dir: _train_cu(config, run_dir, progress))
+                           lambda run_dir: _train_cu(config, run_dir, progress, plan_ahead))
 
 
-def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
-              progress: bool) -> Path:
+def _train_cu(config: CUConfig, run_dir: Path, progress: bool, plan_ahead: bool) -> Path:
+    tc = config.train_config()
+    varying = multiuav.get_scenario(tc.scenario, tc.scenario_overrides
+                                    ).episode.destination_m is None
+    ahead = PlanAhead() if plan_ahead and varying else None
+    try:
+        return _run(config, run_dir, progress, ahead)
+    finally:
+        if ahead is not None:
+            ahead.close()
+
+
+def _run(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
+         progress: bool, ahead: PlanAhead | None) -> Path:
     import torch as th
     from stable_baselines3.common.logger import configure
 
@@ -169,6 +215,7 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
     maps = cu_map(tc.band_policy, scenario.area.shape, scenario.reward.rate_cost_cap, n_uavs)
     cu = CUModel(problem, config, scenario.reward, sim.links.serving_cell,
                  [] if varying else None)
+    cu.use_plan_ahead(ahead)
     cu.replan(maps)
     # where destinations vary: the rolling set of training destinations the flights fly to
     pool = _Destinations(cu, np.random.default_rng([tc.seed, 3]), lattice,
@@ -282,6 +329,17 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
     started, cpu_started = time.perf_counter(), time.process_time()
     done_steps, next_replan, next_eval = 0, config.replan_every, config.eval_every
     next_destination, flight_step = config.destination_every, 0
+
+    def plan_ahead(new_map: bool = False) -> None:
+        """Ask for the plans of the destinations due before the next replan (at most
+        PLAN_AHEAD of them; a rotation in the replan's own step still uses the old map, and a
+        plan the worker made on another map is made here)."""
+        if pool is None or ahead is None:
+            return
+        due = (next_replan - next_destination) // config.destination_every + 1
+        pool.plan_ahead(min(PLAN_AHEAD, max(due, 0)), new_map)
+
+    plan_ahead()
     learning = False
     bar = tqdm(total=config.measurements, desc=config.name, unit="step", dynamic_ncols=True,
                disable=not progress)
@@ -318,6 +376,7 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
                 next_destination += config.destination_every
                 pool.rotate(flight_step)
             pool.drop_retired(flight_step)
+            plan_ahead()
         model._current_progress_remaining = max(1.0 - model._n_updates / max(total_updates, 1),
                                                 0.0)
         finished = all_rows[~state.flying.reshape(b, n_uavs).any(axis=1)]
@@ -326,6 +385,7 @@ def _train_cu(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
         if done_steps >= next_replan:
             next_replan += config.replan_every
             cu.replan(maps, plans=pool is None)  # rolling destinations: the new ones plan on it
+            plan_ahead(new_map=True)
             if not learning:
                 learning = True
                 if config.normalise_q:

@@ -34,7 +34,8 @@ from multiuav.sim.problem import DecisionProblem
 from multiuav.sim.reward import reward_weights
 from train.cu.config import CUConfig
 from train.cu.maps import OracleShareMap, SharedRadioMap
-from train.dyna.model import LearnedModel, expected_reward, learned_costs
+from train.cu.planning import PlanAhead, plan_destination
+from train.dyna.model import expected_reward, learned_costs
 
 __all__ = ["CU_RULES", "CUModel"]
 
@@ -89,6 +90,8 @@ class CUModel:
         self._return = np.zeros((0, 2, n))
         self._distance = np.zeros((0, n), dtype=np.int32)
         self._plan_map = self._costs = None
+        self._version = 0  # of the map the plans are made on (one per replan)
+        self._ahead: PlanAhead | None = None
         points = self._check_points(destinations) if self.varying else [problem.dest_point]
         for d in points:
             self._new_slot(int(d))
@@ -121,13 +124,31 @@ class CUModel:
         return slot
 
     def _plan_slot(self, slot: int) -> None:
-        """The slot's one-UAV plan on the last replan's map, by the graph planner."""
-        model = LearnedModel(DecisionProblem(self.problem.scenario, self.problem.rule.name,
-                                             int(self._points[slot])), self.config, self.reward)
-        model.replan(self._plan_map, self._costs, graph=self.smart)
+        """The slot's one-UAV plan on the last replan's map (:func:`~train.cu.planning.
+        plan_destination`): made ahead by the :class:`~train.cu.planning.PlanAhead` worker if it
+        has it, else here."""
+        point = int(self._points[slot])
+        made = None if self._ahead is None else self._ahead.take(self._version, point)
+        if made is None:
+            made = plan_destination(self.problem.scenario, self.problem.rule.name, point,
+                                    self.config, self.reward, self._costs)
         row = self._row_of[slot]
-        self._plan[row], self._return[row] = model.plan, model.plan_return
-        self._distance[row] = model.distance
+        self._plan[row], self._return[row], self._distance[row] = made
+
+    def use_plan_ahead(self, ahead: PlanAhead | None) -> None:
+        """Plan the destinations given to :meth:`plan_ahead` in ``ahead``'s worker process
+        (from the next :meth:`replan` on; None: always here)."""
+        if ahead is not None and not self.varying:
+            raise ValueError("the destination is fixed: there is nothing to plan ahead")
+        self._ahead = ahead
+
+    def plan_ahead(self, points) -> None:
+        """Start the plans of destinations (flat points) that :meth:`add_destination` will be
+        given before the next :meth:`replan` (nothing without :meth:`use_plan_ahead`)."""
+        if self._ahead is None:
+            return
+        for point in self._check_points(points):
+            self._ahead.submit(int(point))
 
     @property
     def dest_points(self) -> NDArray:
@@ -178,6 +199,10 @@ class CUModel:
             self._plan_map = maps.level(1) if self.smart else None
         self._costs = maps.alone_costs() if self._plan_map is None else \
             learned_costs(self.problem.rule, cfg, self._plan_map)
+        self._version += 1
+        if self._ahead is not None:
+            self._ahead.new_map(self._version, self.problem.scenario, self.problem.rule.name,
+                                self.config, self.reward, self._costs)
         if plans:
             for slot in self.live_slots:
                 self._plan_slot(slot)
