@@ -363,6 +363,12 @@ def test_plans_made_ahead_in_the_worker_are_the_plans_made_here():
                                           here.plan_actions(band, q, np.full(80, a)))
         with pytest.raises(ValueError, match="flat lattice points"):
             ahead_cu.plan_ahead([n_pts])
+        ahead_cu.plan_ahead([90])
+        ahead._proc.kill()  # a worker that dies: the plan is made here
+        ahead._proc.wait()
+        a, b = here.add_destination(90), ahead_cu.add_destination(90)
+        np.testing.assert_array_equal(ahead_cu.targets(q, band, load, np.full(80, b)),
+                                      here.targets(q, band, load, np.full(80, a)))
     fixed = multiuav.sim.core.Simulator(multiuav.get_scenario("tiny"), 2, "smart")
     with PlanAhead() as spare, pytest.raises(ValueError, match="nothing to plan ahead"):
         CUModel(fixed.problem, config, sc.reward, fixed.links.serving_cell).use_plan_ahead(spare)

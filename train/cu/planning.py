@@ -7,15 +7,23 @@ slot-steps. The destinations a run will add are known in advance (they are drawn
 own generator, :class:`train.cu.loop._Destinations`), so :class:`PlanAhead` plans the next few
 in a second process while the run flies and trains. Its plans are computed by the same
 function (:func:`plan_destination`) on the same inputs, so a run gives bitwise the same
-results with or without it; a plan it does not have ready for the map in use (the first
-plans of a run, a destination drawn past a replan) is made in the run's own process.
+results with or without it; a plan it does not have for the map in use (the first plans of a
+run, a destination drawn past a replan, a worker that died) is made in the run's own process.
+
+The worker is ``python -m train.cu.planning`` (a fresh interpreter with the run's
+``sys.path``: neither a fork of a process running torch nor a re-import of the caller's main
+script), fed pickled requests on its stdin, answering on its stdout in order.
 """
 
 from __future__ import annotations
 
-import multiprocessing
+import contextlib
+import os
+import pickle
+import subprocess
+import sys
+import threading
 from collections import defaultdict, deque
-from concurrent.futures import Future, ProcessPoolExecutor
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,21 +46,24 @@ def plan_destination(scenario, rule: str, point: int, config, reward, costs
             model.distance.astype(np.int32))
 
 
-#: The worker process's map: (version, scenario, rule, config, reward, costs).
-_WORKER_MAP: tuple | None = None
-
-
-def _worker_set_map(version: int, scenario, rule: str, config, reward, costs) -> int:
-    global _WORKER_MAP
-    _WORKER_MAP = (version, scenario, rule, config, reward, costs)
-    return version
-
-
-def _worker_plan(version: int, point: int):
-    if _WORKER_MAP is None or _WORKER_MAP[0] != version:
-        return None  # the map moved on: the run plans it itself
-    _, scenario, rule, config, reward, costs = _WORKER_MAP
-    return plan_destination(scenario, rule, point, config, reward, costs)
+def _serve(inp, out) -> None:
+    """The worker's loop: ("map", version, scenario, rule, config, reward, costs) sets the map;
+    ("plan", request, version, point) answers (request, plan or None: not that map)."""
+    current = None
+    while True:
+        try:
+            message = pickle.load(inp)
+        except EOFError:
+            return
+        if message[0] == "map":
+            current = message[1:]
+            continue
+        _, request, version, point = message
+        result = None
+        if current is not None and current[0] == version:
+            result = plan_destination(*current[1:3], point, *current[3:])
+        pickle.dump((request, result), out, protocol=pickle.HIGHEST_PROTOCOL)
+        out.flush()
 
 
 class PlanAhead:
@@ -61,25 +72,66 @@ class PlanAhead:
     :meth:`new_map` sends a map (its costs) under a version number and forgets the plans
     asked for on older ones; :meth:`submit` asks for a destination's plan on the current map;
     :meth:`take` returns it (waiting for the worker if it is still planning) or None when it
-    was not asked for on that map. Use it as a context manager, or :meth:`close` it."""
+    was not asked for on that map or the worker is gone. Use it as a context manager, or
+    :meth:`close` it."""
 
     def __init__(self) -> None:
-        # spawn: a fresh interpreter (forking a process that runs torch is unsafe)
-        self._pool = ProcessPoolExecutor(max_workers=1,
-                                         mp_context=multiprocessing.get_context("spawn"))
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+        self._proc = subprocess.Popen([sys.executable, "-m", "train.cu.planning"],
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
         self._version: int | None = None
-        self._pending: dict[int, deque[Future]] = defaultdict(deque)
+        self._next = 0
+        self._pending: dict[int, deque[int]] = defaultdict(deque)  # point -> requests
+        self._wanted: set[int] = set()
+        self._results: dict[int, object] = {}
+        self._done = threading.Condition()
+        self._alive = True
+        self._reader = threading.Thread(target=self._read, name="plan-ahead", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        # drains the worker's answers so that it never blocks on a full pipe
+        try:
+            while True:
+                request, result = pickle.load(self._proc.stdout)
+                with self._done:
+                    if request in self._wanted:
+                        self._results[request] = result
+                        self._done.notify_all()
+        except (EOFError, OSError, pickle.UnpicklingError):
+            pass
+        with self._done:
+            self._alive = False
+            self._done.notify_all()
+
+    def _send(self, message) -> bool:
+        if not self._alive:
+            return False
+        try:
+            pickle.dump(message, self._proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+            self._proc.stdin.flush()
+            return True
+        except (BrokenPipeError, OSError):
+            with self._done:
+                self._alive = False
+            return False
 
     def new_map(self, version: int, scenario, rule: str, config, reward, costs) -> None:
         self._drop_pending()
         self._version = version
-        self._pool.submit(_worker_set_map, version, scenario, rule, config, reward, costs)
+        self._send(("map", version, scenario, rule, config, reward, costs))
 
     def submit(self, point: int) -> None:
         if self._version is None:
             raise RuntimeError("PlanAhead.submit needs new_map() first")
-        self._pending[int(point)].append(self._pool.submit(_worker_plan, self._version,
-                                                           int(point)))
+        request, self._next = self._next, self._next + 1
+        with self._done:
+            self._wanted.add(request)
+        if self._send(("plan", request, self._version, int(point))):
+            self._pending[int(point)].append(request)
+        else:
+            with self._done:
+                self._wanted.discard(request)
 
     def pending(self) -> int:
         """Plans asked for on the current map and not taken yet."""
@@ -91,23 +143,43 @@ class PlanAhead:
         queue = self._pending.get(int(point))
         if version != self._version or not queue:
             return None
-        result = queue.popleft().result()
+        request = queue.popleft()
         if not queue:
             del self._pending[int(point)]
-        return result
+        with self._done:
+            self._done.wait_for(lambda: request in self._results or not self._alive)
+            self._wanted.discard(request)
+            return self._results.pop(request, None)
 
     def _drop_pending(self) -> None:
-        for queue in self._pending.values():
-            for future in queue:
-                future.cancel()
+        with self._done:
+            for queue in self._pending.values():
+                for request in queue:
+                    self._wanted.discard(request)
+                    self._results.pop(request, None)
         self._pending.clear()
 
     def close(self) -> None:
         self._drop_pending()
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        with contextlib.suppress(OSError):
+            self._proc.stdin.close()  # the worker ends at the end of its input
+        try:
+            self._proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        self._reader.join(timeout=5)
+        self._proc.stdout.close()
 
     def __enter__(self) -> PlanAhead:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+if __name__ == "__main__":
+    # the answers go to the original stdout; anything printed goes to stderr instead
+    answers = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
+    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
+    _serve(sys.stdin.buffer, answers)
