@@ -283,18 +283,30 @@ def test_targets_charge_a_crowded_cell_its_share_level():
     assert cu.share_of(np.array([0]), np.array([nxt]), crowded)[0] == 3
 
 
-def test_targets_for_several_destinations_are_each_destinations_own():
-    # a scenario that draws a destination per UAV: the CU plans for a set of them, and a
-    # state's targets are those of a CU model planned for its destination alone
+def _varying_destinations(seed: int):
+    """tiny with a destination per UAV, 2 UAVs: (scenario, simulator, the tiny CU config, an
+    rng, an empty CU map, measure(n): n random measurements into it)."""
     sc = multiuav.get_scenario("tiny", {"episode": {"destination_m": None}})
     sim = multiuav.sim.core.Simulator(sc, 2, "smart")
     config = CUConfig.from_file("cu/tiny_smart_n3")
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(seed)
     maps = SharedRadioMap(sc.area.shape, sc.reward.rate_cost_cap, 2)
     n_pts = sim.lattice.n_points
-    p, b = rng.integers(n_pts, size=3000), rng.integers(2, size=3000)
-    maps.update(b, p, rng.exponential(2e6, size=3000), rng.integers(1, 3, size=3000),
-                np.asarray(sim.threshold_bps))
+
+    def measure(n: int) -> None:
+        p, b = rng.integers(n_pts, size=n), rng.integers(2, size=n)
+        maps.update(b, p, rng.exponential(2e6, size=n), rng.integers(1, 3, size=n),
+                    np.asarray(sim.threshold_bps))
+
+    return sc, sim, config, rng, maps, measure
+
+
+def test_targets_for_several_destinations_are_each_destinations_own():
+    # a scenario that draws a destination per UAV: the CU plans for a set of them, and a
+    # state's targets are those of a CU model planned for its destination alone
+    sc, sim, config, rng, maps, measure = _varying_destinations(3)
+    n_pts = sim.lattice.n_points
+    measure(3000)
     dests = np.array([17, 2500, 4000])
     cu = CUModel(sim.problem, config, sc.reward, sim.links.serving_cell, dests)
     cu.replan(maps)
@@ -325,19 +337,9 @@ def test_targets_for_several_destinations_are_each_destinations_own():
 def test_plans_made_ahead_in_the_worker_are_the_plans_made_here():
     from train.cu.planning import PlanAhead
 
-    sc = multiuav.get_scenario("tiny", {"episode": {"destination_m": None}})
-    sim = multiuav.sim.core.Simulator(sc, 2, "smart")
-    config = CUConfig.from_file("cu/tiny_smart_n3")
-    rng = np.random.default_rng(5)
-    maps = SharedRadioMap(sc.area.shape, sc.reward.rate_cost_cap, 2)
+    sc, sim, config, rng, maps, measure = _varying_destinations(5)
     n_pts = sim.lattice.n_points
-
-    def measure():
-        p, b = rng.integers(n_pts, size=2000), rng.integers(2, size=2000)
-        maps.update(b, p, rng.exponential(2e6, size=2000), rng.integers(1, 3, size=2000),
-                    np.asarray(sim.threshold_bps))
-
-    measure()
+    measure(2000)
     here = CUModel(sim.problem, config, sc.reward, sim.links.serving_cell, [])
     ahead_cu = CUModel(sim.problem, config, sc.reward, sim.links.serving_cell, [])
     with PlanAhead() as ahead:
@@ -349,7 +351,7 @@ def test_plans_made_ahead_in_the_worker_are_the_plans_made_here():
         slots = [(here.add_destination(d), ahead_cu.add_destination(d)) for d in (17, 2500, 17)]
         assert ahead.pending() == 0  # all three came from the worker
         ahead_cu.plan_ahead([4000])
-        measure()
+        measure(2000)
         for cu in (here, ahead_cu):
             cu.replan(maps, plans=False)  # a new map: the plan asked on the old one is void
         assert ahead.pending() == 0
