@@ -134,9 +134,13 @@ class DoubleDQN(DQN):
         >= 1): SB3's own default makes an empty ``SB3-<date>`` folder in the temp directory at
         every ``learn``."""
         if not self._custom_logger and self.tensorboard_log is None:
-            formats = [HumanOutputFormat(sys.stdout)] if self.verbose >= 1 else []
-            self.set_logger(Logger(folder=None, output_formats=formats))
+            self._set_default_logger()
         return super()._setup_learn(*args, **kwargs)
+
+    def _set_default_logger(self) -> None:
+        """A logger with no folder: SB3's table on stdout with ``verbose`` >= 1, else none."""
+        formats = [HumanOutputFormat(sys.stdout)] if self.verbose >= 1 else []
+        self.set_logger(Logger(folder=None, output_formats=formats))
 
     # ------------------------------------------------------------------ target
     def double_q_target(self, replay_data) -> th.Tensor:
@@ -263,7 +267,7 @@ class DoubleDQN(DQN):
         ``prepare=False`` skips setting the training mode and the scheduled learning rate
         (for the second and later of consecutive calls). Returns the loss."""
         if getattr(self, "_logger", None) is None:  # set by learn() or set_logger()
-            self.set_logger(Logger(folder=None, output_formats=[]))
+            self._set_default_logger()
             prepare = True
         if prepare:
             self.policy.set_training_mode(True)

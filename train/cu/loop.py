@@ -21,6 +21,7 @@ evaluation seeds (``eval.csv``, with the arrival at every evaluation and the net
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -156,15 +157,9 @@ def train_cu(config: CUConfig, runs_dir: str = "runs", progress: bool = True,
 
 
 def _train_cu(config: CUConfig, run_dir: Path, progress: bool, plan_ahead: bool) -> Path:
-    tc = config.train_config()
-    varying = multiuav.get_scenario(tc.scenario, tc.scenario_overrides
-                                    ).episode.destination_m is None
-    ahead = PlanAhead() if plan_ahead and varying else None
-    try:
+    # the worker starts at the first map it is given: never where the destination is fixed
+    with PlanAhead() if plan_ahead else contextlib.nullcontext() as ahead:
         return _run(config, run_dir, progress, ahead)
-    finally:
-        if ahead is not None:
-            ahead.close()
 
 
 def _run(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
@@ -215,7 +210,7 @@ def _run(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
     maps = cu_map(tc.band_policy, scenario.area.shape, scenario.reward.rate_cost_cap, n_uavs)
     cu = CUModel(problem, config, scenario.reward, sim.links.serving_cell,
                  [] if varying else None)
-    cu.use_plan_ahead(ahead)
+    cu.use_plan_ahead(ahead if varying else None)
     cu.replan(maps)
     # where destinations vary: the rolling set of training destinations the flights fly to
     pool = _Destinations(cu, np.random.default_rng([tc.seed, 3]), lattice,
@@ -334,7 +329,7 @@ def _run(config: CUConfig, run_dir: Path,  # noqa: C901 - the run loop
         """Ask for the plans of the destinations due before the next replan (at most
         PLAN_AHEAD of them; a rotation in the replan's own step still uses the old map, and a
         plan the worker made on another map is made here)."""
-        if pool is None or ahead is None:
+        if pool is None or ahead is None:  # nothing to plan ahead, or planned here
             return
         due = (next_replan - next_destination) // config.destination_every + 1
         pool.plan_ahead(min(PLAN_AHEAD, max(due, 0)), new_map)

@@ -90,7 +90,6 @@ class CUModel:
         self._return = np.zeros((0, 2, n))
         self._distance = np.zeros((0, n), dtype=np.int32)
         self._plan_map = self._costs = None
-        self._version = 0  # of the map the plans are made on (one per replan)
         self._ahead: PlanAhead | None = None
         points = self._check_points(destinations) if self.varying else [problem.dest_point]
         for d in points:
@@ -128,7 +127,7 @@ class CUModel:
         plan_destination`): made ahead by the :class:`~train.cu.planning.PlanAhead` worker if it
         has it, else here."""
         point = int(self._points[slot])
-        made = None if self._ahead is None else self._ahead.take(self._version, point)
+        made = None if self._ahead is None else self._ahead.take(point)
         if made is None:
             made = plan_destination(self.problem.scenario, self.problem.rule.name, point,
                                     self.config, self.reward, self._costs)
@@ -199,10 +198,9 @@ class CUModel:
             self._plan_map = maps.level(1) if self.smart else None
         self._costs = maps.alone_costs() if self._plan_map is None else \
             learned_costs(self.problem.rule, cfg, self._plan_map)
-        self._version += 1
         if self._ahead is not None:
-            self._ahead.new_map(self._version, self.problem.scenario, self.problem.rule.name,
-                                self.config, self.reward, self._costs)
+            self._ahead.new_map(self.problem.scenario, self.problem.rule.name, self.config,
+                                self.reward, self._costs)
         if plans:
             for slot in self.live_slots:
                 self._plan_slot(slot)

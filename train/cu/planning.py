@@ -47,45 +47,48 @@ def plan_destination(scenario, rule: str, point: int, config, reward, costs
 
 
 def _serve(inp, out) -> None:
-    """The worker's loop: ("map", version, scenario, rule, config, reward, costs) sets the map;
-    ("plan", request, version, point) answers (request, plan or None: not that map)."""
-    current = None
+    """The worker's loop, in the order the requests come: ("map", scenario, rule, config,
+    reward, costs) sets the map; ("plan", request, point) answers (request, its plan on the
+    map set last)."""
+    scenario = rule = config = reward = costs = None
     while True:
         try:
             message = pickle.load(inp)
         except EOFError:
             return
         if message[0] == "map":
-            current = message[1:]
+            _, scenario, rule, config, reward, costs = message
             continue
-        _, request, version, point = message
-        result = None
-        if current is not None and current[0] == version:
-            result = plan_destination(*current[1:3], point, *current[3:])
-        pickle.dump((request, result), out, protocol=pickle.HIGHEST_PROTOCOL)
+        _, request, point = message
+        pickle.dump((request, plan_destination(scenario, rule, point, config, reward, costs)),
+                    out, protocol=pickle.HIGHEST_PROTOCOL)
         out.flush()
 
 
 class PlanAhead:
     """One worker process planning destinations ahead on the map of the run's last replan.
 
-    :meth:`new_map` sends a map (its costs) under a version number and forgets the plans
-    asked for on older ones; :meth:`submit` asks for a destination's plan on the current map;
-    :meth:`take` returns it (waiting for the worker if it is still planning) or None when it
-    was not asked for on that map or the worker is gone. Use it as a context manager, or
+    :meth:`new_map` sends a map (its costs) and forgets the plans asked for on older ones (the
+    worker answers in order, so every plan asked after it is on it); :meth:`submit` asks for
+    a destination's plan on the current map; :meth:`take` returns it (waiting for the worker
+    if it is still planning) or None when it was not asked for on this map or the worker is
+    gone. The worker starts at the first :meth:`new_map`. Use it as a context manager, or
     :meth:`close` it."""
 
     def __init__(self) -> None:
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
-        self._proc = subprocess.Popen([sys.executable, "-m", "train.cu.planning"],
-                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
-        self._version: int | None = None
+        self._proc: subprocess.Popen | None = None
+        self._reader: threading.Thread | None = None
         self._next = 0
         self._pending: dict[int, deque[int]] = defaultdict(deque)  # point -> requests
         self._wanted: set[int] = set()
         self._results: dict[int, object] = {}
         self._done = threading.Condition()
         self._alive = True
+
+    def _start(self) -> None:
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+        self._proc = subprocess.Popen([sys.executable, "-m", "train.cu.planning"],
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
         self._reader = threading.Thread(target=self._read, name="plan-ahead", daemon=True)
         self._reader.start()
 
@@ -116,18 +119,19 @@ class PlanAhead:
                 self._alive = False
             return False
 
-    def new_map(self, version: int, scenario, rule: str, config, reward, costs) -> None:
+    def new_map(self, scenario, rule: str, config, reward, costs) -> None:
         self._drop_pending()
-        self._version = version
-        self._send(("map", version, scenario, rule, config, reward, costs))
+        if self._proc is None:
+            self._start()
+        self._send(("map", scenario, rule, config, reward, costs))
 
     def submit(self, point: int) -> None:
-        if self._version is None:
+        if self._proc is None:
             raise RuntimeError("PlanAhead.submit needs new_map() first")
         request, self._next = self._next, self._next + 1
         with self._done:
             self._wanted.add(request)
-        if self._send(("plan", request, self._version, int(point))):
+        if self._send(("plan", request, int(point))):
             self._pending[int(point)].append(request)
         else:
             with self._done:
@@ -137,11 +141,11 @@ class PlanAhead:
         """Plans asked for on the current map and not taken yet."""
         return sum(len(q) for q in self._pending.values())
 
-    def take(self, version: int, point: int):
-        """The plan of ``point`` on map ``version`` (as :func:`plan_destination` returns it),
+    def take(self, point: int):
+        """The plan of ``point`` on the current map (as :func:`plan_destination` returns it),
         or None."""
         queue = self._pending.get(int(point))
-        if version != self._version or not queue:
+        if not queue:
             return None
         request = queue.popleft()
         if not queue:
@@ -161,6 +165,8 @@ class PlanAhead:
 
     def close(self) -> None:
         self._drop_pending()
+        if self._proc is None:
+            return
         with contextlib.suppress(OSError):
             self._proc.stdin.close()  # the worker ends at the end of its input
         try:
