@@ -18,7 +18,7 @@ venv: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check $(wildcard multiuav train eval tests benchmarks examples)
 	$(VENV)/bin/lint-imports --no-logo
-	$(PY) -m pytest -n 2 tests
+	$(PY) -m pytest -n 2 --maxschedchunk 1 tests
 	$(MAKE) docs
 
 lint: $(STAMP)

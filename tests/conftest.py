@@ -1,4 +1,5 @@
-"""Shared fixtures: the published test vectors and an isolated radio-map cache."""
+"""Shared fixtures: the published test vectors and an isolated radio-map cache; the ``slow``
+tests run first."""
 
 from __future__ import annotations
 
@@ -29,3 +30,18 @@ def _isolated_cache(tmp_path_factory, monkeypatch):
     cache = tmp_path_factory.getbasetemp() / "multiuav-cache"
     monkeypatch.setenv("MULTIUAV_CACHE_DIR", str(cache))
     return cache
+
+
+def pytest_collection_modifyitems(config, items):
+    """The ``slow`` tests first, the longest first, each followed by a quick one. ``make test``
+    runs ``pytest -n 2 --maxschedchunk 1``: each worker then holds the test it runs and one
+    more, so the slow tests start at once on both workers instead of being left to one of them
+    at the end."""
+    def minutes(item) -> float:  # @pytest.mark.slow(minutes=M): the longest first
+        return float(item.get_closest_marker("slow").kwargs.get("minutes", 1.0))
+
+    slow = sorted((item for item in items if item.get_closest_marker("slow") is not None),
+                  key=minutes, reverse=True)
+    quick = [item for item in items if item.get_closest_marker("slow") is None]
+    paired = [item for pair in zip(slow, quick, strict=False) for item in pair]
+    items[:] = paired + slow[len(quick):] + quick[len(slow):]

@@ -17,11 +17,15 @@ from sybil.parsers.markdown import PythonCodeBlockParser, SkipParser
 ROOT = Path(__file__).resolve().parent.parent
 PAGES = [ROOT / "README.md", ROOT / "REPRODUCTION.md", ROOT / "MULTIUAV.md",
          *sorted((ROOT / "docs").glob("*.md"))]
+#: Pages whose blocks take a minute or more (a joint plan, a training): run first (conftest).
+SLOW_PAGES = {"getting-started.md"}
 SYBIL = Sybil(parsers=[PythonCodeBlockParser(), SkipParser()])
 SKIP = re.compile(r"<!--+\s*skip:\s*(\w+)(.*?)-->", re.S)
 
 
-@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+@pytest.mark.parametrize(
+    "page", [pytest.param(p, marks=pytest.mark.slow(minutes=1.5)) if p.name in SLOW_PAGES
+             else p for p in PAGES], ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_python_block_runs(page, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # a block writes nothing into the checkout
     for example in SYBIL.parse(page):

@@ -16,6 +16,7 @@ FIGURES = ["fig1a_rates", "fig1b_single_band", "fig2a_failures", "fig2b_switch_c
            "trajectories_T1", "trajectories_T2", "trajectories_T3"]
 
 
+@pytest.mark.slow
 def test_smoke_reproduction_on_tiny_writes_every_figure_and_table(tmp_path):
     out, cache = tmp_path / "out", tmp_path / "cache"
     manifest = reproduce(PROFILES["smoke"], out, cache, scenario="tiny", workers=2,
@@ -96,6 +97,7 @@ def test_claim_verdicts_follow_the_numbers():
     assert switch.verdict == "does not hold"
 
 
+@pytest.mark.slow
 def test_smoke_multi_uav_study_writes_every_figure(tmp_path):
     out = tmp_path / "out"
     manifest = study(STUDY_PROFILES["smoke"], out, tmp_path / "cache", workers=2,

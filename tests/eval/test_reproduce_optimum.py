@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from eval.reproduce import OPTIMUM_OF, PROFILES, build_cells, reproduce
 from eval.tasks import optimum_eval, read_csv
@@ -19,6 +20,7 @@ def test_optimum_cell_writes_records_of_the_evaluation_episodes(tmp_path):
     assert read_csv(tmp_path / "steps.csv")  # the traced episode
 
 
+@pytest.mark.slow
 def test_smoke_reproduction_with_optima_has_gap_columns(tmp_path):
     profile = PROFILES["smoke-optimum"]
     cells = build_cells(profile, "tiny")

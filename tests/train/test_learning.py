@@ -16,7 +16,7 @@ from train.policy import RandomPolicy, TrainedPolicy
 from train.run import train
 
 
-@pytest.mark.slow
+@pytest.mark.slow(minutes=2)
 def test_tiny_smart_learns_to_arrive(tmp_path):
     # The shipped config cut to 100 k slot-steps (its exploration and learning-rate schedules
     # scale with the budget); its greedy policy arrives from 60 k on.
@@ -37,7 +37,7 @@ def test_tiny_smart_learns_to_arrive(tmp_path):
     assert max(float(r["arrival_rate"]) for r in rows) == pytest.approx(learned.arrival_rate)
 
 
-@pytest.mark.slow
+@pytest.mark.slow(minutes=3)
 def test_model_free_fix_keeps_arriving_past_the_collapse(tmp_path):
     """The shipped settings' greedy policy collapses after 10-15 k updates (docs/training.md
     "Why the paper's Double DQN collapses"); with advantage learning and the shorter target

@@ -10,7 +10,7 @@ function (:func:`plan_destination`) on the same inputs, so a run gives bitwise t
 results with or without it; a plan it does not have for the map in use (the first plans of a
 run, a destination drawn past a replan, a worker that died) is made in the run's own process.
 
-The worker is ``python -m train.cu.planning`` (a fresh interpreter with the run's
+The worker is a fresh interpreter (``python -c``, with the run's
 ``sys.path``: neither a fork of a process running torch nor a re-import of the caller's main
 script), fed pickled requests on its stdin, answering on its stdout in order.
 """
@@ -44,6 +44,11 @@ def plan_destination(scenario, rule: str, point: int, config, reward, costs
     model.replan(None, costs, graph=rule == "smart")
     return (model.plan.astype(np.int8), np.asarray(model.plan_return, dtype=float),
             model.distance.astype(np.int32))
+
+
+#: The worker's command line (``python -c``; ``-m`` would run this module a second time, as
+#: ``__main__``, beside the copy the package imports).
+_WORKER = "from train.cu.planning import _worker; _worker()"
 
 
 def _serve(inp, out) -> None:
@@ -87,7 +92,7 @@ class PlanAhead:
 
     def _start(self) -> None:
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
-        self._proc = subprocess.Popen([sys.executable, "-m", "train.cu.planning"],
+        self._proc = subprocess.Popen([sys.executable, "-c", _WORKER],
                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
         self._reader = threading.Thread(target=self._read, name="plan-ahead", daemon=True)
         self._reader.start()
@@ -184,7 +189,8 @@ class PlanAhead:
         self.close()
 
 
-if __name__ == "__main__":
+def _worker() -> None:
+    """The worker process's entry: requests on stdin, answers on stdout."""
     # the answers go to the original stdout; anything printed goes to stderr instead
     answers = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
