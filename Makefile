@@ -1,5 +1,6 @@
 # Everything a fresh machine needs: `make test` and `make run` build .venv from the
 # pinned set (constraints.txt) the first time, then run.
+SHELL  := /bin/bash
 PYTHON ?= python3.11
 VENV   := .venv
 PY     := $(VENV)/bin/python
@@ -69,8 +70,9 @@ reproduce-mf: $(STAMP)
 	  $(PY) -m train --config mf_paper_$${m}_$$t --name $$name --set seed=$$s \
 	    --runs-dir $(MF_RUNS) --no-progress $$resume || exit 1; \
 	done; done; done
-	$(PY) -m eval.against_optimum $(MF_RUNS)/mf_paper_* --episodes 200 --table \
-	  | tee $(MF_RUNS)/against_optimum.md
+	set -o pipefail; $(PY) -m eval.against_optimum $(MF_RUNS)/mf_paper_*/ --episodes 200 \
+	  --table | tee $(MF_RUNS)/against_optimum.md.part
+	mv $(MF_RUNS)/against_optimum.md.part $(MF_RUNS)/against_optimum.md
 	@echo "written: $(MF_RUNS)/against_optimum.md"
 
 # The multi-UAV study: N = 1..16, transfer, neighbour features, both couplings; then the
