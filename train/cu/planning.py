@@ -85,7 +85,7 @@ class PlanAhead:
         self._reader: threading.Thread | None = None
         self._next = 0
         self._pending: dict[int, deque[int]] = defaultdict(deque)  # point -> requests
-        self._wanted: set[int] = set()
+        self._valid_from = 0  # the first request on the current map: older answers are dropped
         self._results: dict[int, object] = {}
         self._done = threading.Condition()
         self._alive = True
@@ -103,7 +103,7 @@ class PlanAhead:
             while True:
                 request, result = pickle.load(self._proc.stdout)
                 with self._done:
-                    if request in self._wanted:
+                    if request >= self._valid_from:
                         self._results[request] = result
                         self._done.notify_all()
         except (EOFError, OSError, pickle.UnpicklingError):
@@ -134,13 +134,8 @@ class PlanAhead:
         if self._proc is None:
             raise RuntimeError("PlanAhead.submit needs new_map() first")
         request, self._next = self._next, self._next + 1
-        with self._done:
-            self._wanted.add(request)
         if self._send(("plan", request, int(point))):
             self._pending[int(point)].append(request)
-        else:
-            with self._done:
-                self._wanted.discard(request)
 
     def pending(self) -> int:
         """Plans asked for on the current map and not taken yet."""
@@ -157,15 +152,12 @@ class PlanAhead:
             del self._pending[int(point)]
         with self._done:
             self._done.wait_for(lambda: request in self._results or not self._alive)
-            self._wanted.discard(request)
             return self._results.pop(request, None)
 
     def _drop_pending(self) -> None:
         with self._done:
-            for queue in self._pending.values():
-                for request in queue:
-                    self._wanted.discard(request)
-                    self._results.pop(request, None)
+            self._valid_from = self._next
+            self._results.clear()
         self._pending.clear()
 
     def close(self) -> None:
