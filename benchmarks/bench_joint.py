@@ -1,16 +1,17 @@
 """Solve times of the N-UAV yardsticks (MODEL §15) on the multi-UAV study's episodes.
 
     python benchmarks/bench_joint.py [--n 2 4 8 16] [--seeds 2] [--coupling network_band
-        full_buffer] [--objective reward] [--policy smart]
+        full_buffer] [--objective reward] [--policy smart] [--scenario paper-multi]
 
-Per N, the episodes 2 000 000 + i of ``paper-multi`` (T3; starts and destinations as
-``eval.multi_reference.draw_episodes`` draws them). Each episode is solved from cold (no plan
-cache on disk, empty memory caches; the one-UAV step costs are read from the costs cache, a
-one-off ~15 s per scenario otherwise): first the ``alone`` plans (one K-capped one-UAV solve
-per destination, shared by both couplings), then, per coupling, the coordinated search with
-its defaults (``coordinated_plan(use_disk=False)``). Prints the median seconds per N of the
-alone plans, of the search per coupling and of their sum (the time to solve), and the team
-cost and % failures of ``selfish`` and ``coordinated`` (exact for smart).
+Per N, the episodes 2 000 000 + i of ``paper-multi`` (or ``--scenario``; T3; starts and
+destinations as ``eval.multi_reference.draw_episodes`` draws them). Each episode is solved
+from cold (no plan cache on disk, empty memory caches; the one-UAV step costs are read from the
+costs cache, a one-off ~15 s per scenario otherwise): first the ``alone`` plans (one K-capped
+one-UAV solve per destination, shared by both couplings), then, per coupling, the selfish plan
+and the coordinated search with its defaults (``coordinated_plan(use_disk=False)``). Prints
+the median seconds per N of the alone plans, of the search per coupling and of their sum (the
+time to solve), and the team cost and % failures of ``selfish`` and ``coordinated`` (exact for
+smart, mean field for the oracle).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ def main(argv=None) -> int:
     parser.add_argument("--coupling", nargs="+", default=["network_band", "full_buffer"])
     parser.add_argument("--objective", default="reward")
     parser.add_argument("--policy", default="smart")
+    parser.add_argument("--scenario", default="paper-multi")
     parser.add_argument("--json", action="store_true", help="also print the rows as JSON")
     args = parser.parse_args(argv)
     rows = []
@@ -51,7 +53,7 @@ def main(argv=None) -> int:
             started = time.perf_counter()
             alone_s = None
             for coupling in args.coupling:
-                sc, drawn = draw_episodes("paper-multi", n, [seed], args.policy, "T3",
+                sc, drawn = draw_episodes(args.scenario, n, [seed], args.policy, "T3",
                                           {"network": {"coupling": coupling}})
                 starts = [r["start_m"] for r in drawn]
                 dests = [r["destination_m"] for r in drawn]
@@ -80,7 +82,8 @@ def main(argv=None) -> int:
                       f"{coord.team_cost:.2f}, % failures {rows[-1]['selfish_pct']:.1f} -> "
                       f"{rows[-1]['coord_pct']:.1f} ({rows[-1]['stopped']}, "
                       f"{rows[-1]['rounds']} rounds)", flush=True)
-    print(f"\nmedians over {args.seeds} episodes ({args.policy}, {args.objective}):")
+    print(f"\nmedians over {args.seeds} episodes ({args.scenario}, {args.policy}, "
+          f"{args.objective}):")
     print(f"{'N':>3} {'coupling':<13}{'alone s':>9}{'search s':>10}{'total s':>9}"
           f"{'selfish':>10}{'coord':>10}{'alone':>10}{'% fail s':>10}{'% fail c':>10}")
     for n in args.n:

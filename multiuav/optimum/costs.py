@@ -46,6 +46,7 @@ non-integer Nakagami m, and ``reward.rate_cost_cap`` < 1 with fading.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -147,10 +148,18 @@ def sinr_cdf(gamma, signal, interferer, noise: float, m_signal, m_interferer) ->
                                     m_interferer), 0.0)
 
 
+@functools.lru_cache(maxsize=8)
+def _legendre_nodes(n: int) -> tuple[NDArray, NDArray]:
+    """n-point Gauss–Legendre nodes and weights on [−1, 1] (read-only: shared by every call)."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    x.flags.writeable = w.flags.writeable = False
+    return x, w
+
+
 def _gauss_legendre(lo: NDArray, hi: NDArray, n: int) -> tuple[NDArray, NDArray]:
     """Nodes (Q, n) and weights (Q, n) of n-point Gauss–Legendre on [lo, hi] per point (an
     empty interval lo ≥ hi gets zero weights)."""
-    x, w = np.polynomial.legendre.leggauss(n)
+    x, w = _legendre_nodes(n)
     width = np.maximum(hi - lo, 0.0)
     return (0.5 * width * (x[:, None] + 1.0) + lo), 0.5 * width * w[:, None]
 

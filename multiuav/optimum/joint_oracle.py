@@ -123,25 +123,32 @@ def _deterministic(model, point, n, acts):
 # --------------------------------------------------------------------------- mean field
 
 
-def _share_law(k0, k1, c0, c1, q) -> NDArray:
+def _share_law(k0, k1, c0, c1, q, skip=None) -> NDArray:
     """(R, O+1, O+1) law of (x0, x1) = other UAVs in cells k0[r], k1[r] (R,) when each other
-    UAV v is on band 1 with probability q[v] (O,) and then in cell c1[v], else in c0[v]."""
+    UAV v is on band 1 with probability q[v] (O,) and then in cell c1[v], else in c0[v].
+    ``skip`` (R,): row r leaves UAV skip[r] out (every UAV's own row among all of them; the
+    law is then (R, O, O))."""
     r, o = k0.size, q.size
     law = np.zeros((r, o + 2, o + 2))
     law[:, 0, 0] = 1.0
+    shifted = np.zeros((4, r, o + 2, o + 2))  # law moved by (da, db) at index da + 2 db
+    rows = np.arange(r)
     for v in range(o):
+        shifted[0] = law
+        shifted[1, :, 1:, :] = law[:, :-1, :]
+        shifted[2, :, :, 1:] = law[:, :, :-1]
+        shifted[3, :, 1:, 1:] = law[:, :-1, :-1]
         nxt = np.zeros_like(law)
         for prob, cell in ((1.0 - q[v], c0[v]), (q[v], c1[v])):
             if prob <= 0:
                 continue
-            a, b = (cell == k0).astype(int), (cell == k1).astype(int)
-            for da in (0, 1):
-                for db in (0, 1):
-                    rows = (a == da) & (b == db)
-                    if rows.any():
-                        nxt[rows, da:, db:] += prob * law[rows, :o + 2 - da, :o + 2 - db]
+            nxt += prob * shifted[(cell == k0) + 2 * (cell == k1), rows]
+        if skip is not None:
+            own = skip == v
+            nxt[own] = law[own]
         law = nxt
-    return law[:, :o + 1, :o + 1]
+    top = o + 1 if skip is None else o
+    return law[:, :top, :top]
 
 
 def _mean_activity(model, c0, c1, q) -> NDArray:
@@ -157,8 +164,9 @@ def _mean_activity(model, c0, c1, q) -> NDArray:
     total = p_in.sum(axis=0)  # (C, 2)
     others = total[None] - p_in  # (F, C, 2) expected others in j on o
     absent = 1.0 - p_in.sum(axis=2)  # (F, C) P(v not in j)
-    mask = ~np.eye(f, dtype=bool)
-    none = np.stack([np.prod(absent[mask[u]], axis=0) for u in range(f)])  # (F, C)
+    # P(no other UAV in j): the product over the others v != u, in their order (u's own
+    # factor set to 1, which leaves the product exact)
+    none = np.prod(np.where(np.eye(f, dtype=bool)[:, :, None], 1.0, absent[None]), axis=1)
     on_o = np.stack([(1.0 - q).sum() - (1.0 - q), q.sum() - q], axis=1)  # (F, 2)
     idle = (on_o + 1.0) / f  # (F, 2)
     m = others.sum(axis=2)  # (F, C)
@@ -173,36 +181,58 @@ def _step_costs(model, t, pts, q_prev, flying, query=None):
     (N,) P(band 1) before the decision): dict of (N,) ``fail``, ``switch``, ``rate``,
     ``q`` (P(band 1) after). ``query``: (u, points (R,)) — the same terms of UAV u at other
     points instead (for its best response), returned as (R,) arrays."""
+    return _many_step_costs(model, [_step_rows(model, pts, q_prev, flying, query)])[0]
+
+
+def _step_rows(model, pts, q_prev, flying, query=None) -> dict:
+    """What :func:`_step_costs` asks of :func:`oracle_terms`: the rows (point, shares,
+    activities) with their weights and owners, and how to put the answers together."""
     lk = model.links
     uavs = np.flatnonzero(flying)
     c0_all, c1_all = lk.serving_cell[0, pts], lk.serving_cell[1, pts]
-    if query is None:
-        targets = [(u, np.array([pts[u]])) for u in uavs]
-    else:
-        targets = [query]
     if not model.full_buffer:
         activity = _mean_activity(model, c0_all[uavs], c1_all[uavs], q_prev[uavs])
-    rows_p, rows_n0, rows_n1, rows_w, rows_t, acts0, acts1 = [], [], [], [], [], [], []
-    for i, (u, points) in enumerate(targets):
+    if query is None:  # every flying UAV at its own point, the others around it: one law
+        law = _share_law(c0_all[uavs], c1_all[uavs], c0_all[uavs], c1_all[uavs],
+                         q_prev[uavs], skip=np.arange(uavs.size))
+        owner, x0, x1 = np.nonzero(law > 1e-15)
+        point = pts[uavs[owner]]
+        acts = None if model.full_buffer else (activity[owner, 0], activity[owner, 1])
+    else:  # UAV u at each of the query's points
+        u, points = query
         o = uavs[uavs != u]
         k0, k1 = lk.serving_cell[0, points], lk.serving_cell[1, points]
         law = _share_law(k0, k1, c0_all[o], c1_all[o], q_prev[o])
-        r, x0, x1 = np.nonzero(law > 1e-15)
-        rows_p.append(points[r])
-        rows_n0.append(1 + x0)
-        rows_n1.append(1 + x1)
-        rows_w.append(law[r, x0, x1])
-        rows_t.append(np.full(r.size, i) if query is None else r)
+        owner, x0, x1 = np.nonzero(law > 1e-15)
+        point = points[owner]
         if not model.full_buffer:
             act = activity[int(np.flatnonzero(uavs == u)[0])]
-            acts0.append(np.repeat(act[0][None], r.size, 0))
-            acts1.append(np.repeat(act[1][None], r.size, 0))
-    p = np.concatenate(rows_p)
-    pf, keep, rate = oracle_terms(model, p, np.concatenate(rows_n0), np.concatenate(rows_n1),
-                                  None if model.full_buffer else np.concatenate(acts0),
-                                  None if model.full_buffer else np.concatenate(acts1))
-    w, owner = np.concatenate(rows_w), np.concatenate(rows_t)
-    n_out = len(targets) if query is None else query[1].size
+            acts = (np.repeat(act[0][None], owner.size, 0),
+                    np.repeat(act[1][None], owner.size, 0))
+    spec = {"point": point, "n0": 1 + x0, "n1": 1 + x1, "w": law[owner, x0, x1],
+            "owner": owner, "uavs": uavs, "query": query, "pts": pts, "q_prev": q_prev}
+    if not model.full_buffer:
+        spec["act0"], spec["act1"] = acts
+    return spec
+
+
+def _many_step_costs(model, specs: list[dict]) -> list[dict]:
+    """:func:`_step_costs` of several :func:`_step_rows` specs, with one :func:`oracle_terms`
+    call for all their rows (the same terms, computed once where rows repeat)."""
+    cat = {k: np.concatenate([s[k] for s in specs]) for k in ("point", "n0", "n1")
+           + (() if model.full_buffer else ("act0", "act1"))}
+    pf, keep, rate = oracle_terms(model, cat["point"], cat["n0"], cat["n1"], cat.get("act0"),
+                                  cat.get("act1"))
+    bounds = np.cumsum([0] + [s["point"].size for s in specs])
+    return [_finish(s, pf[:, lo:hi], keep[:, lo:hi], rate[:, lo:hi])
+            for s, lo, hi in zip(specs, bounds[:-1], bounds[1:], strict=True)]
+
+
+def _finish(spec: dict, pf, keep, rate) -> dict:
+    """The step terms of one :func:`_step_rows` spec from its rows' oracle terms."""
+    w, owner, query, uavs, q_prev = (spec[k] for k in ("w", "owner", "query", "uavs",
+                                                       "q_prev"))
+    n_out = uavs.size if query is None else query[1].size
     q_u = q_prev[uavs] if query is None else np.full(n_out, q_prev[query[0]])
 
     def agg(x):
@@ -216,7 +246,7 @@ def _step_costs(model, t, pts, q_prev, flying, query=None):
         return out
     full = {}
     for k, v in out.items():
-        arr = np.zeros(pts.size) if k != "q" else q_prev.copy()
+        arr = np.zeros(spec["pts"].size) if k != "q" else q_prev.copy()
         arr[uavs] = v
         full[k] = arr
     return full
@@ -307,6 +337,9 @@ def oracle_best_response(model: JointModel, u: int, pts: NDArray, dests: NDArray
     nbr = np.where(local[nbr] == nxt, nbr, n_loc)
     cost = np.full((k_max + 1, n_loc + 1), np.inf)
     others_flying = steps[None, :] >= np.arange(k_max + 1)[:, None]  # (K+1, N)
+    # every step's terms in one batch: u's own at each corridor point and, for the team
+    # cost, the others' without u and with u in each of its candidate cell pairs
+    specs, plan = [], []
     for t in range(1, k_max + 1):
         points = tube[t]
         if points.size == 0:
@@ -314,11 +347,17 @@ def oracle_best_response(model: JointModel, u: int, pts: NDArray, dests: NDArray
         flying = others_flying[t].copy()
         flying[u] = True
         qt = q[:, t - 1].copy()
-        own = _step_costs(model, t, pts[:, t], qt, flying, query=(u, points))
-        c = _objective(model, own)
+        specs.append(_step_rows(model, pts[:, t], qt, flying, query=(u, points)))
+        entry = {"t": t, "points": points, "own": len(specs) - 1}
         if team and (flying.sum() > 1):
-            c = c + _team_delta(model, t, u, pts[:, t], qt, flying, points)
-        cost[t, np.searchsorted(local, points)] = c + model.time_cost
+            entry.update(_team_delta_rows(model, u, pts[:, t], qt, flying, points, specs))
+        plan.append(entry)
+    got = _many_step_costs(model, specs) if specs else []
+    for entry in plan:
+        c = _objective(model, got[entry["own"]])
+        if "others" in entry:
+            c = c + _team_delta(model, entry, got)
+        cost[entry["t"], np.searchsorted(local, entry["points"])] = c + model.time_cost
     is_dest = local == dests[u]
     value = np.where(is_dest, 0.0, np.inf)
     moves = np.zeros((k_max, n_loc), dtype=np.int8)
@@ -344,23 +383,34 @@ def oracle_best_response(model: JointModel, u: int, pts: NDArray, dests: NDArray
     return path, total, current
 
 
-def _team_delta(model, t, u, pts_t, q_t, flying, points) -> NDArray:
-    """(R,) change of the others' mean-field costs at step t with u at each of ``points``
-    (its band law q_t[u]) instead of absent; a function of u's two candidate cells."""
+def _team_delta_rows(model, u, pts_t, q_t, flying, points, specs: list) -> dict:
+    """The :func:`_step_rows` specs (appended to ``specs``) of the change of the others'
+    mean-field costs at one step with u at each of ``points`` (its band law q_t[u]) instead of
+    absent, a function of u's two candidate cells: the others without u, then with u in each
+    distinct cell pair; returns where they are (for :func:`_team_delta`)."""
     lk = model.links
     without = flying.copy()
     without[u] = False
-    others = np.flatnonzero(without)
-    base = _objective(model, _step_costs(model, t, pts_t, q_t, without))[others].sum()
+    specs.append(_step_rows(model, pts_t, q_t, without))
+    base = len(specs) - 1
     key = lk.serving_cell[0, points] * lk.n_cells + lk.serving_cell[1, points]
-    uniq, first, inv = np.unique(key, return_index=True, return_inverse=True)
-    delta = np.empty(uniq.size)
-    for i, j in enumerate(first.tolist()):
+    _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    for j in first.tolist():
         moved = pts_t.copy()
         moved[u] = points[j]
-        got = _step_costs(model, t, moved, q_t, flying)
-        delta[i] = _objective(model, got)[others].sum() - base
-    return delta[inv]
+        specs.append(_step_rows(model, moved, q_t, flying))
+    return {"others": np.flatnonzero(without), "base": base, "inv": inv}
+
+
+def _team_delta(model, entry: dict, got: list) -> NDArray:
+    """(R,) the change of the others' costs of :func:`_team_delta_rows`' entry, from the
+    step terms ``got`` of its specs."""
+    others, base = entry["others"], entry["base"]
+    before = _objective(model, got[base])[others].sum()
+    n_pairs = int(entry["inv"].max()) + 1
+    delta = np.array([_objective(model, got[base + 1 + i])[others].sum() - before
+                      for i in range(n_pairs)])
+    return delta[entry["inv"]]
 
 
 # --------------------------------------------------------------------------- plans
@@ -370,12 +420,20 @@ def _search(model, start, dest, pts, options, others_absent=False):
     """Rounds of oracle best responses from the moves ``pts`` (N, K+1); the best plan met."""
     n = dest.size
     tol = options["tol"]
+    known: dict = {}  # the evaluations of the plans met (the same moves, the same numbers)
+
+    def evaluate(p, rows):
+        key = (tuple(rows), p[rows].tobytes())
+        if key not in known:
+            if len(known) > 4 * n:
+                known.clear()
+            known[key] = evaluate_oracle(model, p[rows], dest[rows])
+        return known[key]
 
     def team(p):
         if others_absent:
-            return sum(float(evaluate_oracle(model, p[u:u + 1], dest[u:u + 1])["cost"][0])
-                       for u in range(n))
-        return float(evaluate_oracle(model, p, dest)["cost"].sum())
+            return sum(float(evaluate(p, [u])["cost"][0]) for u in range(n))
+        return float(evaluate(p, list(range(n)))["cost"].sum())
 
     cost = team(pts)
     per_round, stopped, rounds, moves = [cost], "round_cap", 0, 0
@@ -384,7 +442,7 @@ def _search(model, start, dest, pts, options, others_absent=False):
         improved = False
         for u in range(n):
             rows = [u] if others_absent else list(range(n))
-            e = evaluate_oracle(model, pts[rows], dest[rows])
+            e = evaluate(pts, rows)
             steps = e["steps"].astype(int)
             i = rows.index(u)
             new, value, current = oracle_best_response(
