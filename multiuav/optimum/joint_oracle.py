@@ -176,8 +176,8 @@ def _mean_activity(model, c0, c1, q) -> NDArray:
     return act.transpose(0, 2, 1)
 
 
-def _step_costs(model, t, pts, q_prev, flying, query=None):
-    """Mean-field step terms at step t of the flying UAVs (``pts`` (N,) points, ``q_prev``
+def _step_costs(model, pts, q_prev, flying, query=None):
+    """Mean-field step terms at one step of the flying UAVs (``pts`` (N,) points, ``q_prev``
     (N,) P(band 1) before the decision): dict of (N,) ``fail``, ``switch``, ``rate``,
     ``q`` (P(band 1) after). ``query``: (u, points (R,)) — the same terms of UAV u at other
     points instead (for its best response), returned as (R,) arrays."""
@@ -197,7 +197,7 @@ def _step_rows(model, pts, q_prev, flying, query=None) -> dict:
                          q_prev[uavs], skip=np.arange(uavs.size))
         owner, x0, x1 = np.nonzero(law > 1e-15)
         point = pts[uavs[owner]]
-        acts = None if model.full_buffer else (activity[owner, 0], activity[owner, 1])
+        who = owner  # the row's UAV, as an index into uavs
     else:  # UAV u at each of the query's points
         u, points = query
         o = uavs[uavs != u]
@@ -205,14 +205,11 @@ def _step_rows(model, pts, q_prev, flying, query=None) -> dict:
         law = _share_law(k0, k1, c0_all[o], c1_all[o], q_prev[o])
         owner, x0, x1 = np.nonzero(law > 1e-15)
         point = points[owner]
-        if not model.full_buffer:
-            act = activity[int(np.flatnonzero(uavs == u)[0])]
-            acts = (np.repeat(act[0][None], owner.size, 0),
-                    np.repeat(act[1][None], owner.size, 0))
+        who = np.full(owner.size, np.flatnonzero(uavs == u)[0])
     spec = {"point": point, "n0": 1 + x0, "n1": 1 + x1, "w": law[owner, x0, x1],
-            "owner": owner, "uavs": uavs, "query": query, "pts": pts, "q_prev": q_prev}
-    if not model.full_buffer:
-        spec["act0"], spec["act1"] = acts
+            "owner": owner, "uavs": uavs, "query": query, "q_prev": q_prev}
+    if not model.full_buffer:  # the activity each row's UAV sees
+        spec["act0"], spec["act1"] = activity[who, 0], activity[who, 1]
     return spec
 
 
@@ -246,7 +243,7 @@ def _finish(spec: dict, pf, keep, rate) -> dict:
         return out
     full = {}
     for k, v in out.items():
-        arr = np.zeros(spec["pts"].size) if k != "q" else q_prev.copy()
+        arr = np.zeros(q_prev.size) if k != "q" else q_prev.copy()
         arr[uavs] = v
         full[k] = arr
     return full
@@ -268,7 +265,7 @@ def evaluate_oracle(model: JointModel, points: NDArray, dests: NDArray) -> dict[
     acc = {k: np.zeros(n) for k in ("fail", "switch", "rate")}
     for t in range(1, int(steps.max()) + 1):
         flying = steps >= t
-        got = _step_costs(model, t, pts[:, t], q[:, t - 1], flying)
+        got = _step_costs(model, pts[:, t], q[:, t - 1], flying)
         for k in acc:
             acc[k] += got[k]
         q[:, t] = np.where(flying, got["q"], q[:, t - 1])

@@ -93,7 +93,7 @@ def test_batched_step_terms_are_the_one_step_terms(coupling):
     nxt = model.lattice.next_point
     specs = [(pts, q, flying, None), (pts, q, flying, (1, nxt[pts[1]])),
              (nxt[pts, 2], 1 - q, flying, None), (pts, q, ~flying | (q > 0.5), (0, pts[:1]))]
-    alone = [jo._step_costs(model, 1, p, qq, fl, query) for p, qq, fl, query in specs]
+    alone = [jo._step_costs(model, p, qq, fl, query) for p, qq, fl, query in specs]
     model.oracle_cache.clear()
     together = jo._many_step_costs(model, [jo._step_rows(model, p, qq, fl, query)
                                            for p, qq, fl, query in specs])
